@@ -1,0 +1,209 @@
+"""Machine profile shared by the CAM and streaming stages.
+
+A profile (TOML, see ``cellctl/profiles/default.toml``) says which controller
+drives the machine and where, its travel envelope in machine coordinates (mm),
+its kinematic limits (mm/min, mm/s^2), where the job's work origin sits and how
+the cutter works. The default profile matches the GRBL simulator, whose own
+defaults are Grbl 1.1h's factory settings.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from cellctl.errors import ConfigError
+
+CUTTER_MODES = ("knife", "laser", "plasma", "router")
+CONTROLLERS = ("grbl", "modbus")
+AXES = "XYZ"
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Travel limits per axis in machine coordinates, mm (min, max)."""
+
+    x: tuple[float, float] = (-200.0, 0.0)
+    y: tuple[float, float] = (-200.0, 0.0)
+    z: tuple[float, float] = (-200.0, 0.0)
+
+    def limits(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+        return (self.x, self.y, self.z)
+
+    def contains(self, point: tuple[float, float, float] | list[float], tol: float = 1e-6) -> bool:
+        """True when a machine-coordinate point (mm) lies inside the envelope."""
+        return all(lo - tol <= p <= hi + tol for p, (lo, hi) in zip(point, self.limits()))
+
+    def violations(self, point: tuple[float, float, float] | list[float], tol: float = 1e-6) -> list[str]:
+        """Human-readable list of the axes a machine-coordinate point leaves, e.g. ``['X 12.000 > 0.000']``."""
+        out = []
+        for axis, p, (lo, hi) in zip(AXES, point, self.limits()):
+            if p < lo - tol:
+                out.append(f"{axis} {p:.3f} < {lo:.3f}")
+            elif p > hi + tol:
+                out.append(f"{axis} {p:.3f} > {hi:.3f}")
+        return out
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Per-axis limits: max rate (mm/min), acceleration (mm/s^2); GRBL $11 and $12 (mm)."""
+
+    max_rate: tuple[float, float, float] = (500.0, 500.0, 500.0)
+    acceleration: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    junction_deviation: float = 0.010
+    arc_tolerance: float = 0.002
+    planner_blocks: int = 15
+
+
+@dataclass(frozen=True)
+class Cutter:
+    """How the tool cuts. Lengths mm, feeds mm/min, ``pierce_delay`` s."""
+
+    mode: str = "knife"
+    feed: float = 400.0
+    plunge_feed: float = 200.0
+    cut_z: float = -1.0
+    pass_depth: float = 1.0
+    spindle: float = 1000.0
+    pierce_delay: float = 0.0
+    kerf: float = 0.0
+
+
+@dataclass(frozen=True)
+class MachineProfile:
+    """Everything the CAM and streaming stages need to know about one machine."""
+
+    name: str = "Grbl 1.1h factory defaults (cellctl simulator)"
+    controller: str = "grbl"
+    port: str = "/tmp/cellctl-grbl"
+    baud: int = 115200
+    rx_buffer: int = 128
+    envelope: Envelope = field(default_factory=Envelope)
+    work_origin: tuple[float, float, float] = (-200.0, -200.0, -10.0)
+    safe_z: float = 5.0
+    kinematics: Kinematics = field(default_factory=Kinematics)
+    cutter: Cutter = field(default_factory=Cutter)
+    source: str = "<built-in>"
+
+    def to_machine(self, work_point: tuple[float, float, float] | list[float]) -> tuple[float, float, float]:
+        """Convert a work-coordinate point (mm, G54 as assumed by the profile) to machine coordinates."""
+        return tuple(w + o for w, o in zip(work_point, self.work_origin))  # type: ignore[return-value]
+
+    def work_envelope(self) -> Envelope:
+        """The travel envelope expressed in the profile's work coordinates (mm)."""
+        lim = [(lo - o, hi - o) for (lo, hi), o in zip(self.envelope.limits(), self.work_origin)]
+        return Envelope(*lim)  # type: ignore[arg-type]
+
+    def with_grbl_settings(self, settings: dict[int, float]) -> MachineProfile:
+        """Overlay a controller's ``$$`` settings ($11, $12, $110-$112, $120-$122, $130-$132)."""
+        k = self.kinematics
+        rate = tuple(settings.get(110 + i, k.max_rate[i]) for i in range(3))
+        acc = tuple(settings.get(120 + i, k.acceleration[i]) for i in range(3))
+        kin = replace(
+            k,
+            max_rate=rate,  # type: ignore[arg-type]
+            acceleration=acc,  # type: ignore[arg-type]
+            junction_deviation=settings.get(11, k.junction_deviation),
+            arc_tolerance=settings.get(12, k.arc_tolerance),
+        )
+        env = self.envelope
+        if any(130 + i in settings for i in range(3)):
+            env = Envelope(*[(-settings.get(130 + i, 200.0), 0.0) for i in range(3)])  # type: ignore[arg-type]
+        return replace(self, kinematics=kin, envelope=env)
+
+
+def _triple(value: Any, what: str) -> tuple[float, float, float]:
+    if isinstance(value, (int, float)):
+        return (float(value),) * 3  # type: ignore[return-value]
+    if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) for v in value)):
+        raise ConfigError(f"{what}: expected a number or a list of 3 numbers, got {value!r}")
+    return tuple(float(v) for v in value)  # type: ignore[return-value]
+
+
+def _pair(value: Any, what: str) -> tuple[float, float]:
+    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+        raise ConfigError(f"{what}: expected [min, max] in mm, got {value!r}")
+    lo, hi = float(value[0]), float(value[1])
+    if lo >= hi:
+        raise ConfigError(f"{what}: min {lo} must be below max {hi}")
+    return (lo, hi)
+
+
+def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachineProfile:
+    """Build a profile from parsed TOML; missing keys take the defaults, unknown ones are errors."""
+    base = MachineProfile()
+    known = {"machine", "envelope", "work", "kinematics", "cutter"}
+    unknown = set(data) - known
+    if unknown:
+        raise ConfigError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}")
+    try:
+        m = data.get("machine", {})
+        env_d = data.get("envelope", {})
+        env = Envelope(
+            *(_pair(env_d[a], f"{source}: envelope.{a}") if a in env_d else d
+              for a, d in zip("xyz", base.envelope.limits()))
+        )
+        w = data.get("work", {})
+        k = data.get("kinematics", {})
+        kin = Kinematics(
+            max_rate=_triple(k.get("max_rate", list(base.kinematics.max_rate)), f"{source}: kinematics.max_rate"),
+            acceleration=_triple(k.get("acceleration", list(base.kinematics.acceleration)),
+                                 f"{source}: kinematics.acceleration"),
+            junction_deviation=float(k.get("junction_deviation", base.kinematics.junction_deviation)),
+            arc_tolerance=float(k.get("arc_tolerance", base.kinematics.arc_tolerance)),
+            planner_blocks=int(k.get("planner_blocks", base.kinematics.planner_blocks)),
+        )
+        c = data.get("cutter", {})
+        cut = Cutter(**{**base.cutter.__dict__, **c})
+        prof = MachineProfile(
+            name=str(m.get("name", base.name)),
+            controller=str(m.get("controller", base.controller)),
+            port=str(m.get("port", base.port)),
+            baud=int(m.get("baud", base.baud)),
+            rx_buffer=int(m.get("rx_buffer", base.rx_buffer)),
+            envelope=env,
+            work_origin=_triple(w.get("origin", list(base.work_origin)), f"{source}: work.origin"),
+            safe_z=float(w.get("safe_z", base.safe_z)),
+            kinematics=kin,
+            cutter=cut,
+            source=source,
+        )
+    except TypeError as err:  # unknown key in [cutter]
+        raise ConfigError(f"{source}: {err}") from err
+    except (KeyError, ValueError) as err:
+        if isinstance(err, ConfigError):
+            raise
+        raise ConfigError(f"{source}: bad value: {err}") from err
+    if prof.controller not in CONTROLLERS:
+        raise ConfigError(f"{source}: machine.controller must be one of {', '.join(CONTROLLERS)}")
+    if prof.cutter.mode not in CUTTER_MODES:
+        raise ConfigError(f"{source}: cutter.mode must be one of {', '.join(CUTTER_MODES)}")
+    if min(prof.kinematics.max_rate) <= 0 or min(prof.kinematics.acceleration) <= 0:
+        raise ConfigError(f"{source}: max_rate and acceleration must be positive")
+    return prof
+
+
+def load_profile(path: str | Path | None = None) -> MachineProfile:
+    """Load a machine profile from a TOML file; ``None`` gives the built-in default profile."""
+    if path is None:
+        text = resources.files("cellctl.profiles").joinpath("default.toml").read_text()
+        source = "default profile"
+    else:
+        try:
+            text = Path(path).read_text()
+        except OSError as err:
+            raise ConfigError(f"{path}: cannot read machine profile: {err.strerror}") from err
+        source = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{source}: not valid TOML: {err}") from err
+    return profile_from_dict(data, source)
+
+
+__all__ = ["Envelope", "Kinematics", "Cutter", "MachineProfile", "load_profile", "profile_from_dict",
+           "CUTTER_MODES", "CONTROLLERS"]

@@ -1,0 +1,1 @@
+"""Device links: GRBL serial, Modbus, camera. Opened by URL or an injected transport."""
