@@ -7,7 +7,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_DIR ?= demo-out
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench venv sysdeps clean
 
 venv: $(STAMP)
 
@@ -20,7 +20,13 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(PY) -m cellctl.demo --out $(DEMO_DIR)
 
-test: $(STAMP)
+# Debian tools the tests use as independent peers (mbpoll: a Modbus master). Installed when
+# missing and we may (root with apt-get); the tests that need them skip with a reason otherwise.
+sysdeps:
+	@command -v mbpoll >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+	  { apt-get update -qq >/dev/null 2>&1; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mbpoll >/dev/null 2>&1; } ; } || true
+
+test: $(STAMP) sysdeps
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
