@@ -1,0 +1,286 @@
+"""Bundle adjustment: sparse Levenberg-Marquardt with analytic Jacobians and the Schur complement.
+
+Minimises ``1/2 sum rho(|r_i|^2)`` over camera poses, points and (optionally) shared
+intrinsics, where ``r_i`` is the reprojection error of observation ``i`` in px and ``rho`` a
+robust loss (none, Huber, Cauchy; applied by iteratively re-weighting with ``sqrt(rho')``).
+Control points are points held fixed (datum and scale) or tied to a known position by a prior
+of standard deviation ``sigma`` mm. The trust-region update follows Ceres' Levenberg-Marquardt
+(radius ``mu``, damping ``diag(J^T J) / mu``, Nielsen's update of ``mu``).
+
+Pure core: arrays in, arrays out; see :func:`solve` and :class:`BAProblem`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.linalg
+
+from cellctl.errors import GeometryError
+from cellctl.photogrammetry.projection import INTRINSIC_NAMES, ProjectionModel
+from cellctl.photogrammetry.robust import loss_terms
+from cellctl.photogrammetry.schur import SchurStructure, back_substitute, point_covariances, reduced_system, sum_by_runs
+
+_DIAG_MIN, _DIAG_MAX = 1e-6, 1e32
+
+
+@dataclass
+class BAProblem:
+    """One bundle-adjustment problem. Units are the model's (px for images; mm or BAL units for space)."""
+
+    model: ProjectionModel
+    cams: np.ndarray                  # (ncam, nc)
+    points: np.ndarray                # (npt, 3)
+    obs_cam: np.ndarray               # (nobs,) int
+    obs_pt: np.ndarray                # (nobs,) int
+    uv: np.ndarray                    # (nobs, 2) observed image points, px
+    intrinsics: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    refine: tuple[str, ...] = ()      # names from INTRINSIC_NAMES to refine (BrownModel)
+    fixed_points: np.ndarray | None = None   # (npt,) bool: held exactly (control points)
+    fixed_cams: np.ndarray | None = None     # (ncam,) bool
+    prior_points: np.ndarray | None = None   # (npt, 3) known positions for the prior
+    prior_sigma: np.ndarray | None = None    # (npt,) std dev of the prior, inf = none
+
+
+@dataclass(frozen=True)
+class BAOptions:
+    """Solver settings: loss 'none' | 'huber' | 'cauchy' with scale ``loss_scale`` px."""
+
+    loss: str = "none"
+    loss_scale: float = 1.0
+    max_iterations: int = 100
+    function_tolerance: float = 1e-6
+    gradient_tolerance: float = 1e-10
+    parameter_tolerance: float = 1e-8
+    initial_radius: float = 1e4
+
+
+@dataclass
+class BAResult:
+    """Solved parameters and the figures of the run (costs 1/2 sum rho, px^2; time s)."""
+
+    cams: np.ndarray
+    points: np.ndarray
+    intrinsics: np.ndarray
+    initial_cost: float
+    final_cost: float
+    iterations: int
+    successful: int
+    time_s: float
+    termination: str
+    residuals: np.ndarray             # (nobs, 2) px, unweighted, at the solution
+    history: list[float]
+
+
+class _Solver:
+    """The LM loop over a problem whose observations are sorted by point."""
+
+    def __init__(self, prob: BAProblem, opts: BAOptions) -> None:
+        self.p, self.o = prob, opts
+        ncam, nc = prob.cams.shape
+        self.sel = np.array([INTRINSIC_NAMES.index(n) for n in prob.refine], dtype=np.intp)
+        ni = len(self.sel)
+        m = nc + ni
+        cols = np.empty((ncam, m), dtype=np.intp)
+        cols[:, :nc] = np.arange(ncam * nc).reshape(ncam, nc)
+        cols[:, nc:] = ncam * nc + np.arange(ni)
+        self.st = SchurStructure.build(prob.obs_cam, prob.obs_pt, ncam, cols, ncam * nc + ni)
+        npt = len(prob.points)
+        self.fixed_pt = np.zeros(npt, bool) if prob.fixed_points is None else prob.fixed_points.astype(bool)
+        seen = np.zeros(npt, bool)
+        seen[prob.obs_pt] = True
+        self.frozen_pt = self.fixed_pt | ~seen
+        self.fixed_cam = np.zeros(ncam, bool) if prob.fixed_cams is None else prob.fixed_cams.astype(bool)
+        if prob.prior_sigma is not None:
+            w = np.where(np.isfinite(prob.prior_sigma), 1.0 / np.square(prob.prior_sigma), 0.0)
+            self.prior_w = w
+        else:
+            self.prior_w = None
+
+    # -- cost ---------------------------------------------------------------------------
+    def residuals(self, cams, pts, intr) -> np.ndarray:
+        p = self.p
+        return p.model.project(cams, intr, p.obs_cam, pts[p.obs_pt]) - p.uv
+
+    def cost(self, cams, pts, intr) -> float:
+        r = self.residuals(cams, pts, intr)
+        rho, _ = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
+        c = 0.5 * float(rho.sum())
+        if self.prior_w is not None:
+            d = pts - self.p.prior_points
+            c += 0.5 * float(np.sum(self.prior_w * np.einsum("ij,ij->i", d, d)))
+        return c
+
+    # -- linearisation -------------------------------------------------------------------
+    def linearise(self, cams, pts, intr):
+        """Weighted Jacobian products: U blocks, gradients, W, V (undamped)."""
+        p, st = self.p, self.st
+        uv, jc, jx, ji = p.model.jacobians(cams, intr, p.obs_cam, pts[p.obs_pt])
+        r = uv - p.uv
+        _, w = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
+        a = np.concatenate([jc, ji[:, :, self.sel]], axis=2) if len(self.sel) else jc
+        if self.o.loss != "none":
+            sw = np.sqrt(w)[:, None]
+            r = r * sw
+            a = a * sw[:, :, None]
+            jx = jx * sw[:, :, None]
+        at = np.swapaxes(a, 1, 2)
+        u_obs = at @ a
+        g_obs = np.einsum("nij,nj->ni", at, r)
+        w_obs = at @ jx
+        v_obs = np.swapaxes(jx, 1, 2) @ jx
+        gp_obs = np.einsum("nji,nj->ni", jx, r)
+        ncam, m = st.cam_cols.shape
+        u_cam = np.zeros((ncam, m, m))
+        g_cam = np.zeros((ncam, m))
+        u_cam[st.cam_ids] = sum_by_runs(u_obs[st.cam_order], st.cam_starts)
+        g_cam[st.cam_ids] = sum_by_runs(g_obs[st.cam_order], st.cam_starts)
+        npt = len(pts)
+        v = np.zeros((npt, 3, 3))
+        gp = np.zeros((npt, 3))
+        v[st.pt_ids] = sum_by_runs(v_obs, st.pt_starts)
+        gp[st.pt_ids] = sum_by_runs(gp_obs, st.pt_starts)
+        if self.prior_w is not None:
+            v[:, [0, 1, 2], [0, 1, 2]] += self.prior_w[:, None]
+            gp += self.prior_w[:, None] * (pts - self.p.prior_points)
+        g_cam[self.fixed_cam] = 0.0
+        gp[self.frozen_pt] = 0.0
+        return u_cam, g_cam, w_obs, v, gp
+
+    def solve_step(self, lin, lam: float):
+        """Damped step (dc, dp) and the model's predicted decrease, or None if not solvable."""
+        u_cam, g_cam, w_obs, v, gp = lin
+        st = self.st
+        n = st.n_reduced
+        du = np.zeros(n)
+        diag_u = u_cam[:, np.arange(u_cam.shape[1]), np.arange(u_cam.shape[1])]
+        np.add.at(du, st.cam_cols, diag_u)
+        du = np.clip(du, _DIAG_MIN, _DIAG_MAX)
+        dv = np.clip(v[:, [0, 1, 2], [0, 1, 2]], _DIAG_MIN, _DIAG_MAX)
+        vd = v.copy()
+        vd[:, [0, 1, 2], [0, 1, 2]] += lam * dv
+        v_inv = np.linalg.inv(np.where(self.frozen_pt[:, None, None], np.eye(3), vd))
+        v_inv[self.frozen_pt] = 0.0
+        s, rhs, _ = reduced_system(st, u_cam, g_cam, w_obs, v_inv, gp)
+        s[np.diag_indices(n)] += lam * du
+        fixed_cols = st.cam_cols[self.fixed_cam, : self.p.cams.shape[1]].ravel()
+        if len(fixed_cols):
+            s[fixed_cols, :] = 0.0
+            s[:, fixed_cols] = 0.0
+            s[fixed_cols, fixed_cols] = 1.0
+            rhs[fixed_cols] = 0.0
+        try:
+            dc = scipy.linalg.cho_solve(scipy.linalg.cho_factor(s, lower=True, check_finite=False), rhs,
+                                        check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        dp = back_substitute(st, dc, w_obs, v_inv, gp)
+        dp[self.frozen_pt] = 0.0
+        g_c = np.zeros(n)
+        np.add.at(g_c, st.cam_cols, g_cam)
+        # predicted decrease of 1/2|r + J d|^2 for the step solving (H + lam D) d = -g
+        pred = 0.5 * (lam * (dc @ (du * dc) + np.sum(dv * dp * dp)) - g_c @ dc - np.sum(gp * dp))
+        return dc, dp, pred
+
+    def apply(self, cams, pts, intr, dc, dp):
+        ncam, nc = cams.shape
+        new_cams = cams + dc[: ncam * nc].reshape(ncam, nc)
+        new_intr = intr.copy()
+        if len(self.sel):
+            new_intr[self.sel] += dc[ncam * nc:]
+        return new_cams, pts + dp, new_intr
+
+
+def solve(prob: BAProblem, opts: BAOptions | None = None) -> BAResult:
+    """Run the bundle adjustment; returns a :class:`BAResult` (input arrays are not modified)."""
+    opts = opts or BAOptions()
+    if len(prob.uv) == 0:
+        raise GeometryError("bundle adjustment: no observations")
+    t0 = time.perf_counter()
+    order = np.argsort(prob.obs_pt, kind="stable")
+    sp = replace(prob, obs_cam=np.asarray(prob.obs_cam)[order], obs_pt=np.asarray(prob.obs_pt)[order],
+                 uv=np.asarray(prob.uv, float)[order])
+    solver = _Solver(sp, opts)
+    cams = np.array(prob.cams, float)
+    pts = np.array(prob.points, float)
+    intr = np.array(prob.intrinsics, float)
+    cost = solver.cost(cams, pts, intr)
+    initial = cost
+    history = [cost]
+    mu, nu = opts.initial_radius, 2.0
+    termination = "max_iterations"
+    it = succ = 0
+    lin = solver.linearise(cams, pts, intr)
+    while it < opts.max_iterations:
+        it += 1
+        gmax = max(float(np.abs(lin[1]).max(initial=0.0)), float(np.abs(lin[4]).max(initial=0.0)))
+        if gmax < opts.gradient_tolerance:
+            termination = "gradient_tolerance"
+            break
+        step = solver.solve_step(lin, 1.0 / mu)
+        if step is None:
+            mu, nu = mu / nu, nu * 2.0
+            continue
+        dc, dp, pred = step
+        xnorm = np.sqrt(np.sum(cams**2) + np.sum(pts**2) + np.sum(intr**2))
+        snorm = np.sqrt(dc @ dc + np.sum(dp * dp))
+        if snorm < opts.parameter_tolerance * (xnorm + opts.parameter_tolerance):
+            termination = "parameter_tolerance"
+            break
+        nc_, np_, ni_ = solver.apply(cams, pts, intr, dc, dp)
+        new_cost = solver.cost(nc_, np_, ni_)
+        rho = (cost - new_cost) / pred if pred > 0 else -1.0
+        if np.isfinite(new_cost) and rho > 1e-3:
+            succ += 1
+            decrease = cost - new_cost
+            cams, pts, intr, cost = nc_, np_, ni_, new_cost
+            history.append(cost)
+            mu = mu / max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if decrease <= opts.function_tolerance * cost:
+                termination = "function_tolerance"
+                break
+            lin = solver.linearise(cams, pts, intr)
+        else:
+            mu, nu = mu / nu, nu * 2.0
+            if mu < 1e-32:
+                termination = "trust_region_collapsed"
+                break
+    res = np.empty_like(sp.uv)
+    res[order] = solver.residuals(cams, pts, intr)
+    return BAResult(cams, pts, intr, initial, cost, it, succ, time.perf_counter() - t0, termination,
+                    res, history)
+
+
+def point_precision(prob: BAProblem, result: BAResult) -> np.ndarray:
+    """Per-point standard deviations (npt, 3) in the points' unit, from the covariance.
+
+    The marginal covariance of each point (the inverse of the normal matrix restricted to it,
+    through the Schur complement) scaled by the variance factor ``sum r^2 / (n_res - n_par)``.
+    Fixed points get 0. Needs a datum (control points or fixed cameras).
+    """
+    order = np.argsort(prob.obs_pt, kind="stable")
+    sp = replace(prob, cams=result.cams, points=result.points, intrinsics=result.intrinsics,
+                 obs_cam=np.asarray(prob.obs_cam)[order], obs_pt=np.asarray(prob.obs_pt)[order],
+                 uv=np.asarray(prob.uv, float)[order])
+    solver = _Solver(sp, BAOptions(loss="none"))
+    u_cam, g_cam, w_obs, v, gp = solver.linearise(sp.cams, sp.points, sp.intrinsics)
+    st = solver.st
+    frozen = solver.frozen_pt
+    v_inv = np.linalg.inv(np.where(frozen[:, None, None], np.eye(3), v))
+    v_inv[frozen] = 0.0
+    s, _, y = reduced_system(st, u_cam, g_cam, w_obs, v_inv, gp)
+    fixed_cols = st.cam_cols[solver.fixed_cam, : sp.cams.shape[1]].ravel()
+    keep = np.setdiff1d(np.arange(st.n_reduced), fixed_cols)
+    s_inv = np.zeros_like(s)
+    s_inv[np.ix_(keep, keep)] = scipy.linalg.pinvh(s[np.ix_(keep, keep)])
+    cov = point_covariances(st, s_inv, y, v_inv)
+    n_res = 2 * len(sp.uv)
+    n_par = st.n_reduced - len(fixed_cols) + 3 * int((~frozen).sum())
+    r = result.residuals
+    sigma2 = float(np.sum(r * r)) / max(n_res - n_par, 1)
+    sd = np.sqrt(np.clip(cov[:, [0, 1, 2], [0, 1, 2]], 0.0, None) * sigma2)
+    sd[frozen] = 0.0
+    return sd

@@ -1,0 +1,158 @@
+"""Camera projection models for the bundle adjustment, with analytic Jacobians.
+
+Two models share one interface (:class:`ProjectionModel`):
+
+* :class:`BalModel` — the "Bundle Adjustment in the Large" camera: per camera 9 parameters
+  (angle-axis rad, translation, f px, k1, k2); ``P = R X + t``, ``p = -P.xy / P.z``,
+  ``uv = f (1 + k1 |p|^2 + k2 |p|^4) p`` (px, origin at the image centre).
+* :class:`BrownModel` — the OpenCV / Brown camera of the cell: per camera 6 parameters
+  (angle-axis rad, translation mm), shared intrinsics ``fx fy cx cy k1 k2 p1 p2 k3`` (px and
+  OpenCV's dimensionless distortion); ``x = P.xy / P.z`` then radial + tangential distortion.
+  Same result as ``cv2.projectPoints`` with ``K`` and ``dist = (k1, k2, p1, p2, k3)``.
+
+``jacobians`` returns, per observation, the predicted image point (N, 2) px and the derivatives
+with respect to the camera parameters (N, 2, nc), the point (N, 2, 3) and the shared
+intrinsics (N, 2, ni).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cellctl.photogrammetry.rotation import rotate_points, rotate_points_jacobian, rotation_matrices
+
+INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+
+def _transform(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Camera-frame points ``R X + t`` (N, 3) for observations of cameras ``cam_idx``."""
+    c = cams[cam_idx]
+    return rotate_points(c[:, :3], x) + c[:, 3:6]
+
+
+def _transform_jac(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
+    """``P = R X + t`` with dP/dw (N,3,3), dP/dX = R (N,3,3)."""
+    rmat = rotation_matrices(cams[:, :3])
+    r = rmat[cam_idx]
+    w = cams[cam_idx, :3]
+    p = np.einsum("nij,nj->ni", r, x) + cams[cam_idx, 3:6]
+    return p, rotate_points_jacobian(w, r, x), r
+
+
+@dataclass(frozen=True)
+class BalModel:
+    """BAL camera: [w (3) rad, t (3), f px, k1, k2]; no shared intrinsics."""
+
+    n_cam_params: int = 9
+    n_intrinsics: int = 0
+
+    def project(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Image points (N, 2) px of points ``x`` (N, 3) seen by cameras ``cam_idx``."""
+        p = _transform(cams, cam_idx, x)
+        q = -p[:, :2] / p[:, 2:3]
+        c = cams[cam_idx]
+        r2 = np.einsum("ij,ij->i", q, q)
+        d = 1.0 + r2 * (c[:, 7] + c[:, 8] * r2)
+        return q * (c[:, 6] * d)[:, None]
+
+    def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
+        """(uv (N,2), J_cam (N,2,9), J_point (N,2,3), J_intr (N,2,0))."""
+        n = len(cam_idx)
+        p, dp_dw, r = _transform_jac(cams, cam_idx, x)
+        iz = 1.0 / p[:, 2]
+        q = -p[:, :2] * iz[:, None]
+        c = cams[cam_idx]
+        f, k1, k2 = c[:, 6], c[:, 7], c[:, 8]
+        r2 = np.einsum("ij,ij->i", q, q)
+        d = 1.0 + r2 * (k1 + k2 * r2)
+        uv = q * (f * d)[:, None]
+        # d uv / d q = f (d I + (2 k1 + 4 k2 r2) q q^T)
+        g = f * (2.0 * k1 + 4.0 * k2 * r2)
+        duv_dq = g[:, None, None] * q[:, :, None] * q[:, None, :]
+        duv_dq[:, 0, 0] += f * d
+        duv_dq[:, 1, 1] += f * d
+        # d q / d P = [[-1/z, 0, x/z^2], [0, -1/z, y/z^2]]
+        dq_dp = np.zeros((n, 2, 3))
+        dq_dp[:, 0, 0] = -iz
+        dq_dp[:, 1, 1] = -iz
+        dq_dp[:, :, 2] = -q * iz[:, None]
+        duv_dp = duv_dq @ dq_dp
+        jc = np.empty((n, 2, 9))
+        jc[:, :, 0:3] = duv_dp @ dp_dw
+        jc[:, :, 3:6] = duv_dp
+        jc[:, :, 6] = q * d[:, None]
+        jc[:, :, 7] = q * (f * r2)[:, None]
+        jc[:, :, 8] = q * (f * r2 * r2)[:, None]
+        jx = duv_dp @ r
+        return uv, jc, jx, np.zeros((n, 2, 0))
+
+
+@dataclass(frozen=True)
+class BrownModel:
+    """OpenCV camera: per camera [w (3) rad, t (3) mm]; shared ``fx fy cx cy k1 k2 p1 p2 k3``."""
+
+    n_cam_params: int = 6
+    n_intrinsics: int = 9
+
+    @staticmethod
+    def _distort(xy: np.ndarray, k: np.ndarray):
+        x, y = xy[:, 0], xy[:, 1]
+        k1, k2, p1, p2, k3 = k[4], k[5], k[6], k[7], k[8]
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return x, y, r2, radial, xd, yd
+
+    def project(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Image points (N, 2) px of points ``x`` (N, 3) mm seen by cameras ``cam_idx``."""
+        p = _transform(cams, cam_idx, x)
+        _, _, _, _, xd, yd = self._distort(p[:, :2] / p[:, 2:3], intr)
+        return np.stack([intr[0] * xd + intr[2], intr[1] * yd + intr[3]], -1)
+
+    def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
+        """(uv (N,2), J_cam (N,2,6), J_point (N,2,3), J_intr (N,2,9))."""
+        n = len(cam_idx)
+        p, dp_dw, r = _transform_jac(cams, cam_idx, x)
+        iz = 1.0 / p[:, 2]
+        xy = p[:, :2] * iz[:, None]
+        fx, fy = intr[0], intr[1]
+        k1, k2, p1, p2, k3 = intr[4], intr[5], intr[6], intr[7], intr[8]
+        xs, ys, r2, radial, xd, yd = self._distort(xy, intr)
+        dr = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        dd = np.empty((n, 2, 2))  # d(xd, yd)/d(x, y)
+        dd[:, 0, 0] = radial + 2.0 * xs * xs * dr + 2.0 * p1 * ys + 6.0 * p2 * xs
+        dd[:, 0, 1] = 2.0 * xs * ys * dr + 2.0 * p1 * xs + 2.0 * p2 * ys
+        dd[:, 1, 0] = dd[:, 0, 1]
+        dd[:, 1, 1] = radial + 2.0 * ys * ys * dr + 6.0 * p1 * ys + 2.0 * p2 * xs
+        dd[:, 0, :] *= fx
+        dd[:, 1, :] *= fy
+        dxy_dp = np.zeros((n, 2, 3))
+        dxy_dp[:, 0, 0] = iz
+        dxy_dp[:, 1, 1] = iz
+        dxy_dp[:, :, 2] = -xy * iz[:, None]
+        duv_dp = dd @ dxy_dp
+        jc = np.empty((n, 2, 6))
+        jc[:, :, 0:3] = duv_dp @ dp_dw
+        jc[:, :, 3:6] = duv_dp
+        jx = duv_dp @ r
+        ji = np.zeros((n, 2, 9))
+        ji[:, 0, 0] = xd
+        ji[:, 1, 1] = yd
+        ji[:, 0, 2] = 1.0
+        ji[:, 1, 3] = 1.0
+        r4 = r2 * r2
+        for col, rk in ((4, r2), (5, r4), (8, r4 * r2)):
+            ji[:, 0, col] = fx * xs * rk
+            ji[:, 1, col] = fy * ys * rk
+        ji[:, 0, 6] = fx * 2.0 * xs * ys
+        ji[:, 1, 6] = fy * (r2 + 2.0 * ys * ys)
+        ji[:, 0, 7] = fx * (r2 + 2.0 * xs * xs)
+        ji[:, 1, 7] = fy * 2.0 * xs * ys
+        uv = np.stack([fx * xd + intr[2], fy * yd + intr[3]], -1)
+        return uv, jc, jx, ji
+
+
+ProjectionModel = BalModel | BrownModel
