@@ -1,0 +1,96 @@
+"""Energy minimisation: damped Gauss-Newton (Levenberg-Marquardt) on scipy.sparse.
+
+Each step solves ``(J^T J + mu * D) dx = -J^T r`` with the analytic sparse Jacobian of
+:class:`~cellctl.flatten.energy.Energy`; ``D`` is the diagonal of ``J^T J`` (plus a floor, which also
+fixes the free rigid motion). A step is rejected - and the damping raised - when it does not lower
+the energy *or* when it would fold any triangle, so a fold-free start stays fold-free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from cellctl.errors import GeometryError
+from cellctl.flatten.energy import Energy
+from cellctl.flatten.metrics import DistortionRow, distortion_row
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    """Stopping rules: ``max_iter`` accepted steps; stop when the relative energy decrease of a step
+    falls below ``ftol`` or the energy below ``cost_floor`` (exact development); ``max_rejects`` consecutive rejected steps end the run."""
+
+    max_iter: int = 30
+    ftol: float = 1e-6
+    cost_floor: float = 1e-24
+    mu0: float = 1e-6
+    max_rejects: int = 8
+
+
+@dataclass
+class SolveResult:
+    """Final layout (n, 2) mm and the Table-2 rows (row 0 = the initial layout)."""
+
+    x: np.ndarray
+    rows: list[DistortionRow] = field(default_factory=list)
+    rejected_steps: int = 0
+    fold_rejections: int = 0
+
+
+def _solve_spd(a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
+    try:
+        return spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(b)
+    except RuntimeError as err:  # exactly singular despite damping
+        raise GeometryError(f"flattening: normal equations singular ({err})") from err
+
+
+def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOptions()) -> SolveResult:
+    """Minimise ``energy`` from the fold-free layout ``x0`` (n, 2) mm; never accepts a fold."""
+    x = np.array(x0, dtype=float)
+    flipped = energy.flipped(x)
+    if len(flipped):
+        raise GeometryError(f"flattening: the start layout has {len(flipped)} folded triangles "
+                            f"(first: face {int(flipped[0])})")
+    out = SolveResult(x=x, rows=[distortion_row(energy, x, 0)])
+    r = energy.residuals(x)
+    cost = 0.5 * float(r @ r)
+    mu = options.mu0
+    rejects = 0
+    it = 0
+    while it < options.max_iter and cost > options.cost_floor:
+        j = energy.jacobian(x)
+        jt = j.T.tocsr()
+        a = (jt @ j).tocsc()
+        g = jt @ r
+        diag = a.diagonal()
+        floor = 1e-9 * max(float(diag.mean()), 1e-300)
+        damp = sp.diags(np.maximum(diag, floor))
+        while True:
+            dx = _solve_spd((a + mu * damp).tocsc(), -g).reshape(-1, 2)
+            xn = x + dx
+            folds = len(energy.flipped(xn))
+            rn = energy.residuals(xn) if not folds else None
+            cn = 0.5 * float(rn @ rn) if rn is not None else np.inf
+            if folds == 0 and cn < cost:
+                break
+            out.rejected_steps += 1
+            out.fold_rejections += int(folds > 0)
+            rejects += 1
+            mu *= 10.0
+            if rejects > options.max_rejects:
+                out.x = x
+                return out
+        rejects = 0
+        it += 1
+        decrease = (cost - cn) / cost
+        x, r, cost = xn, rn, cn
+        mu = max(mu / 10.0, 1e-12)
+        out.rows.append(distortion_row(energy, x, it))
+        if decrease < options.ftol:
+            break
+    out.x = x
+    return out
