@@ -126,17 +126,20 @@ class _Solver:
             r = r * sw
             a = a * sw[:, :, None]
             jx = jx * sw[:, :, None]
-        at = np.swapaxes(a, 1, 2)
-        u_obs = at @ a
-        g_obs = np.einsum("nij,nj->ni", at, r)
-        w_obs = at @ jx
-        v_obs = np.swapaxes(jx, 1, 2) @ jx
-        gp_obs = np.einsum("nji,nj->ni", jx, r)
         ncam, m = st.cam_cols.shape
+        # per camera: U_c = A_c^T A_c and g_c = A_c^T r_c over its stacked (2 n_c, m) rows
+        ac = a[st.cam_order].reshape(-1, m)
+        rc = r[st.cam_order].reshape(-1)
+        bounds = (np.r_[st.cam_starts, len(st.cam_order)] * 2).tolist()
         u_cam = np.zeros((ncam, m, m))
         g_cam = np.zeros((ncam, m))
-        u_cam[st.cam_ids] = sum_by_runs(u_obs[st.cam_order], st.cam_starts)
-        g_cam[st.cam_ids] = sum_by_runs(g_obs[st.cam_order], st.cam_starts)
+        for i, c in enumerate(st.cam_ids.tolist()):
+            lo, hi = bounds[i], bounds[i + 1]
+            u_cam[c] = ac[lo:hi].T @ ac[lo:hi]
+            g_cam[c] = ac[lo:hi].T @ rc[lo:hi]
+        wt_obs = jx[:, 0, :, None] * a[:, 0, None, :] + jx[:, 1, :, None] * a[:, 1, None, :]
+        v_obs = jx[:, 0, :, None] * jx[:, 0, None, :] + jx[:, 1, :, None] * jx[:, 1, None, :]
+        gp_obs = jx[:, 0, :] * r[:, 0, None] + jx[:, 1, :] * r[:, 1, None]
         npt = len(pts)
         v = np.zeros((npt, 3, 3))
         gp = np.zeros((npt, 3))
@@ -147,7 +150,7 @@ class _Solver:
             gp += self.prior_w[:, None] * (pts - self.p.prior_points)
         g_cam[self.fixed_cam] = 0.0
         gp[self.frozen_pt] = 0.0
-        return u_cam, g_cam, w_obs, v, gp
+        return u_cam, g_cam, wt_obs, v, gp
 
     def solve_step(self, lin, lam: float):
         """Damped step (dc, dp) and the model's predicted decrease, or None if not solvable."""

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cellctl.photogrammetry.rotation import rotate_points, rotate_points_jacobian, rotation_matrices
+from cellctl.photogrammetry.rotation import rotate_points, rotation_jacobian_factors, rotation_matrices
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
@@ -32,13 +32,28 @@ def _transform(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> np.ndarr
     return rotate_points(c[:, :3], x) + c[:, 3:6]
 
 
+def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Batched ``a @ b`` for (N, 2, 3) x (N, 3, k), by broadcasting (faster than stacked matmul here)."""
+    return a[:, :, 0, None] * b[:, None, 0, :] + a[:, :, 1, None] * b[:, None, 1, :] + a[:, :, 2, None] * b[:, None, 2, :]
+
+
 def _transform_jac(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
-    """``P = R X + t`` with dP/dw (N,3,3), dP/dX = R (N,3,3)."""
+    """``P = R X + t`` (N,3), ``R X`` (N,3), the rotation-derivative factors C (N,3,3) and R (N,3,3).
+
+    ``dP/dw = -[R X]x C`` (see :func:`rotation_jacobian_factors`), ``dP/dX = R``.
+    """
     rmat = rotation_matrices(cams[:, :3])
+    fac = rotation_jacobian_factors(cams[:, :3], rmat)
     r = rmat[cam_idx]
-    w = cams[cam_idx, :3]
-    p = np.einsum("nij,nj->ni", r, x) + cams[cam_idx, 3:6]
-    return p, rotate_points_jacobian(w, r, x), r
+    rx = np.einsum("nij,nj->ni", r, x)
+    return rx + cams[cam_idx, 3:6], rx, fac[cam_idx], r
+
+
+def _chain(duv_dp: np.ndarray, rx: np.ndarray, fac: np.ndarray, r: np.ndarray):
+    """(duv/dw, duv/dX) from duv/dP (N,2,3): ``duv/dw = duv/dP (-[RX]x) C``, ``duv/dX = duv/dP R``."""
+    # v^T (-[q]x) = (q x v)^T for each row v of duv/dP
+    d = np.cross(rx[:, None, :], duv_dp)
+    return _mul(d, fac), _mul(duv_dp, r)
 
 
 @dataclass(frozen=True)
@@ -60,7 +75,7 @@ class BalModel:
     def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
         """(uv (N,2), J_cam (N,2,9), J_point (N,2,3), J_intr (N,2,0))."""
         n = len(cam_idx)
-        p, dp_dw, r = _transform_jac(cams, cam_idx, x)
+        p, rx, fac, r = _transform_jac(cams, cam_idx, x)
         iz = 1.0 / p[:, 2]
         q = -p[:, :2] * iz[:, None]
         c = cams[cam_idx]
@@ -68,24 +83,19 @@ class BalModel:
         r2 = np.einsum("ij,ij->i", q, q)
         d = 1.0 + r2 * (k1 + k2 * r2)
         uv = q * (f * d)[:, None]
-        # d uv / d q = f (d I + (2 k1 + 4 k2 r2) q q^T)
+        # duv/dq = f d I + g q q^T with g = f (2 k1 + 4 k2 r2); dq/dP = -[I | q] / z
         g = f * (2.0 * k1 + 4.0 * k2 * r2)
-        duv_dq = g[:, None, None] * q[:, :, None] * q[:, None, :]
-        duv_dq[:, 0, 0] += f * d
-        duv_dq[:, 1, 1] += f * d
-        # d q / d P = [[-1/z, 0, x/z^2], [0, -1/z, y/z^2]]
-        dq_dp = np.zeros((n, 2, 3))
-        dq_dp[:, 0, 0] = -iz
-        dq_dp[:, 1, 1] = -iz
-        dq_dp[:, :, 2] = -q * iz[:, None]
-        duv_dp = duv_dq @ dq_dp
+        duv_dp = np.empty((n, 2, 3))
+        duv_dp[:, :, :2] = (-iz * g)[:, None, None] * q[:, :, None] * q[:, None, :]
+        duv_dp[:, 0, 0] -= iz * f * d
+        duv_dp[:, 1, 1] -= iz * f * d
+        duv_dp[:, :, 2] = q * (-iz * (f * d + g * r2))[:, None]
         jc = np.empty((n, 2, 9))
-        jc[:, :, 0:3] = duv_dp @ dp_dw
+        jc[:, :, 0:3], jx = _chain(duv_dp, rx, fac, r)
         jc[:, :, 3:6] = duv_dp
         jc[:, :, 6] = q * d[:, None]
         jc[:, :, 7] = q * (f * r2)[:, None]
-        jc[:, :, 8] = q * (f * r2 * r2)[:, None]
-        jx = duv_dp @ r
+        jc[:, :, 8] = jc[:, :, 7] * r2[:, None]
         return uv, jc, jx, np.zeros((n, 2, 0))
 
 
@@ -115,7 +125,7 @@ class BrownModel:
     def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
         """(uv (N,2), J_cam (N,2,6), J_point (N,2,3), J_intr (N,2,9))."""
         n = len(cam_idx)
-        p, dp_dw, r = _transform_jac(cams, cam_idx, x)
+        p, rx, fac, r = _transform_jac(cams, cam_idx, x)
         iz = 1.0 / p[:, 2]
         xy = p[:, :2] * iz[:, None]
         fx, fy = intr[0], intr[1]
@@ -135,9 +145,8 @@ class BrownModel:
         dxy_dp[:, :, 2] = -xy * iz[:, None]
         duv_dp = dd @ dxy_dp
         jc = np.empty((n, 2, 6))
-        jc[:, :, 0:3] = duv_dp @ dp_dw
+        jc[:, :, 0:3], jx = _chain(duv_dp, rx, fac, r)
         jc[:, :, 3:6] = duv_dp
-        jx = duv_dp @ r
         ji = np.zeros((n, 2, 9))
         ji[:, 0, 0] = xd
         ji[:, 1, 1] = yd

@@ -75,3 +75,21 @@ def rotate_points_jacobian(w: np.ndarray, r: np.ndarray, x: np.ndarray) -> np.nd
     if np.any(small):
         out[small] = -skew(x[small])
     return out
+
+
+def rotation_jacobian_factors(w: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Per-rotation matrices ``C`` (N, 3, 3) with ``d(R(w) x)/dw = -[R x]x C`` for every point x.
+
+    From the closed form above, since ``R [x]x = [R x]x R``:
+    ``C = R (w w^T + (R^T - I)[w]x) / |w|^2``, and ``C = I`` at ``w = 0``. Lets a bundle
+    adjustment pay for the angle-axis derivative once a camera instead of once an observation.
+    """
+    theta2 = np.einsum("ij,ij->i", w, w)
+    small = theta2 < _SMALL
+    out = np.broadcast_to(np.eye(3), (len(w), 3, 3)).copy()
+    if np.any(~small):
+        big = ~small
+        wb = w[big]
+        inner = wb[:, :, None] * wb[:, None, :] + (np.swapaxes(r[big], 1, 2) - np.eye(3)) @ skew(wb)
+        out[big] = (r[big] @ inner) / theta2[big][:, None, None]
+    return out

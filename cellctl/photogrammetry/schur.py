@@ -92,57 +92,81 @@ def scatter_blocks(out: np.ndarray, rows: np.ndarray, cols: np.ndarray, blocks: 
     out.ravel()[:] += np.bincount(flat, weights=blocks.ravel(), minlength=out.size)
 
 
-def reduced_system(st: SchurStructure, u_cam: np.ndarray, g_cam: np.ndarray, w_obs: np.ndarray,
+def reduced_system(st: SchurStructure, u_cam: np.ndarray, g_cam: np.ndarray, wt_obs: np.ndarray,
                    v_inv: np.ndarray, g_pt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Build ``S`` and its right-hand side.
 
-    ``u_cam`` (ncam, m, m) per-camera blocks of ``U`` (damped, intrinsics included by
-    ``cam_cols``), ``g_cam`` (ncam, m) gradient; ``w_obs`` (nobs, m, 3); ``v_inv`` (npt, 3, 3) the
-    damped inverse point blocks (zero for fixed points); ``g_pt`` (npt, 3).
-    Returns ``(S, rhs, y_obs)`` with ``y_obs = W_o V^-1`` (nobs, m, 3) for the back-substitution.
+    ``u_cam`` (ncam, m, m) per-camera blocks of ``U`` (intrinsics included through
+    ``cam_cols``), ``g_cam`` (ncam, m) gradient; ``wt_obs`` (nobs, 3, m) the transposed
+    per-observation blocks ``W_o^T = J_point^T J_cam``; ``v_inv`` (npt, 3, 3) the inverse point
+    blocks (zero for fixed points); ``g_pt`` (npt, 3).
+    Returns ``(S, rhs, yt_obs)`` with ``yt_obs = V^-1 W_o^T`` (nobs, 3, m).
     """
     n = st.n_reduced
     cols = st.cam_cols
+    nobs, _, m = wt_obs.shape
     s = np.zeros((n, n))
     scatter_blocks(s, cols, cols, u_cam)
     rhs = np.zeros(n)
     np.add.at(rhs, cols, -g_cam)
-    y = w_obs @ v_inv[st.obs_pt]
-    yg = np.einsum("nij,nj->ni", y, g_pt[st.obs_pt])
+    vi = v_inv[st.obs_pt]
+    yt = vi[:, :, 0, None] * wt_obs[:, None, 0, :] + vi[:, :, 1, None] * wt_obs[:, None, 1, :] \
+        + vi[:, :, 2, None] * wt_obs[:, None, 2, :]
+    gpo = g_pt[st.obs_pt]
+    yg = yt[:, 0, :] * gpo[:, 0, None] + yt[:, 1, :] * gpo[:, 1, None] + yt[:, 2, :] * gpo[:, 2, None]
     np.add.at(rhs, cols[st.obs_cam], yg)
-    blocks = y[st.pair_a] @ np.swapaxes(w_obs[st.pair_b], 1, 2)
-    t = sum_by_runs(blocks, st.pair_starts)
+    t = camera_pair_blocks(st, yt, wt_obs)
     ca, cb = st.pair_cams[:, 0], st.pair_cams[:, 1]
     scatter_blocks(s, cols[ca], cols[cb], -t)
     off = ca != cb
     scatter_blocks(s, cols[cb[off]], cols[ca[off]], -np.swapaxes(t[off], 1, 2))
-    return s, rhs, y
+    return s, rhs, yt
 
 
-def back_substitute(st: SchurStructure, dc: np.ndarray, w_obs: np.ndarray, v_inv: np.ndarray,
+def camera_pair_blocks(st: SchurStructure, yt: np.ndarray, wt: np.ndarray) -> np.ndarray:
+    """``T[ca, cb] = sum_pairs Y_a W_b^T`` (nruns, m, m), one GEMM per camera pair.
+
+    Gathering one camera pair's (3, m) blocks makes its run a contiguous (3 n, m) matrix, so
+    its sum over pairs is a single ``A^T B`` product; gathering run by run keeps the copies in
+    cache instead of streaming the whole pair list through memory.
+    """
+    nobs, _, m = wt.shape
+    y2 = yt.reshape(nobs, 3 * m)
+    w2 = wt.reshape(nobs, 3 * m)
+    bounds = np.r_[st.pair_starts, len(st.pair_a)].tolist()
+    pa, pb = st.pair_a, st.pair_b
+    out = np.empty((len(st.pair_starts), m, m))
+    for i in range(len(out)):
+        lo, hi = bounds[i], bounds[i + 1]
+        ya = y2[pa[lo:hi]].reshape(-1, m)
+        wb = w2[pb[lo:hi]].reshape(-1, m)
+        np.matmul(ya.T, wb, out=out[i])
+    return out
+
+
+def back_substitute(st: SchurStructure, dc: np.ndarray, wt_obs: np.ndarray, v_inv: np.ndarray,
                     g_pt: np.ndarray) -> np.ndarray:
     """Point steps ``dp = V^-1 (-gp - W^T dc)``, shape (npt, 3)."""
-    wtdc = np.einsum("nij,ni->nj", w_obs, dc[st.cam_cols[st.obs_cam]])
+    wtdc = np.einsum("nkm,nm->nk", wt_obs, dc[st.cam_cols[st.obs_cam]])
     acc = np.zeros_like(g_pt)
     acc[st.pt_ids] = sum_by_runs(wtdc, st.pt_starts)
     return np.einsum("nij,nj->ni", v_inv, -g_pt - acc)
 
 
-def point_covariances(st: SchurStructure, s_inv: np.ndarray, y_obs: np.ndarray,
+def point_covariances(st: SchurStructure, s_inv: np.ndarray, yt_obs: np.ndarray,
                       v_inv: np.ndarray) -> np.ndarray:
     """Marginal point covariances ``V^-1 + Y^T S^-1 Y`` (npt, 3, 3), in units of the variance factor.
 
-    ``s_inv`` is the inverse of the undamped reduced system, ``y_obs = W_o V^-1`` undamped.
+    ``s_inv`` is the inverse of the undamped reduced system, ``yt_obs = V^-1 W_o^T`` undamped.
     """
     cols = st.cam_cols
     a, b = st.pair_a, st.pair_b
     ca, cb = st.obs_cam[a], st.obs_cam[b]
     sub = s_inv[cols[ca][:, :, None], cols[cb][:, None, :]]  # (npairs, m, m)
-    term = np.swapaxes(y_obs[a], 1, 2) @ sub @ y_obs[b]
+    term = yt_obs[a] @ sub @ np.swapaxes(yt_obs[b], 1, 2)
     # pairs hold one of each unordered cross-camera pair: add its transpose for the other
     off = ca != cb
     term[off] += np.swapaxes(term[off], 1, 2)
     cov = v_inv.copy()
-    pts = st.obs_pt[a]
-    np.add.at(cov, pts, term)
+    np.add.at(cov, st.obs_pt[a], term)
     return cov
