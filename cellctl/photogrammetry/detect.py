@@ -1,0 +1,197 @@
+"""Target detection: ArUco coded targets by id, and projected dots with sub-pixel centroids.
+
+All image coordinates are px with OpenCV's convention (the centre of the top-left pixel is
+(0, 0)).  Dots are bright blobs on a darker, smoothly varying background: they are segmented on
+a white top-hat, filtered by size, shape and contrast, and located by the intensity-weighted
+centroid of the background-subtracted image (the local background is a least-squares plane
+fitted to a ring around the blob), which is unbiased for a symmetric spot on a linear background.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from cellctl.errors import CaptureError
+from cellctl.photogrammetry.plate import BasePlate
+
+log = logging.getLogger(__name__)
+
+
+def as_gray(image: np.ndarray) -> np.ndarray:
+    """A single-channel view of ``image`` (BGR/BGRA converted, 16-bit kept)."""
+    if image.ndim == 2:
+        return image
+    if image.ndim == 3 and image.shape[2] in (3, 4):
+        code = cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
+        return cv2.cvtColor(image, code)
+    raise CaptureError(f"not an image: array of shape {image.shape}")
+
+
+def _aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
+    try:
+        return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+    except AttributeError as err:
+        raise CaptureError(f"unknown ArUco dictionary {name!r}") from err
+
+
+def marker_detector(dictionary: str) -> cv2.aruco.ArucoDetector:
+    """An ArUco detector for ``dictionary`` with sub-pixel corner refinement."""
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    params.cornerRefinementWinSize = 4
+    params.cornerRefinementMaxIterations = 60
+    params.cornerRefinementMinAccuracy = 0.005
+    return cv2.aruco.ArucoDetector(_aruco_dictionary(dictionary), params)
+
+
+def detect_markers(gray: np.ndarray, plate: BasePlate) -> dict[int, np.ndarray]:
+    """Coded targets of ``plate`` found in ``gray``: id -> (4, 2) corners px (ArUco order).
+
+    Ids not on the plate and ids seen more than once (ambiguous) are dropped.
+    """
+    img = as_gray(gray)
+    if img.dtype != np.uint8:
+        img = cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    corners, ids, _ = marker_detector(plate.dictionary).detectMarkers(img)
+    found: dict[int, np.ndarray] = {}
+    seen: set[int] = set()
+    if ids is None:
+        return found
+    for quad, mid in zip(corners, ids.ravel()):
+        m = int(mid)
+        if m not in plate.markers:
+            continue
+        if m in seen:
+            found.pop(m, None)
+            log.debug("marker %d seen twice; dropped as ambiguous", m)
+            continue
+        seen.add(m)
+        found[m] = quad.reshape(4, 2).astype(np.float64)
+    return found
+
+
+def markers_mask(shape: tuple[int, ...], markers: dict[int, np.ndarray], grow: float = 1.7) -> np.ndarray:
+    """uint8 mask (255 = search here) excluding every marker quad scaled by ``grow`` about its centre.
+
+    Use it as ``detect_dots(gray, mask)`` so the white bits of coded targets are not taken for dots.
+    """
+    mask = np.full(shape[:2], 255, np.uint8)
+    for quad in markers.values():
+        c = quad.mean(axis=0)
+        poly = np.round((quad - c) * grow + c).astype(np.int32)
+        cv2.fillConvexPoly(mask, poly, 0)
+    return mask
+
+
+@dataclass(frozen=True)
+class DotParams:
+    """Dot acceptance limits.
+
+    min_area, max_area: blob area px^2 at the segmentation threshold; max_elongation: ratio of the
+    principal axes; min_fill: area / area of the moment-equivalent ellipse (1 for an ellipse, ~0.5 for
+    rings and crosses); min_contrast: peak above the local background, grey levels; threshold:
+    segmentation level on the top-hat, grey levels (None: half of min_contrast); background_px: width
+    of the top-hat structuring element, px (must exceed the largest dot diameter).
+    """
+
+    min_area: float = 6.0
+    max_area: float = 2500.0
+    max_elongation: float = 3.5
+    min_fill: float = 0.8
+    min_contrast: float = 20.0
+    threshold: float | None = None
+    background_px: int = 61
+
+
+@dataclass(frozen=True)
+class Blob:
+    """One bright blob: centroid px, area px^2, contrast grey levels, elongation, fill, and the verdict."""
+
+    x: float
+    y: float
+    area: float
+    contrast: float
+    elongation: float
+    fill: float
+    accepted: bool
+    reason: str = ""
+
+
+def _plane_background(patch: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """Least-squares plane a + b x + c y through ``patch`` at the ``ring`` pixels, evaluated everywhere."""
+    h, w = patch.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    a = np.stack([np.ones(ring.sum()), xx[ring], yy[ring]], axis=1)
+    coef, *_ = np.linalg.lstsq(a, patch[ring], rcond=None)
+    return coef[0] + coef[1] * xx + coef[2] * yy
+
+
+def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
+    """Every bright blob with its measurements and whether it passes ``params`` as a dot."""
+    img = as_gray(gray).astype(np.float32)
+    h, w = img.shape
+    smooth = cv2.GaussianBlur(img, (0, 0), 1.0)
+    k = int(params.background_px) | 1
+    opened = cv2.morphologyEx(smooth, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
+    tophat = smooth - opened
+    thr = params.threshold if params.threshold is not None else 0.5 * params.min_contrast
+    binary = (tophat > thr).astype(np.uint8)
+    allowed = None
+    if mask is not None:
+        allowed = np.asarray(mask).astype(bool)
+        if allowed.shape != (h, w):
+            raise CaptureError(f"dot mask shape {allowed.shape} does not match image {(h, w)}")
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    blobs: list[Blob] = []
+    for i in range(1, n):
+        x0, y0, bw, bh, area = (int(v) for v in stats[i])
+        if area < params.min_area or area > params.max_area:
+            continue
+        pad = max(3, int(0.5 * max(bw, bh)) + 2)
+        xa, ya, xb, yb = x0 - pad, y0 - pad, x0 + bw + pad, y0 + bh + pad
+        if xa < 0 or ya < 0 or xb > w or yb > h:
+            continue  # cut by the image border: its centroid would be biased
+        comp = labels[ya:yb, xa:xb] == i
+        if allowed is not None and not allowed[ya:yb, xa:xb][comp].all():
+            continue
+        patch = img[ya:yb, xa:xb].astype(np.float64)
+        core = cv2.dilate(comp.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
+        ring = ~cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
+        others = (labels[ya:yb, xa:xb] > 0) & ~comp
+        ring &= ~cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        if ring.sum() < 12:
+            continue
+        sig = patch - _plane_background(patch, ring)
+        wgt = np.where(core, sig, 0.0)
+        total = wgt.sum()
+        if total <= 0:
+            continue
+        yy, xx = np.mgrid[ya:yb, xa:xb]
+        cx = float((wgt * xx).sum() / total)
+        cy = float((wgt * yy).sum() / total)
+        # shape from the binary component's second moments
+        ys, xs = np.nonzero(comp)
+        cov = np.cov(np.stack([xs, ys]).astype(float)) + np.eye(2) / 12.0
+        ev = np.linalg.eigvalsh(cov)
+        elong = float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
+        fill = float(area / (4.0 * np.pi * np.sqrt(max(ev[0] * ev[1], 1e-12))))
+        contrast = float(sig[comp].max())
+        reason = ""
+        if contrast < params.min_contrast:
+            reason = "low contrast"
+        elif elong > params.max_elongation:
+            reason = "elongated"
+        elif fill < params.min_fill:
+            reason = "not a filled ellipse"
+        blobs.append(Blob(cx, cy, float(area), contrast, elong, fill, reason == "", reason))
+    return blobs
+
+
+def detect_dots(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> np.ndarray:
+    """Sub-pixel centroids (N, 2) px of the projected dots in ``gray`` (only where ``mask`` is non-zero)."""
+    pts = [(b.x, b.y) for b in find_blobs(gray, mask, params) if b.accepted]
+    return np.asarray(pts, dtype=np.float64).reshape(-1, 2)

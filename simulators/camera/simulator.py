@@ -1,0 +1,157 @@
+"""The synthetic camera: renders a capture session of the cell and writes it with its truth.
+
+``simulate(out_dir, ...)`` writes ``view_NNN.png`` frames, ``truth.json`` (camera, poses, dots
+in mm, markers, per-view visibility with true image positions px), ``plate.json`` and
+``calibration/`` (ChArUco or other board frames by the same camera plus ``board.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from cellctl.fsio import atomic_write_bytes, atomic_write_text
+from cellctl.photogrammetry.boards import BoardSpec, save_board
+from cellctl.photogrammetry.camera_model import CameraModel
+from cellctl.photogrammetry.plate import BasePlate, default_plate, save_plate
+from simulators.camera.poses import board_poses, convergent_poses, default_camera
+from simulators.camera.raster import Pose, RayMap, plane_hits, sample_texture, world_rays
+from simulators.camera.render import Lighting, Optics, build_scene, render_view
+from simulators.camera.textures import board_texture
+from simulators.camera.visibility import view_truth
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """scene name; views; seed; spurious: fraction of blobs per visible dot; resolution (w, h) px;
+    dot_pitch mm; dot_radius mm; calib_views (0: none); calib_pattern; fmt "png" | "jpg"."""
+
+    scene: str = "saddle"
+    views: int = 24
+    seed: int = 0
+    spurious: float = 0.0
+    resolution: tuple[int, int] = (3072, 2048)
+    dot_pitch: float = 50.0
+    dot_radius: float = 3.0
+    calib_views: int = 12
+    calib_pattern: str = "charuco"
+    fmt: str = "png"
+
+
+def encode(image: np.ndarray, fmt: str) -> bytes:
+    """PNG (fast compression) or JPEG quality 97 bytes of ``image``."""
+    if fmt == "jpg":
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 97])
+    else:
+        ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise RuntimeError(f"could not encode a frame as {fmt}")
+    return buf.tobytes()
+
+
+def _pose_json(pose: Pose) -> dict:
+    return {"rvec": pose.rvec.tolist(), "R": pose.R.tolist(), "t": pose.t.tolist(), "centre": pose.centre.tolist()}
+
+
+def render_board_frame(spec_tex, rays: RayMap, pose: Pose, rng: np.random.Generator, optics: Optics) -> np.ndarray:
+    """A frame of a flat board (world = board frame) under even light."""
+    cam = rays.camera
+    w, h = cam.image_size
+    d = world_rays(rays, pose)
+    x, y, s = plane_hits(pose.centre, d)
+    tu, tv = spec_tex.texel(x, y)
+    tu = np.where(s > 0, tu, -10).astype(np.float32)
+    img = sample_texture(spec_tex.image, tu, tv, spec_tex.border).astype(np.float32) * np.float32(0.92)
+    if optics.vignetting:
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        img *= 1 - np.float32(optics.vignetting) * ((xx - cam.cx) ** 2 + (yy - cam.cy) ** 2) / np.float32((w / 2) ** 2 + (h / 2) ** 2)
+    img = cv2.GaussianBlur(img, (0, 0), optics.blur_sigma)
+    img += np.sqrt(optics.read_noise**2 + optics.shot_gain * np.maximum(img, 0)) * rng.standard_normal((h, w), dtype=np.float32)
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def default_board(pattern: str) -> BoardSpec:
+    """The board the simulator photographs for each calibration pattern."""
+    if pattern == "charuco":
+        return BoardSpec("charuco", rows=9, cols=12, square_mm=40.0, marker_mm=30.0, dictionary="DICT_5X5_100")
+    if pattern == "chessboard":
+        return BoardSpec("chessboard", rows=8, cols=11, square_mm=40.0)
+    if pattern == "circles":
+        return BoardSpec("circles", rows=7, cols=10, square_mm=40.0, marker_mm=20.0)
+    return BoardSpec("acircles", rows=11, cols=4, square_mm=35.0, marker_mm=25.0)
+
+
+def simulate_calibration(out_dir: Path, camera: CameraModel, rays: RayMap, n: int, pattern: str,
+                         rng: np.random.Generator, optics: Optics, fmt: str = "png") -> dict:
+    """Write ``n`` board frames and ``board.json`` into ``out_dir``; returns their truth."""
+    spec = default_board(pattern)
+    tex = board_texture(spec)
+    poses = board_poses(n, rng, spec.extent_mm())
+    out_dir.mkdir(parents=True, exist_ok=True)
+    names = []
+    for i, pose in enumerate(poses):
+        name = f"calib_{i:03d}.{fmt}"
+        atomic_write_bytes(out_dir / name, encode(render_board_frame(tex, rays, pose, rng, optics), fmt))
+        names.append(name)
+    save_board(spec, out_dir / "board.json")
+    return {"board": spec.to_json(), "frames": names, "poses": [_pose_json(p) for p in poses]}
+
+
+def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: BasePlate | None = None) -> dict:
+    """Render a capture session into ``out_dir``; returns the truth document (also written as truth.json)."""
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(settings.seed)
+    plate = plate or default_plate()
+    camera = default_camera(settings.resolution)
+    rays = RayMap.build(camera)
+    optics, lighting = Optics(), Lighting()
+    scene = build_scene(settings.scene, plate, settings.dot_pitch, settings.dot_radius)
+    poses = convergent_poses(settings.views, rng)
+    views = []
+    for i, pose in enumerate(poses):
+        depth = np.linalg.norm(pose.centre - np.array([0.0, 0.0, 60.0]))
+        r_px = camera.fx * settings.dot_radius / depth
+        uv_all = camera.project(scene.dot_points, pose.rvec, pose.t)
+        n_blobs = int(round(settings.spurious * len(scene.dot_points) * 0.7))
+        rendered = render_view(scene, rays, pose, rng, lighting, optics, spurious=n_blobs,
+                               avoid_uv=uv_all, blob_radius_px=r_px)
+        name = f"view_{i:03d}.{settings.fmt}"
+        atomic_write_bytes(out / name, encode(rendered.image, settings.fmt))
+        vt = view_truth(scene, camera, pose, rendered)
+        views.append({"frame": name, **_pose_json(pose), **vt})
+        log.info("rendered %s: %d dots, %d markers", name, len(vt["dots"]["ids"]), len(vt["markers"]))
+    save_plate(plate, out / "plate.json")
+    truth: dict = {
+        "units": {"length": "mm", "image": "px", "angle": "rad"},
+        "frame": "base plate: origin at plate centre, z = 0 on the plate, z up",
+        "scene": settings.scene,
+        "developable": scene.surface.developable,
+        "seed": settings.seed,
+        "spurious_fraction": settings.spurious,
+        "image_size": list(camera.image_size),
+        "K": camera.K.tolist(),
+        "dist": camera.dist.tolist(),
+        "dot_pitch_mm": settings.dot_pitch,
+        "dot_radius_mm": settings.dot_radius,
+        "dots": scene.dot_points.round(6).tolist(),
+        "dot_on": scene.dot_on,
+        "split_dots_xy": scene.split_dots.tolist(),
+        "markers": {str(k): v.tolist() for k, v in sorted(plate.markers.items())},
+        "views": views,
+    }
+    if settings.calib_views > 0:
+        truth["calibration"] = simulate_calibration(out / "calibration", camera, rays, settings.calib_views,
+                                                    settings.calib_pattern, rng, optics, settings.fmt)
+    truth["render_time_s"] = round(time.perf_counter() - t0, 3)
+    atomic_write_text(out / "truth.json", json.dumps(truth) + "\n")
+    return truth
