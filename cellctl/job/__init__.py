@@ -1,0 +1,1 @@
+"""Jobs: the journal that makes streaming resumable, and the resume planner."""
