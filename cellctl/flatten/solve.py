@@ -2,8 +2,9 @@
 
 Each step solves ``(J^T J + mu * D) dx = -J^T r`` with the analytic sparse Jacobian of
 :class:`~cellctl.flatten.energy.Energy`; ``D`` is the diagonal of ``J^T J`` (plus a floor, which also
-fixes the free rigid motion). A step is rejected - and the damping raised - when it does not lower
-the energy *or* when it would fold any triangle, so a fold-free start stays fold-free.
+fixes the free rigid motion). A step that would fold any triangle is halved (up to ``backtracks``
+times); a step that still folds or does not lower the energy is rejected and the damping raised.
+So a fold-free start stays fold-free.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ class SolveOptions:
     cost_floor: float = 1e-24
     mu0: float = 1e-6
     max_rejects: int = 8
+    backtracks: int = 6
 
 
 @dataclass
@@ -71,14 +73,22 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         damp = sp.diags(np.maximum(diag, floor))
         while True:
             dx = _solve_spd((a + mu * damp).tocsc(), -g).reshape(-1, 2)
-            xn = x + dx
-            folds = len(energy.flipped(xn))
-            rn = energy.residuals(xn) if not folds else None
-            cn = 0.5 * float(rn @ rn) if rn is not None else np.inf
-            if folds == 0 and cn < cost:
+            accepted = False
+            alpha = 1.0
+            for _ in range(options.backtracks + 1):       # shorten a folding step before damping more
+                xn = x + alpha * dx
+                folds = len(energy.flipped(xn))
+                if folds:
+                    out.fold_rejections += 1
+                    alpha *= 0.5
+                    continue
+                rn = energy.residuals(xn)
+                cn = 0.5 * float(rn @ rn)
+                accepted = cn < cost
+                break
+            if accepted:
                 break
             out.rejected_steps += 1
-            out.fold_rejections += int(folds > 0)
             rejects += 1
             mu *= 10.0
             if rejects > options.max_rejects:

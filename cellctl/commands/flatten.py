@@ -1,0 +1,142 @@
+"""``cellctl flatten``: a mesh, a points.ply or a MODEL/ folder -> pattern DXF (+ report, map, flat mesh).
+
+Everything is computed in memory first; only then are the outputs written, each atomically, so a
+failure leaves no half-written file and does not touch existing ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+from cellctl.errors import ConfigError
+from cellctl.flatten.distortion_map import render_png
+from cellctl.flatten.meshio import load_geometry, write_flat_obj
+from cellctl.flatten.metrics import DEFINITIONS, format_table
+from cellctl.flatten.pattern import Pattern, dxf_text
+from cellctl.flatten.pipeline import (DEFAULT_ANGLE_WEIGHT, Flattening, flatten_mesh, flatten_surface,
+                                      stretch_report, summary)
+from cellctl.flatten.solve import SolveOptions
+from cellctl.fsio import atomic_write_bytes, atomic_write_text
+
+log = logging.getLogger("cellctl.flatten")
+DEFAULT_POINTS_GRID = (40, 40)
+
+
+def parse_grid(text: str) -> tuple[int, int]:
+    """``"40x40"`` -> (40, 40); ConfigError otherwise."""
+    try:
+        a, b = text.lower().split("x")
+        n, m = int(a), int(b)
+    except ValueError as err:
+        raise ConfigError(f"--grid {text!r}: expected NxM, e.g. 40x40") from err
+    if n < 3 or m < 3 or n * m > 1_000_000:
+        raise ConfigError(f"--grid {text!r}: each side must be >= 3 and N*M <= 1e6")
+    return n, m
+
+
+def parse_percent(text: str) -> float:
+    """``"2%"`` or ``"2"`` -> 0.02 (fraction)."""
+    try:
+        val = float(text.rstrip("%"))
+    except ValueError as err:
+        raise ConfigError(f"--stretch-limit {text!r}: expected a percentage such as 2%") from err
+    if not 0 < val < 100:
+        raise ConfigError(f"--stretch-limit {text!r}: must be between 0 and 100 %")
+    return val / 100.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("flatten", help="flatten a surface (mesh, points.ply or MODEL/) into a DXF cutting pattern")
+    p.add_argument("input", metavar="MESH_OR_MODEL", help="triangle mesh, points.ply, or a MODEL/ folder")
+    p.add_argument("-o", "--output", required=True, metavar="PATTERN.dxf", help="pattern DXF to write (mm)")
+    p.add_argument("--grid", metavar="NxM", help="fit a B-spline surface and develop an NxM isoparametric grid "
+                   "(default for point clouds: 40x40; meshes are flattened as they are without it)")
+    p.add_argument("--report", metavar="FLATTEN.json", help="write the Table-2 style report")
+    p.add_argument("--map", metavar="DISTORTION.png", help="write the distortion map")
+    p.add_argument("--flat-mesh", metavar="FLAT.obj", help="write the flat mesh (same vertex order, z = 0)")
+    p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: report where exceeded")
+    p.add_argument("--angle-weight", type=float, default=DEFAULT_ANGLE_WEIGHT,
+                   help=f"weight of the angular term against the distance term (default {DEFAULT_ANGLE_WEIGHT})")
+    p.add_argument("--max-iter", type=int, default=30, help="energy minimisation iterations (default 30)")
+    p.add_argument("--tolerance", type=float, default=0.01, help="outline simplification tolerance, mm (0.01)")
+    p.add_argument("--smooth", choices=("taubin", "laplacian", "none"), default="taubin",
+                   help="smoothing of the Delaunay mesh built from points (default taubin)")
+    p.set_defaults(func=run)
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    if Path(args.output).suffix.lower() != ".dxf":
+        raise ConfigError(f"-o {args.output}: the pattern must be a .dxf file")
+    for opt, suffix in (("report", ".json"), ("map", ".png"), ("flat_mesh", ".obj")):
+        val = getattr(args, opt)
+        if val and Path(val).suffix.lower() != suffix:
+            raise ConfigError(f"--{opt.replace('_', '-')} {val}: expected a {suffix} file")
+    if args.angle_weight < 0:
+        raise ConfigError("--angle-weight must be >= 0")
+    if args.max_iter < 0:
+        raise ConfigError("--max-iter must be >= 0")
+
+
+def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
+    """Load and flatten per the arguments; returns the flattening and the report dict."""
+    loaded = load_geometry(args.input)
+    opts = SolveOptions(max_iter=args.max_iter)
+    name = str(loaded.path)
+    if loaded.is_points or args.grid:
+        shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
+        fl = flatten_surface(loaded.vertices, loaded.faces, shape, args.angle_weight, opts, args.smooth, name=name)
+    else:
+        fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name)
+    report = {
+        "input": name,
+        "kind": fl.kind,
+        "start": fl.start,
+        "grid": list(fl.grid_shape) if fl.grid_shape else None,
+        "vertices": int(len(fl.vertices)), "faces": int(len(fl.faces)),
+        "edges": int(len(fl.energy.edges)), "angles": int(len(fl.energy.triples)),
+        "angle_weight": args.angle_weight,
+        "definitions": DEFINITIONS,
+        "iterations": [r.as_dict() for r in fl.solve.rows],
+        "final": fl.solve.rows[-1].as_dict(),
+        "rejected_steps": fl.solve.rejected_steps,
+        "seconds": fl.seconds,
+        **summary(fl),
+        "surface_fit": fl.fit or None,
+        "notes": fl.notes,
+        "units": {"length": "mm", "area": "mm^2", "distortion": "%"},
+    }
+    if args.stretch_limit:
+        report["stretch"] = stretch_report(fl, parse_percent(args.stretch_limit))
+    return fl, report
+
+
+def run(args: argparse.Namespace) -> int:
+    _check_outputs(args)
+    fl, report = compute(args)
+    pattern = Pattern(fl.outline, [], fl.marks, fl.grain)
+    dxf = dxf_text(pattern, args.tolerance)
+    png = render_png(fl.energy, fl.flat) if args.map else None
+    atomic_write_text(args.output, dxf)
+    if args.report:
+        atomic_write_text(args.report, json.dumps(report, indent=2) + "\n")
+    if png is not None:
+        atomic_write_bytes(args.map, png)
+    if args.flat_mesh:
+        write_flat_obj(args.flat_mesh, fl.flat, fl.faces)
+    print(format_table(fl.solve.rows))
+    s = summary(fl)
+    print(f"{fl.kind} ({fl.start}): {len(fl.vertices)} vertices, {len(fl.faces)} triangles, "
+          f"{s['flipped_triangles']} flipped; pattern {s['size_mm'][0]:.1f} x {s['size_mm'][1]:.1f} mm, "
+          f"area change {s['area_change_pct']:+.4f} %; {fl.seconds:.2f} s -> {args.output}")
+    st = report.get("stretch")
+    if st and st["exceeded"]:
+        w = st["worst"][0]
+        print(f"stretch limit {st['limit_pct']:g} % exceeded on {st['edges_over']} of {st['edges_total']} edges; "
+              f"worst {w['strain_pct']:+.3f} % (by {w['excess_pct']:.3f} %) at 3D {w['at_3d_mm']} mm, "
+              f"flat {w['at_flat_mm']} mm")
+    elif st:
+        print(f"stretch limit {st['limit_pct']:g} % respected (max {st['max_strain_pct']:.3f} %)")
+    return 0

@@ -1,0 +1,110 @@
+"""Free-boundary starting layouts for any disk-topology mesh: LSCM, with a Tutte fallback.
+
+* :func:`lscm` - least-squares conformal map (Levy et al. 2002): per triangle, the Cauchy-Riemann
+  residual ``sqrt(A) * (grad v - rot90(grad u))`` in the triangle's own plane, two boundary vertices
+  pinned, solved on scipy.sparse; then scaled so the flat area equals the 3D area.
+* :func:`tutte` - boundary on a circle (by arc length), interior vertices at the average of their
+  neighbours: provably fold-free (Tutte/Floater), used when LSCM folds.
+Lengths mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from cellctl.flatten.energy import signed_areas
+
+
+def _local_frames(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per triangle, 2D coordinates (F, 3, 2) of its corners in its own plane, and areas (F,)."""
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1 = p1 - p0
+    e2 = p2 - p0
+    l1 = np.linalg.norm(e1, axis=1)
+    ex = e1 / l1[:, None]
+    x2 = np.einsum("ij,ij->i", e2, ex)
+    y2 = np.linalg.norm(np.cross(ex, e2), axis=1)
+    loc = np.zeros((len(f), 3, 2))
+    loc[:, 1, 0] = l1
+    loc[:, 2, 0] = x2
+    loc[:, 2, 1] = y2
+    return loc, 0.5 * l1 * y2
+
+
+def _area_scale(v: np.ndarray, f: np.ndarray, x: np.ndarray) -> np.ndarray:
+    a3 = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
+    a2 = signed_areas(x, f).sum()
+    if a2 < 0:
+        x = x * np.array([-1.0, 1.0])
+        a2 = -a2
+    return (x - x.mean(0)) * np.sqrt(a3 / a2)
+
+
+def lscm(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.ndarray:
+    """Least-squares conformal layout (n, 2) mm of a disk mesh; ``boundary`` its boundary loop."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    n, nf = len(v), len(f)
+    loc, area = _local_frames(v, f)
+    grads = np.empty((nf, 3, 2))
+    for j in range(3):
+        e = loc[:, (j + 2) % 3] - loc[:, (j + 1) % 3]
+        grads[:, j] = np.stack([-e[:, 1], e[:, 0]], 1) / (2 * area)[:, None]
+    w = np.sqrt(area)[:, None] * 1.0
+    # rows 2t: d v/dx + d u/dy ; rows 2t+1: d v/dy - d u/dx   (grad v - rot90(grad u) = 0)
+    rows, cols, vals = [], [], []
+    t = np.arange(nf)
+    for j in range(3):
+        gx, gy = grads[:, j, 0] * w[:, 0], grads[:, j, 1] * w[:, 0]
+        vj = f[:, j]
+        rows += [2 * t, 2 * t, 2 * t + 1, 2 * t + 1]
+        cols += [n + vj, vj, n + vj, vj]
+        vals += [gx, gy, gy, -gx]
+    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(2 * nf, 2 * n))
+    b0 = int(boundary[0])
+    d = np.linalg.norm(v[boundary] - v[b0], axis=1)
+    b1 = int(boundary[int(np.argmax(d))])
+    d2 = np.linalg.norm(v[boundary] - v[b1], axis=1)
+    b0 = int(boundary[int(np.argmax(d2))])
+    pinned = np.array([b0, n + b0, b1, n + b1])
+    pin_val = np.array([0.0, 0.0, float(np.linalg.norm(v[b1] - v[b0])), 0.0])
+    free = np.setdiff1d(np.arange(2 * n), pinned)
+    af = a[:, free].tocsc()
+    rhs = -(a[:, pinned] @ pin_val)
+    sol = spla.splu((af.T @ af).tocsc(), permc_spec="MMD_AT_PLUS_A").solve(af.T @ rhs)
+    z = np.empty(2 * n)
+    z[free] = sol
+    z[pinned] = pin_val
+    return _area_scale(v, f, np.stack([z[:n], z[n:]], 1))
+
+
+def tutte(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.ndarray:
+    """Fold-free Tutte layout (n, 2) mm: boundary on a circle by arc length, uniform weights."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(v)
+    seg = np.linalg.norm(v[np.roll(boundary, -1)] - v[boundary], axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)[:-1]]) / seg.sum()
+    circle = np.stack([np.cos(2 * np.pi * s), np.sin(2 * np.pi * s)], 1) * seg.sum() / (2 * np.pi)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    adj = ((adj + adj.T) > 0).astype(float)
+    lap = sp.diags(np.asarray(adj.sum(1)).ravel()) - adj
+    inner = np.setdiff1d(np.arange(n), boundary)
+    x = np.zeros((n, 2))
+    x[boundary] = circle
+    if len(inner):
+        lii = lap[inner][:, inner].tocsc()
+        rhs = -(lap[inner][:, boundary] @ circle)
+        x[inner] = spla.splu(lii, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+    return _area_scale(v, f, x)
+
+
+def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> tuple[np.ndarray, str]:
+    """LSCM layout if it has no folded triangle, else the Tutte layout; returns (x, method name)."""
+    x = lscm(vertices, faces, boundary)
+    if np.all(signed_areas(x, np.asarray(faces)) > 0):
+        return x, "lscm"
+    return tutte(vertices, faces, boundary), "tutte"

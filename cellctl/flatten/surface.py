@@ -1,0 +1,132 @@
+"""Surface model from measured points: parameter plane, Delaunay mesh, smoothing.
+
+The parameter plane is the points' principal (PCA) plane; the points are triangulated there with
+:class:`scipy.spatial.Delaunay`; the boundary comes from the outer points by dropping triangles with an
+edge longer than ``max_edge_factor`` times the median edge (so a non-convex outline is followed);
+then the mesh is smoothed (trimesh Taubin or Laplacian). Lengths mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.spatial import Delaunay, QhullError
+from scipy.sparse.csgraph import connected_components
+import scipy.sparse as sp
+
+from cellctl.errors import GeometryError
+
+MIN_POINTS = 16
+
+
+@dataclass(frozen=True)
+class PlaneFrame:
+    """Origin (3,) mm and orthonormal axes (3, 3) (rows: u, v, normal) of the parameter plane."""
+
+    origin: np.ndarray
+    axes: np.ndarray
+
+    def to_plane(self, points: np.ndarray) -> np.ndarray:
+        """(n, 3) mm -> (n, 3) mm: (u, v, height above the plane)."""
+        return (np.asarray(points, dtype=float) - self.origin) @ self.axes.T
+
+    def from_plane(self, uvh: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`to_plane`."""
+        return np.asarray(uvh, dtype=float) @ self.axes + self.origin
+
+
+def pca_frame(points: np.ndarray) -> PlaneFrame:
+    """Principal plane of ``points`` (n, 3) mm; right-handed axes."""
+    p = np.asarray(points, dtype=float)
+    if len(p) < MIN_POINTS:
+        raise GeometryError(f"too few points to model a surface: {len(p)} (need at least {MIN_POINTS})")
+    c = p.mean(0)
+    _, s, vt = np.linalg.svd(p - c, full_matrices=False)
+    if s[1] <= 1e-9 * max(s[0], 1e-300):
+        raise GeometryError("points are collinear: no surface to model")
+    axes = vt.copy()
+    axes[2] = np.cross(axes[0], axes[1])
+    return PlaneFrame(c, axes)
+
+
+def aligned_frame(points: np.ndarray) -> PlaneFrame:
+    """PCA plane with its in-plane axes turned to the minimum-area rectangle around the points'
+    footprint (so an isoparametric grid over that rectangle hugs the data); u along the long side."""
+    import shapely
+
+    frame = pca_frame(points)
+    uv = frame.to_plane(points)[:, :2]
+    rect = np.asarray(shapely.minimum_rotated_rectangle(shapely.MultiPoint(uv)).exterior.coords)[:4]
+    sides = np.diff(np.vstack([rect, rect[:1]]), axis=0)
+    long_side = sides[int(np.argmax(np.linalg.norm(sides, axis=1)))]
+    ang = float(np.arctan2(long_side[1], long_side[0]))
+    c, s_ = np.cos(ang), np.sin(ang)
+    u_axis = c * frame.axes[0] + s_ * frame.axes[1]
+    v_axis = np.cross(frame.axes[2], u_axis)
+    return PlaneFrame(frame.origin, np.stack([u_axis, v_axis, frame.axes[2]]))
+
+
+def delaunay_mesh(points: np.ndarray, max_edge_factor: float = 3.0) -> tuple[np.ndarray, np.ndarray, PlaneFrame]:
+    """Triangulate ``points`` (n, 3) mm over their PCA plane; returns (vertices, faces, frame).
+
+    Vertices not used by the kept triangles are dropped (the returned vertices are a subset, in order).
+    """
+    frame = pca_frame(points)
+    p = np.asarray(points, dtype=float)
+    uv = frame.to_plane(p)[:, :2]
+    try:
+        tri = Delaunay(uv)
+    except QhullError as err:
+        raise GeometryError(f"Delaunay triangulation of {len(p)} points failed ({str(err).splitlines()[0]})") from err
+    f = tri.simplices.astype(np.int64)
+    f = _peel_boundary(f, uv, max_edge_factor)
+    n = len(p)
+    # counter-clockwise in (u, v): normals along the plane normal
+    a = uv[f]
+    area = (a[:, 1, 0] - a[:, 0, 0]) * (a[:, 2, 1] - a[:, 0, 1]) - (a[:, 1, 1] - a[:, 0, 1]) * (a[:, 2, 0] - a[:, 0, 0])
+    f[area < 0] = f[area < 0][:, [0, 2, 1]]
+    keepv = np.zeros(n, bool)
+    keepv[f.ravel()] = True
+    remap = -np.ones(n, np.int64)
+    remap[keepv] = np.arange(int(keepv.sum()))
+    return p[keepv], remap[f], frame
+
+
+def _peel_boundary(f: np.ndarray, uv: np.ndarray, max_edge_factor: float) -> np.ndarray:
+    """Drop, from the outside in, triangles whose boundary edge is longer than the threshold, so the
+    outline follows the outer points instead of their convex hull (no interior holes are made)."""
+    el = np.stack([np.linalg.norm(uv[f[:, a]] - uv[f[:, b]], axis=1) for a, b in ((0, 1), (1, 2), (2, 0))], 1)
+    limit = max_edge_factor * float(np.median(el))
+    alive = np.ones(len(f), bool)
+    while True:
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        key = np.sort(e, axis=1)
+        code = key[:, 0] * (len(uv) + 1) + key[:, 1]
+        live = np.tile(alive, 3)
+        uniq, inv, cnt = np.unique(code[live], return_inverse=True, return_counts=True)
+        on_boundary = np.zeros(len(code), bool)
+        on_boundary[np.flatnonzero(live)] = cnt[inv] == 1
+        long_b = (on_boundary & (el.T.ravel() > limit)).reshape(3, -1).any(0)
+        if not long_b.any():
+            break
+        alive &= ~long_b
+    if not alive.any():
+        raise GeometryError("no triangles left after trimming the Delaunay boundary (points too sparse?)")
+    return f[alive]
+
+
+def smooth_mesh(vertices: np.ndarray, faces: np.ndarray, method: str = "taubin", iterations: int = 10,
+                lamb: float = 0.5, nu: float = 0.53) -> np.ndarray:
+    """Smoothed vertex positions (n, 3) mm; ``method`` 'taubin', 'laplacian' or 'none'."""
+    if method == "none" or iterations <= 0:
+        return np.asarray(vertices, dtype=float).copy()
+    mesh = trimesh.Trimesh(vertices=np.asarray(vertices, dtype=float), faces=faces, process=False)
+    if method == "taubin":
+        trimesh.smoothing.filter_taubin(mesh, lamb=lamb, nu=nu, iterations=iterations)
+    elif method == "laplacian":
+        trimesh.smoothing.filter_laplacian(mesh, lamb=lamb, iterations=iterations)
+    else:
+        raise GeometryError(f"unknown smoothing method {method!r} (use taubin, laplacian or none)")
+    return np.asarray(mesh.vertices, dtype=float)
