@@ -1,0 +1,240 @@
+"""Stream motion blocks into a Modbus controller's ring, flow-controlled by its status registers.
+
+Block ``i`` of a job (0-based) goes into the ring with sequence number ``origin.seq0 + i + 1``. The
+controller accepts a slot only when its sequence number is the next one and ignores a rewrite of an
+accepted one, so a write whose answer was lost can be repeated safely, and after a reconnect the
+controller's ``accepted`` and ``executed`` counts say exactly where the job is: nothing is sent twice,
+nothing skipped. Times in s.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+from cellctl.errors import ControllerAlarm, DeviceError
+from cellctl.modbus_profiles import ControllerStatus, MotionBlock, RegisterMap, decode_status, encode_block
+from drivers.modbus.link import ModbusExceptionResponse, ModbusLink
+
+log = logging.getLogger("cellctl.modbus")
+ILLEGAL_VALUE = 3
+
+
+@dataclass(frozen=True)
+class JobOrigin:
+    """Where a job starts in the controller's counters: block i has seq ``seq0 + i + 1``."""
+
+    job_id: int
+    seq0: int
+    exec0: int
+
+
+@dataclass(frozen=True)
+class StreamProgress:
+    """A snapshot for a UI or a journal: blocks of this job sent (accepted) and executed."""
+
+    total: int
+    sent: int
+    executed: int
+    status: ControllerStatus
+
+
+@dataclass
+class StreamReport:
+    """How a stream went. ``state``: done | stopped | alarm."""
+
+    state: str
+    total: int
+    sent: int
+    executed: int
+    elapsed_s: float
+    writes: int
+    status_reads: int
+    timeouts: int
+    reconnects: int
+    busy: int
+    origin: dict
+    last_status: dict
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class ModbusStreamer:
+    """Streams one job's blocks; :meth:`hold`, :meth:`resume`, :meth:`stop` may be called from any thread."""
+
+    def __init__(self, link: ModbusLink, rmap: RegisterMap, blocks: list[MotionBlock], *, poll: float = 0.005,
+                 on_progress: Callable[[StreamProgress], None] | None = None) -> None:
+        self.link = link
+        self.rmap = rmap
+        self.blocks = blocks
+        self.poll = poll
+        self.on_progress = on_progress
+        self._commands: list[str] = []
+        self._cmd_lock = threading.Lock()
+        self.writes = 0
+        self.status_reads = 0
+        self.last_status: ControllerStatus | None = None
+        self.report: StreamReport | None = None
+
+    # --- intents ------------------------------------------------------------------------------
+
+    def _queue(self, name: str) -> None:
+        with self._cmd_lock:
+            self._commands.append(name)
+
+    def hold(self) -> None:
+        self._queue("hold")
+
+    def resume(self) -> None:
+        self._queue("resume")
+
+    def stop(self) -> None:
+        self._queue("stop")
+
+    # --- controller access --------------------------------------------------------------------
+
+    def read_status(self) -> ControllerStatus:
+        """One read of every status register."""
+        lo, n = self.rmap.status_span()
+        regs = self.link.read(lo, n, self.rmap.status_function)
+        self.status_reads += 1
+        self.last_status = decode_status(regs, self.rmap, lo)
+        return self.last_status
+
+    def command(self, name: str) -> None:
+        """Write one command (start, hold, resume, stop, reset_alarm) to the command register."""
+        self.link.write(self.rmap.control["command"].address, [self.rmap.commands[name]])
+
+    def read_job(self) -> int | None:
+        job = self.rmap.control.get("job")
+        return None if job is None else self.link.read(job.address, 1)[0]
+
+    def begin(self, job_id: int) -> JobOrigin:
+        """Claim the controller for a new job: it must be idle without an alarm."""
+        st = self.read_status()
+        if st.state == "alarm":
+            raise ControllerAlarm(f"{self.link.spec}: controller in alarm {st.alarm} (line {st.line}); "
+                                  "reset it first", code=st.alarm)
+        if st.state != "idle" or st.free != self.rmap.slots:
+            raise DeviceError(f"{self.link.spec}: controller busy (state {st.state}, {self.rmap.slots - st.free} "
+                              "blocks queued); stop it or --resume the job")
+        job = self.rmap.control.get("job")
+        if job is not None:
+            self.link.write(job.address, [job_id & 0xFFFF])
+        return JobOrigin(job_id & 0xFFFF, st.accepted, st.executed)
+
+    def reattach(self, origin: JobOrigin, executed_known: int) -> tuple[JobOrigin, str]:
+        """The origin to continue a job with after the streaming process died.
+
+        A controller still running the job (same job id, not idle) is the truth: continue after its
+        last accepted block. A controller that was stopped or restarted dropped what it had queued:
+        continue after the last executed block (its own count, or ``executed_known`` from a journal
+        when the job id no longer matches). Returns (origin, how).
+        """
+        st = self.read_status()
+        if st.state == "alarm":
+            raise ControllerAlarm(f"{self.link.spec}: controller in alarm {st.alarm} (line {st.line}); "
+                                  "reset it before resuming", code=st.alarm)
+        job = self.read_job()
+        same = job is None or job == origin.job_id
+        if same and st.accepted - origin.seq0 <= len(self.blocks) and st.executed >= origin.exec0:
+            done = st.executed - origin.exec0
+            if st.state != "idle":
+                return origin, f"controller still has the job: {done} executed, continuing after block " \
+                               f"{st.accepted - origin.seq0}"
+            if st.free == self.rmap.slots:
+                new = JobOrigin(origin.job_id, st.accepted - done, st.executed - done)
+                return new, f"controller stopped the job: resending from block {done}"
+        k = min(max(executed_known, 0), len(self.blocks))
+        if self.rmap.control.get("job") is not None:
+            self.link.write(self.rmap.control["job"].address, [origin.job_id])
+        if st.state != "idle":
+            self.command("stop")
+            st = self.read_status()
+        return JobOrigin(origin.job_id, st.accepted - k, st.executed - k), \
+            f"controller lost the job: resending from block {k} (journal)"
+
+    # --- the loop -----------------------------------------------------------------------------
+
+    def run(self, origin: JobOrigin) -> StreamReport:
+        """Stream until every block of the job is executed, the job is stopped, or an alarm."""
+        t0 = time.monotonic()
+        rmap, total = self.rmap, len(self.blocks)
+        st = self.read_status()
+        next_i = st.accepted - origin.seq0
+        if not 0 <= next_i <= total:
+            raise DeviceError(f"{self.link.spec}: controller's block count {st.accepted} does not match the job "
+                              f"(origin {origin.seq0}, {total} blocks)")
+        free = st.free
+        started = st.state != "idle"
+        state = "done"
+        last_progress = 0.0
+        while True:
+            stop = self._apply_commands()
+            if stop:
+                state = "stopped"
+                st = self.read_status()
+                break
+            if next_i < total and free > 0 and st.state != "alarm":
+                seq = origin.seq0 + next_i + 1
+                slot = (seq - 1) % rmap.slots
+                n = min(free, rmap.blocks_per_write, total - next_i, rmap.slots - slot)
+                regs: list[int] = []
+                for k in range(n):
+                    regs += encode_block(self.blocks[next_i + k], seq + k, rmap)
+                try:
+                    self.link.write(rmap.slot_address(seq), regs)
+                    self.writes += 1
+                    next_i += n
+                    free -= n
+                except ModbusExceptionResponse as err:
+                    if err.code != ILLEGAL_VALUE:
+                        raise
+                    free = 0   # out of step (a gap): the status read below resynchronises
+                if not started and (next_i == total or free == 0):
+                    self.command("start")
+                    started = True
+                continue
+            st = self.read_status()
+            if st.state == "alarm":
+                state = "alarm"
+                break
+            next_i = max(0, st.accepted - origin.seq0)
+            free = st.free
+            executed = st.executed - origin.exec0
+            now = time.monotonic()
+            if self.on_progress is not None and (now - last_progress > 0.1 or executed >= total):
+                self.on_progress(StreamProgress(total, next_i, executed, st))
+                last_progress = now
+            if executed >= total:
+                break
+            if started and st.state == "idle":
+                state = "stopped"   # stopped from elsewhere (panel, another master)
+                break
+            if free == 0 or next_i >= total:
+                time.sleep(self.poll)
+        c = self.link.counters
+        report = StreamReport(
+            state=state, total=total, sent=max(0, st.accepted - origin.seq0), executed=st.executed - origin.exec0,
+            elapsed_s=time.monotonic() - t0, writes=self.writes, status_reads=self.status_reads,
+            timeouts=c.timeouts, reconnects=c.reconnects, busy=c.busy, origin=asdict(origin),
+            last_status=asdict(st))
+        self.report = report
+        if self.on_progress is not None:
+            self.on_progress(StreamProgress(total, report.sent, report.executed, st))
+        if state == "alarm":
+            raise ControllerAlarm(f"{self.link.spec}: controller alarm {st.alarm} at line {st.line}", code=st.alarm)
+        return report
+
+    def _apply_commands(self) -> bool:
+        with self._cmd_lock:
+            cmds, self._commands = self._commands, []
+        for name in cmds:
+            self.command(name)
+            if name == "stop":
+                return True
+        return False
