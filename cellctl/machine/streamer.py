@@ -127,10 +127,12 @@ class Streamer:
     @property
     def done(self) -> bool:
         """Every line sent and answered."""
+        self._peek_line()
         return self.exhausted and self._peek is None and self.window.is_empty()
 
     @property
     def all_sent(self) -> bool:
+        self._peek_line()
         return self.exhausted and self._peek is None
 
 
