@@ -1,0 +1,218 @@
+"""Segments to contours: snap endpoints within the gap tolerance, drop duplicates, walk chains.
+
+All lengths mm. Exact duplicates (same end nodes, same arc) and overlapping
+collinear lines are cut once — a plasma that cuts a line twice ruins the part.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from cellctl.cam.segments import Segments, tangent_at_end, tangent_at_start
+from cellctl.cam.tolerances import Tolerances
+
+
+@dataclass
+class Chain:
+    """A head-to-tail run of segments; ``closed`` when it ends where it starts."""
+
+    seg: Segments
+    closed: bool
+
+
+@dataclass
+class ChainReport:
+    exact_duplicates: int = 0
+    overlaps: int = 0           # groups of collinear lines that overlapped and were cut into single pieces
+    overlap_length: float = 0.0  # length (mm) that would have been cut twice
+    snapped: int = 0            # endpoints moved onto a shared node (gap tolerance)
+    branch_nodes: int = 0       # nodes where more than two segment ends meet
+    notes: list[str] = field(default_factory=list)
+
+
+def snap_nodes(seg: Segments, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Node id of each start and end (N,), (N,), and the node coordinates (K, 2) mm."""
+    n = len(seg)
+    pts = np.vstack([seg.start, seg.end])
+    tree = cKDTree(pts)
+    pairs = tree.query_pairs(gap, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(2 * n, 2 * n))
+    k, label = connected_components(graph, directed=False)
+    counts = np.bincount(label, minlength=k).astype(float)
+    xy = np.stack([np.bincount(label, pts[:, 0], k), np.bincount(label, pts[:, 1], k)], axis=1) / counts[:, None]
+    return label[:n], label[n:], xy
+
+
+def _remove_exact(seg: Segments, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices of segments to keep after dropping exact duplicates (either direction)."""
+    flip = a > b
+    lo, hi = np.where(flip, b, a), np.where(flip, a, b)
+    bul = np.round(np.where(flip, -seg.bulge, seg.bulge), 6)
+    keys = np.stack([lo.astype(float), hi.astype(float), bul], axis=1)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    keep = np.zeros(len(seg), dtype=bool)
+    keep[first] = True
+    keep &= a != b  # a segment from a node to itself is a zero-length line or a gap-sized sliver
+    return np.nonzero(keep)[0]
+
+
+def _trim_overlaps(seg: Segments, node_xy: np.ndarray, a: np.ndarray, b: np.ndarray, tol: float
+                   ) -> tuple[Segments, np.ndarray, np.ndarray, int, float]:
+    """Cut collinear overlapping lines into pieces between nodes and keep each piece once."""
+    lines = np.nonzero(seg.bulge == 0)[0]
+    if len(lines) < 2:
+        return seg, a, b, 0, 0.0
+    p, q = node_xy[a[lines]], node_xy[b[lines]]
+    d = q - p
+    theta = np.arctan2(d[:, 1], d[:, 0]) % np.pi
+    u = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    rho = p[:, 0] * (-u[:, 1]) + p[:, 1] * u[:, 0]
+    key = np.stack([np.round(theta / 1e-7), np.round(rho / max(tol, 1e-9))], axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    multi = np.nonzero(counts[inv] > 1)[0]
+    if len(multi) == 0:
+        return seg, a, b, 0, 0.0
+    drop: list[int] = []
+    new_s, new_e, new_a, new_b, new_src = [], [], [], [], []
+    trimmed = 0
+    removed = 0.0
+    order = multi[np.argsort(inv[multi], kind="stable")]
+    groups = np.split(order, np.nonzero(np.diff(inv[order]))[0] + 1)
+    for g in groups:
+        uu = u[g[0]]
+        ta = p[g] @ uu
+        tb = q[g] @ uu
+        lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+        srt = np.argsort(lo)
+        if not np.any(lo[srt][1:] < np.maximum.accumulate(hi[srt])[:-1] - tol):
+            continue  # collinear but disjoint (or just touching)
+        idx = lines[g]
+        nodes = np.unique(np.concatenate([a[idx], b[idx]]))
+        tn = node_xy[nodes] @ uu
+        o = np.argsort(tn)
+        nodes, tn = nodes[o], tn[o]
+        used_len = 0.0
+        for k in range(len(nodes) - 1):
+            mid = 0.5 * (tn[k] + tn[k + 1])
+            cover = np.nonzero((lo < mid) & (hi > mid))[0]
+            if len(cover) == 0:
+                continue
+            owner = idx[cover[0]]
+            new_a.append(nodes[k])
+            new_b.append(nodes[k + 1])
+            new_s.append(node_xy[nodes[k]])
+            new_e.append(node_xy[nodes[k + 1]])
+            new_src.append(seg.src[owner])
+            used_len += tn[k + 1] - tn[k]
+        trimmed += 1
+        removed += float(np.sum(hi - lo)) - used_len
+        drop.extend(idx.tolist())
+    if not drop:
+        return seg, a, b, 0, 0.0
+    keep = np.ones(len(seg), dtype=bool)
+    keep[drop] = False
+    kept = np.nonzero(keep)[0]
+    extra = Segments(np.array(new_s).reshape(-1, 2), np.array(new_e).reshape(-1, 2), np.zeros(len(new_s)),
+                     np.array(new_src, dtype=np.int64))
+    out = Segments.concat([seg.take(kept), extra])
+    return out, np.concatenate([a[kept], np.array(new_a, dtype=a.dtype)]), \
+        np.concatenate([b[kept], np.array(new_b, dtype=b.dtype)]), trimmed, removed
+
+
+def _pick(cands: list[int], heading: np.ndarray, seg: Segments, ends: np.ndarray) -> int:
+    """At a branch node take the continuation that turns least (cands are end ids 2*i+side)."""
+    best, best_dot = cands[0], -2.0
+    for c in cands:
+        i, side = divmod(c, 2)
+        t = tangent_at_start(seg.start[i], seg.end[i], seg.bulge[i]) if side == 0 else \
+            -tangent_at_end(seg.start[i], seg.end[i], seg.bulge[i])
+        dot = float(np.dot(t, heading))
+        if dot > best_dot:
+            best, best_dot = c, dot
+    return best
+
+
+def chain(seg: Segments, tol: Tolerances) -> tuple[list[Chain], ChainReport]:
+    """Contours from loose segments (mm); duplicates removed, endpoints snapped within ``tol.gap``."""
+    rep = ChainReport()
+    if len(seg) == 0:
+        return [], rep
+    a, b, node_xy = snap_nodes(seg, tol.gap)
+    moved = np.hypot(*(node_xy[a] - seg.start).T) > 1e-12
+    rep.snapped = int(moved.sum() + (np.hypot(*(node_xy[b] - seg.end).T) > 1e-12).sum())
+    keep = _remove_exact(seg, a, b)
+    rep.exact_duplicates = int(len(seg) - len(keep) - np.count_nonzero(a == b))
+    seg, a, b = seg.take(keep), a[keep], b[keep]
+    seg, a, b, rep.overlaps, rep.overlap_length = _trim_overlaps(seg, node_xy, a, b, tol.duplicate)
+    # snap geometry onto the nodes so chains close exactly
+    seg = Segments(node_xy[a], node_xy[b], seg.bulge, seg.src)
+    n = len(seg)
+    ends = np.concatenate([a, b])  # end id e: segment e % n, side e // n ... use 2*i+side below
+    end_node = np.empty(2 * n, dtype=np.int64)
+    end_node[0::2] = a
+    end_node[1::2] = b
+    order = np.argsort(end_node, kind="stable")
+    sorted_nodes = end_node[order]
+    starts = np.searchsorted(sorted_nodes, np.arange(len(node_xy)))
+    stops = np.searchsorted(sorted_nodes, np.arange(len(node_xy)), side="right")
+    degree = stops - starts
+    rep.branch_nodes = int(np.count_nonzero(degree > 2))
+    used = np.zeros(n, dtype=bool)
+    chains: list[Chain] = []
+    incident = order.tolist()
+    st, sp = starts.tolist(), stops.tolist()
+    end_node_l = end_node.tolist()
+    del ends
+
+    def walk(first_end: int) -> Chain:
+        idx: list[int] = []
+        fwd: list[bool] = []
+        e = first_end
+        start_node = end_node_l[e]
+        while True:
+            i, side = divmod(e, 2)
+            used[i] = True
+            idx.append(i)
+            fwd.append(side == 0)
+            other = e ^ 1
+            node = end_node_l[other]
+            if node == start_node:
+                return _build(seg, idx, fwd, True)
+            cands = [c for c in incident[st[node]:sp[node]] if not used[c // 2]]
+            if not cands:
+                return _build(seg, idx, fwd, False)
+            if len(cands) == 1:
+                e = cands[0]
+            else:
+                ii = other // 2
+                heading = tangent_at_end(seg.start[ii], seg.end[ii], seg.bulge[ii]) if other % 2 == 1 else \
+                    -tangent_at_start(seg.start[ii], seg.end[ii], seg.bulge[ii])
+                e = _pick(cands, heading, seg, end_node)
+
+    # open chains first: start at nodes of odd degree
+    for node in np.nonzero(degree % 2 == 1)[0].tolist():
+        for c in incident[st[node]:sp[node]]:
+            if not used[c // 2]:
+                chains.append(walk(c))
+    for i in range(n):
+        if not used[i]:
+            chains.append(walk(2 * i))
+    return chains, rep
+
+
+def _build(seg: Segments, idx: list[int], fwd: list[bool], closed: bool) -> Chain:
+    ii = np.array(idx, dtype=np.int64)
+    f = np.array(fwd, dtype=bool)
+    s = np.where(f[:, None], seg.start[ii], seg.end[ii])
+    e = np.where(f[:, None], seg.end[ii], seg.start[ii])
+    bl = np.where(f, seg.bulge[ii], -seg.bulge[ii])
+    return Chain(Segments(s, e, bl, seg.src[ii]), closed)
+
+
+__all__ = ["Chain", "ChainReport", "chain", "snap_nodes"]

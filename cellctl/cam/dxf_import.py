@@ -1,0 +1,324 @@
+"""DXF file to line/arc segments in mm (the only module of the CAM stage that touches ezdxf documents).
+
+Reads text and binary DXF with ``ezdxf.readfile``, falling back to ``ezdxf.recover``
+for damaged files (the repairs are reported); takes units from ``$INSUNITS`` /
+``$MEASUREMENT`` or an override; expands INSERTs (nested, scaled, rotated,
+mirrored, MINSERT arrays) with ezdxf's own ``virtual_entities``; handles OCS
+extrusion (0, 0, -1) by mapping through ``entity.ocs()``; keeps LINE/ARC/CIRCLE/
+bulges exact and fits SPLINE/ELLIPSE with biarcs within the chord tolerance.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import ezdxf
+import numpy as np
+from ezdxf import recover
+from ezdxf.entities import DXFGraphic
+from ezdxf.lldxf.const import DXFError as EzDXFError
+from ezdxf.math import Vec3
+
+from cellctl.cam.curves import bspline_segments, ellipse_segments, path_segments, polyline_spline_segments
+from cellctl.cam.segments import Segments, Source, point_at, split_bulge
+from cellctl.cam.tolerances import Tolerances
+from cellctl.errors import DxfError
+
+log = logging.getLogger("cellctl.cam")
+
+#: unit names an operator may give with ``--units``, to ezdxf InsertUnits codes
+UNIT_CODES: dict[str, int] = {
+    "in": 1, "inch": 1, "ft": 2, "mi": 3, "mm": 4, "cm": 5, "m": 6, "km": 7, "uin": 8, "mil": 9,
+    "yd": 10, "um": 13, "dm": 14,
+}
+_CODE_NAMES = {1: "in", 2: "ft", 3: "mi", 4: "mm", 5: "cm", 6: "m", 7: "km", 8: "uin", 9: "mil", 10: "yd",
+               13: "um", 14: "dm"}
+CUTTABLE = {"LINE", "ARC", "CIRCLE", "LWPOLYLINE", "POLYLINE", "SPLINE", "ELLIPSE", "POINT", "INSERT"}
+_FLAT = 1e-9
+
+
+@dataclass
+class Drawing:
+    """What the CAM stage takes from a DXF file: segments and pierce points in mm."""
+
+    path: str
+    segments: Segments
+    sources: list[Source]
+    points: np.ndarray                       # (P, 2) mm, POINT entities (pierce / drill marks)
+    point_src: np.ndarray                    # (P,) index into sources
+    units: str                               # unit of the file ("mm", "in", ...)
+    units_from: str                          # "$INSUNITS", "$MEASUREMENT" or "--units"
+    scale: float                             # file units -> mm
+    dxfversion: str = ""
+    repairs: list[str] = field(default_factory=list)
+    ignored: Counter = field(default_factory=Counter)   # entity types that are not cut
+    notes: list[str] = field(default_factory=list)      # degenerate entities skipped, with handles
+    layers: list[str] = field(default_factory=list)     # layers that held cut geometry
+
+
+def _check_complete(path: Path) -> list[str]:
+    """Reject a truncated file before ezdxf guesses at it; return repairs to report."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as fh:
+            head = fh.read(22)
+            fh.seek(max(0, size - 64))
+            tail = fh.read()
+    except OSError as err:
+        raise DxfError(f"{path}: cannot read: {err.strerror}") from err
+    if size == 0:
+        raise DxfError(f"{path}: empty file, not a DXF drawing")
+    if head.startswith(b"AutoCAD Binary DXF"):
+        if not tail.rstrip(b"\0").endswith(b"EOF"):
+            raise DxfError(f"{path}: truncated binary DXF: no EOF marker at the end")
+        return []
+    last = [ln.strip() for ln in tail.replace(b"\r", b"").split(b"\n") if ln.strip()]
+    if last and last[-1].upper() == b"EOF":
+        return []
+    if last and last[-1].upper() == b"ENDSEC":
+        return ["missing EOF marker after the last section (accepted)"]
+    raise DxfError(f"{path}: truncated DXF: the file ends inside a section (no ENDSEC/EOF at the end)")
+
+
+def read_document(path: str | Path) -> tuple[ezdxf.document.Drawing, list[str]]:
+    """Open a DXF (text or binary); damaged files go through ``ezdxf.recover``. Returns (doc, repairs)."""
+    p = Path(path)
+    if not p.is_file():
+        raise DxfError(f"{p}: no such DXF file")
+    repairs = _check_complete(p)
+    try:
+        return ezdxf.readfile(p), repairs
+    except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError) as err:
+        first = f"{type(err).__name__}: {err}"
+    try:
+        doc, auditor = recover.readfile(p)
+    except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError, OSError) as err:
+        raise DxfError(f"{p}: not a DXF file or damaged beyond recovery: {type(err).__name__}: {err}") from err
+    repairs.append(f"read with ezdxf.recover ({first})")
+    repairs.extend(f"fixed: {fix.message}" for fix in auditor.fixes)
+    repairs.extend(f"error: {e.message}" for e in auditor.errors)
+    return doc, repairs
+
+
+def drawing_units(doc: ezdxf.document.Drawing, path: str, override: str | None) -> tuple[str, str, float]:
+    """(unit name, where it came from, factor to mm); raises DxfError when the drawing says nothing."""
+    if override:
+        code = UNIT_CODES.get(override.lower())
+        if code is None:
+            raise DxfError(f"{path}: unknown unit '{override}' (use one of {', '.join(sorted(UNIT_CODES))})")
+        return _CODE_NAMES[code], "--units", float(ezdxf.units.conversion_factor(code, 4))
+    ins = doc.header.get("$INSUNITS", None)
+    if ins is not None and int(ins) != 0:
+        if int(ins) not in _CODE_NAMES:
+            raise DxfError(f"{path}: $INSUNITS={ins} is not a length unit this stage supports; pass --units")
+        return _CODE_NAMES[int(ins)], "$INSUNITS", float(ezdxf.units.conversion_factor(int(ins), 4))
+    meas = doc.header.get("$MEASUREMENT", None)
+    if meas is not None:
+        code = 4 if int(meas) == 1 else 1
+        return _CODE_NAMES[code], "$MEASUREMENT", float(ezdxf.units.conversion_factor(code, 4))
+    raise DxfError(f"{path}: drawing has no units ($INSUNITS unset or unitless, no $MEASUREMENT); "
+                   f"pass --units mm|in|cm|m|ft")
+
+
+class _Collector:
+    """Accumulates segments (file units, WCS XY) and their sources while walking entities."""
+
+    def __init__(self, tol: Tolerances, scale: float) -> None:
+        self.tol = tol
+        self.scale = scale
+        self.sources: list[Source] = []
+        self.s: list[list[float]] = []
+        self.e: list[list[float]] = []
+        self.b: list[float] = []
+        self.src: list[int] = []
+        self.parts: list[Segments] = []
+        self.points: list[tuple[float, float]] = []
+        self.point_src: list[int] = []
+        self.ignored: Counter = Counter()
+        self.notes: list[str] = []
+        self.layers: set[str] = set()
+
+    def source(self, ent: DXFGraphic, top: DXFGraphic | None, layer: str) -> int:
+        if top is None:
+            self.sources.append(Source(str(ent.dxf.handle), ent.dxftype(), layer))
+        else:
+            self.sources.append(Source(str(top.dxf.handle), f"INSERT/{ent.dxftype()}", layer))
+        self.layers.add(layer)
+        return len(self.sources) - 1
+
+    def add(self, p: Vec3 | tuple, q: Vec3 | tuple, bulge: float, src: int) -> None:
+        if abs(p[0] - q[0]) < _FLAT and abs(p[1] - q[1]) < _FLAT:
+            return
+        if abs(bulge) > 1.0 + 1e-12:  # sweep > 180 deg: split in two so the bulge stays finite
+            b1, b2 = split_bulge(bulge, 0.5)
+            m = point_at(np.array([p[0], p[1]]), np.array([q[0], q[1]]), bulge, 0.5)
+            self.add(p, (m[0], m[1]), b1, src)
+            self.add((m[0], m[1]), q, b2, src)
+            return
+        self.s.append([p[0], p[1]])
+        self.e.append([q[0], q[1]])
+        self.b.append(bulge)
+        self.src.append(src)
+
+    def result(self) -> tuple[Segments, np.ndarray, np.ndarray]:
+        own = Segments(np.array(self.s, dtype=float).reshape(-1, 2), np.array(self.e, dtype=float).reshape(-1, 2),
+                       np.array(self.b, dtype=float), np.array(self.src, dtype=np.int64))
+        seg = Segments.concat([own, *self.parts]).transformed(self.scale)
+        pts = np.array(self.points, dtype=float).reshape(-1, 2) * self.scale
+        return seg, pts, np.array(self.point_src, dtype=np.int64)
+
+
+def _planar(ent: DXFGraphic) -> tuple[bool, float]:
+    """(extrusion parallel to Z, +1 or -1 for the direction arcs turn in WCS)."""
+    ex = Vec3(ent.dxf.get("extrusion", (0, 0, 1)))
+    if abs(ex.x) < 1e-9 and abs(ex.y) < 1e-9 and abs(ex.z) > 0:
+        return True, 1.0 if ex.z > 0 else -1.0
+    return False, 1.0
+
+
+def _add_entity(col: _Collector, ent: DXFGraphic, top: DXFGraphic | None, layer: str) -> None:
+    kind = ent.dxftype()
+    tol = col.tol.chord / col.scale  # in file units
+    if kind == "LINE":
+        src = col.source(ent, top, layer)
+        col.add(ent.dxf.start, ent.dxf.end, 0.0, src)
+    elif kind in ("ARC", "CIRCLE"):
+        src = col.source(ent, top, layer)
+        planar, turn = _planar(ent)
+        if not planar:  # tilted arc: an ellipse in XY, linearised within the chord tolerance
+            col.parts.append(path_segments(ent, tol, src))
+            return
+        if kind == "CIRCLE":
+            if ent.dxf.radius <= 0:
+                col.notes.append(f"{col.sources[src].describe()}: zero radius, skipped")
+                return
+            angles = [0.0, 180.0, 360.0]
+        else:
+            a0 = ent.dxf.start_angle
+            span = (ent.dxf.end_angle - a0) % 360.0 or 360.0
+            angles = [a0, a0 + span / 2, a0 + span]
+        v = list(ent.vertices(angles))  # WCS, through the OCS
+        half = float(np.tan(np.radians(angles[1] - angles[0]) / 4.0)) * turn
+        col.add(v[0], v[1], half, src)
+        col.add(v[1], v[2], half, src)
+    elif kind == "LWPOLYLINE":
+        src = col.source(ent, top, layer)
+        _, turn = _planar(ent)
+        ocs = ent.ocs()
+        elev = ent.dxf.elevation
+        raw = list(ent.get_points("xyb"))
+        pts = list(ocs.points_to_wcs(Vec3(x, y, elev) for x, y, _ in raw))
+        bulges = [b * turn for _, _, b in raw]
+        _add_vertices(col, pts, bulges, bool(ent.closed), src)
+    elif kind == "POLYLINE":
+        src = col.source(ent, top, layer)
+        _add_polyline(col, ent, src, tol)
+    elif kind == "SPLINE":
+        src = col.source(ent, top, layer)
+        try:
+            bs = ent.construction_tool()
+        except (EzDXFError, ValueError, IndexError, ZeroDivisionError) as err:
+            raise DxfError(f"{col.sources[src].describe()}: invalid spline: {err}") from err
+        col.parts.append(bspline_segments(bs, tol, src))
+    elif kind == "ELLIPSE":
+        src = col.source(ent, top, layer)
+        col.parts.append(ellipse_segments(ent, tol, src))
+    elif kind == "POINT":
+        src = col.source(ent, top, layer)
+        loc = ent.dxf.location
+        col.points.append((loc.x, loc.y))
+        col.point_src.append(src)
+    else:
+        col.ignored[kind] += 1
+
+
+def _add_vertices(col: _Collector, pts: list[Vec3], bulges: list[float], closed: bool, src: int) -> None:
+    n = len(pts)
+    if n < 2:
+        col.notes.append(f"{col.sources[src].describe()}: {n} vertex polyline, nothing to cut, skipped")
+        return
+    for i in range(n - 1):
+        col.add(pts[i], pts[i + 1], bulges[i], src)
+    if closed:
+        col.add(pts[-1], pts[0], bulges[-1], src)
+
+
+def _add_polyline(col: _Collector, ent: DXFGraphic, src: int, tol: float) -> None:
+    if ent.is_poly_face_mesh or ent.is_polygon_mesh:
+        col.ignored[f"POLYLINE({'polyface' if ent.is_poly_face_mesh else 'mesh'})"] += 1
+        col.sources.pop()
+        return
+    if ent.is_3d_polyline:
+        pts = [v.dxf.location for v in ent.vertices if not v.dxf.flags & 16]
+        _add_vertices(col, pts, [0.0] * len(pts), bool(ent.is_closed), src)
+        return
+    _, turn = _planar(ent)
+    ocs = ent.ocs()
+    elev = ent.dxf.elevation.z if hasattr(ent.dxf.elevation, "z") else float(ent.dxf.elevation)
+    verts = list(ent.vertices)
+    fit = [v for v in verts if not v.dxf.flags & 16]           # drop spline frame control points
+    frame = [v for v in verts if v.dxf.flags & 16]
+    if ent.dxf.flags & 4 and frame and not any(v.dxf.flags & 8 for v in fit):
+        ctrl = list(ocs.points_to_wcs(Vec3(v.dxf.location.x, v.dxf.location.y, elev) for v in frame))
+        col.parts.append(polyline_spline_segments(ctrl, int(ent.dxf.get("smooth_type", 6)),
+                                                  bool(ent.is_closed), tol, src))
+        return
+    pts = list(ocs.points_to_wcs(Vec3(v.dxf.location.x, v.dxf.location.y, elev) for v in fit))
+    bulges = [float(v.dxf.get("bulge", 0.0)) * turn for v in fit]
+    _add_vertices(col, pts, bulges, bool(ent.is_closed), src)
+
+
+def _walk(col: _Collector, entities: Iterable[DXFGraphic], top: DXFGraphic | None, parent_layer: str | None,
+          layers: set[str] | None, depth: int) -> None:
+    for ent in entities:
+        layer = ent.dxf.get("layer", "0")
+        if parent_layer is not None and layer == "0":
+            layer = parent_layer  # block entities on layer 0 take the INSERT's layer
+        if ent.dxftype() == "INSERT":
+            if depth > 32:
+                raise DxfError(f"INSERT #{(top or ent).dxf.handle}: blocks nested deeper than 32 levels")
+            try:
+                for vi in ent.multi_insert():
+                    _walk(col, vi.virtual_entities(), top or ent, layer, layers, depth + 1)
+            except (EzDXFError, ValueError, KeyError, ZeroDivisionError) as err:
+                raise DxfError(f"INSERT #{(top or ent).dxf.handle} of block '{ent.dxf.name}' on layer "
+                               f"'{layer}': cannot expand: {err}") from err
+            continue
+        if layers is not None and layer.lower() not in layers:
+            continue
+        _add_entity(col, ent, top, layer)
+
+
+def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | None = None,
+                 layers: Iterable[str] | None = None) -> Drawing:
+    """Read ``path`` into a :class:`Drawing` (segments in mm, work XY = DXF WCS XY)."""
+    tol = tol or Tolerances()
+    doc, repairs = read_document(path)
+    name, how, scale = drawing_units(doc, str(path), units)
+    wanted = {lay.lower() for lay in layers} if layers else None
+    if wanted is not None:
+        known = {lay.dxf.name.lower() for lay in doc.layers}
+        missing = sorted(wanted - known)
+        if missing:
+            raise DxfError(f"{path}: no layer named {', '.join(repr(m) for m in missing)} "
+                           f"(layers: {', '.join(sorted(lay.dxf.name for lay in doc.layers))})")
+    col = _Collector(tol, scale)
+    try:
+        _walk(col, doc.modelspace(), None, None, wanted, 0)
+    except DxfError as err:
+        raise DxfError(f"{path}: {err}") from err
+    seg, pts, psrc = col.result()
+    return Drawing(str(path), seg, col.sources, pts, psrc, name, how, scale, doc.dxfversion, repairs,
+                   col.ignored, col.notes, sorted(col.layers))
+
+
+def iter_layers(doc: ezdxf.document.Drawing) -> Iterator[str]:
+    for lay in doc.layers:
+        yield lay.dxf.name
+
+
+__all__ = ["Drawing", "load_drawing", "read_document", "drawing_units", "UNIT_CODES"]

@@ -1,0 +1,156 @@
+"""Compensated contours to cuts: direction, start point, leads, tabs (all lengths mm).
+
+Outer contours are cut clockwise and holes counter-clockwise, so the part is
+always on the right of the tool and the waste on the left; leads and lead-outs
+sit on the waste side and are shortened (or dropped, with a note) where they
+would touch the part.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from cellctl.cam.segments import (Segments, flatten, lengths, point_at, split_bulge, tangent_at_end,
+                                  tangent_at_start)
+
+
+@dataclass
+class Cut:
+    """One contour to cut, starting at its entry point, in cutting direction."""
+
+    role: str                       # outer | hole | open
+    part: int
+    path: Segments
+    lead_in: Segments = field(default_factory=Segments.empty)
+    lead_out: Segments = field(default_factory=Segments.empty)
+    tabs: list[tuple[float, float]] = field(default_factory=list)  # (from, to) arc length along path, mm
+    src: int = 0
+    note: str = ""
+
+
+def oriented(seg: Segments, role: str) -> Segments:
+    """Cutting direction for a counter-clockwise contour: outer clockwise, hole counter-clockwise."""
+    return seg.reversed() if role == "outer" else seg
+
+
+def candidates(seg: Segments) -> np.ndarray:
+    """Entry candidates (mm): every vertex, then every segment midpoint."""
+    return np.vstack([seg.start, _mid_vec(seg)])
+
+
+def _mid_vec(seg: Segments) -> np.ndarray:
+    chord = seg.end - seg.start
+    mid = 0.5 * (seg.start + seg.end)
+    n = np.stack([chord[:, 1], -chord[:, 0]], axis=1)
+    nl = np.maximum(np.hypot(*n.T), 1e-300)
+    sag = np.hypot(*chord.T) / 2 * seg.bulge  # sagitta = (d/2) * bulge, towards the right of the chord for b>0
+    return mid + n / nl[:, None] * sag[:, None]
+
+
+def rotate_to(seg: Segments, cand: int) -> Segments:
+    """The closed path starting at candidate ``cand`` (vertex k, or midpoint of segment k - n)."""
+    n = len(seg)
+    if cand < n:
+        idx = np.r_[cand:n, 0:cand]
+        return seg.take(idx)
+    k = cand - n
+    m = point_at(seg.start[k], seg.end[k], float(seg.bulge[k]), 0.5)
+    b1, b2 = split_bulge(float(seg.bulge[k]), 0.5)
+    head = Segments(np.array([m]), seg.end[k:k + 1].copy(), np.array([b2]), seg.src[k:k + 1].copy())
+    tail = Segments(seg.start[k:k + 1].copy(), np.array([m]), np.array([b1]), seg.src[k:k + 1].copy())
+    rest = seg.take(np.r_[k + 1:n, 0:k])
+    return Segments.concat([head, rest, tail])
+
+
+def _lead_geometry(p: np.ndarray, t: np.ndarray, kind: str, size: float) -> tuple[Segments, Segments]:
+    n = np.array([-t[1], t[0]])  # left of travel: the waste side
+    if kind == "arc":
+        s = p + size * n - size * t
+        e = p + size * n + size * t
+        b = float(np.tan(np.pi / 8))
+        return (Segments(np.array([s]), np.array([p]), np.array([b]), np.zeros(1, dtype=np.int64)),
+                Segments(np.array([p]), np.array([e]), np.array([b]), np.zeros(1, dtype=np.int64)))
+    s = p + size * (n - t) / np.sqrt(2)
+    e = p + size * (n + t) / np.sqrt(2)
+    return (Segments(np.array([s]), np.array([p]), np.zeros(1), np.zeros(1, dtype=np.int64)),
+            Segments(np.array([p]), np.array([e]), np.zeros(1), np.zeros(1, dtype=np.int64)))
+
+
+def add_leads(cut: Cut, kind: str, size: float, chord: float) -> None:
+    """Lead-in/out on the waste side; shortened up to three times where it would touch the part."""
+    if kind == "none" or size <= 0 or cut.role == "open":
+        return
+    path = cut.path
+    p = path.start[0]
+    t = tangent_at_start(path.start[0], path.end[0], float(path.bulge[0]))
+    te = tangent_at_end(path.start[-1], path.end[-1], float(path.bulge[-1]))
+    ring = flatten(path, chord)
+    if len(ring) < 4:
+        return
+    region = shapely.Polygon(ring)
+    if not region.is_valid:
+        region = region.buffer(0)
+    inner = region.buffer(-1e-4)
+    outer = region.buffer(1e-4)
+    for k in range(4):
+        sz = size / (2**k)
+        lin, _ = _lead_geometry(p, t, kind, sz)
+        _, lout = _lead_geometry(p, te, kind, sz)
+        pts_in = shapely.LineString(flatten(lin, chord)[:-1].tolist() + [p.tolist()])
+        pts_out = shapely.LineString([p.tolist()] + flatten(lout, chord)[1:].tolist())
+        if cut.role == "outer":
+            ok = not inner.intersects(pts_in) and not inner.intersects(pts_out)
+        else:
+            ok = outer.contains(pts_in) and outer.contains(pts_out)
+        if ok:
+            cut.lead_in, cut.lead_out = lin, lout
+            if k:
+                cut.note = f"lead shortened to {sz:.3f} mm to stay in the waste"
+            return
+    cut.note = "no room for a lead on the waste side: pierced on the contour"
+
+
+def add_tabs(cut: Cut, count: int, width: float) -> None:
+    """``count`` tabs of ``width`` mm evenly along an outer contour, away from its start."""
+    if count <= 0 or width <= 0 or cut.role != "outer":
+        return
+    total = float(lengths(cut.path).sum())
+    if count * width > 0.5 * total:
+        cut.note = f"tabs skipped: {count} x {width:.3f} mm is more than half of the {total:.3f} mm contour"
+        return
+    cut.tabs = [(total * (k + 0.5) / count - width / 2, total * (k + 0.5) / count + width / 2) for k in range(count)]
+
+
+def split_at_lengths(seg: Segments, marks: list[float]) -> list[Segments]:
+    """Pieces of a path cut at the given arc lengths (mm, increasing, inside the path)."""
+    seg_len = lengths(seg)
+    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+    pieces: list[Segments] = []
+    cur_s, cur_e, cur_b, cur_src = [], [], [], []
+    mi = 0
+    for k in range(len(seg)):
+        s, e, b = seg.start[k], seg.end[k], float(seg.bulge[k])
+        a0, a1 = cum[k], cum[k + 1]
+        while mi < len(marks) and a0 < marks[mi] < a1 - 1e-9:
+            f = (marks[mi] - a0) / (a1 - a0)
+            m = point_at(s, e, b, f)
+            b1, b2 = split_bulge(b, f)
+            cur_s.append(s), cur_e.append(m), cur_b.append(b1), cur_src.append(seg.src[k])
+            pieces.append(Segments(np.array(cur_s), np.array(cur_e), np.array(cur_b), np.array(cur_src)))
+            cur_s, cur_e, cur_b, cur_src = [], [], [], []
+            s, b, a0 = m, b2, marks[mi]
+            mi += 1
+        cur_s.append(s), cur_e.append(e), cur_b.append(b), cur_src.append(seg.src[k])
+        while mi < len(marks) and abs(marks[mi] - a1) <= 1e-9:
+            pieces.append(Segments(np.array(cur_s), np.array(cur_e), np.array(cur_b), np.array(cur_src)))
+            cur_s, cur_e, cur_b, cur_src = [], [], [], []
+            mi += 1
+    if cur_s:
+        pieces.append(Segments(np.array(cur_s), np.array(cur_e), np.array(cur_b), np.array(cur_src)))
+    return pieces
+
+
+__all__ = ["Cut", "oriented", "candidates", "rotate_to", "add_leads", "add_tabs", "split_at_lengths"]
