@@ -160,75 +160,90 @@ class ModbusStreamer:
 
     # --- the loop -----------------------------------------------------------------------------
 
+    def open_job(self, origin: JobOrigin) -> None:
+        """Get ready to stream from the controller's counts (its ``accepted`` says what it has)."""
+        self.origin = origin
+        self.t0 = time.monotonic()
+        st = self.read_status()
+        self.next_i = st.accepted - origin.seq0
+        if not 0 <= self.next_i <= len(self.blocks):
+            raise DeviceError(f"{self.link.spec}: controller's block count {st.accepted} does not match the job "
+                              f"(origin {origin.seq0}, {len(self.blocks)} blocks)")
+        self.free = st.free
+        self.started = st.state != "idle"
+        self.state: str | None = None
+        self._last_progress = 0.0
+
+    def step(self) -> str | None:
+        """One unit of work (a block write or a status read); the end state once the job is over."""
+        if self.state is not None:
+            return self.state
+        rmap, total, origin = self.rmap, len(self.blocks), self.origin
+        if self._apply_commands():
+            return self._finish("stopped", self.read_status())
+        st = self.last_status
+        assert st is not None
+        if self.next_i < total and self.free > 0 and st.state != "alarm":
+            seq = origin.seq0 + self.next_i + 1
+            slot = (seq - 1) % rmap.slots
+            n = min(self.free, rmap.blocks_per_write, total - self.next_i, rmap.slots - slot)
+            regs: list[int] = []
+            for k in range(n):
+                regs += encode_block(self.blocks[self.next_i + k], seq + k, rmap)
+            try:
+                self.link.write(rmap.slot_address(seq), regs)
+                self.writes += 1
+                self.next_i += n
+                self.free -= n
+            except ModbusExceptionResponse as err:
+                if err.code != ILLEGAL_VALUE:
+                    raise
+                self.free = 0   # out of step (a gap): the status read resynchronises
+            if not self.started and (self.next_i == total or self.free == 0):
+                self.command("start")
+                self.started = True
+            return None
+        st = self.read_status()
+        if st.state == "alarm":
+            return self._finish("alarm", st)
+        self.next_i = max(0, st.accepted - origin.seq0)
+        self.free = st.free
+        executed = st.executed - origin.exec0
+        now = time.monotonic()
+        if self.on_progress is not None and now - self._last_progress > 0.05:
+            self.on_progress(StreamProgress(total, self.next_i, executed, st))
+            self._last_progress = now
+        if executed >= total:
+            return self._finish("done", st)
+        if self.started and st.state == "idle":
+            return self._finish("stopped", st)   # stopped from elsewhere (panel, another master)
+        if self.free == 0 or self.next_i >= total:
+            time.sleep(self.poll)
+        return None
+
+    def _finish(self, state: str, st: ControllerStatus) -> str:
+        self.state = state
+        c = self.link.counters
+        origin = self.origin
+        self.report = StreamReport(
+            state=state, total=len(self.blocks), sent=max(0, st.accepted - origin.seq0),
+            executed=st.executed - origin.exec0, elapsed_s=time.monotonic() - self.t0, writes=self.writes,
+            status_reads=self.status_reads, timeouts=c.timeouts, reconnects=c.reconnects, busy=c.busy,
+            origin=asdict(origin), last_status=asdict(st))
+        if self.on_progress is not None:
+            self.on_progress(StreamProgress(len(self.blocks), self.report.sent, self.report.executed, st))
+        return state
+
     def run(self, origin: JobOrigin) -> StreamReport:
         """Stream until every block of the job is executed, the job is stopped, or an alarm."""
-        t0 = time.monotonic()
-        rmap, total = self.rmap, len(self.blocks)
-        st = self.read_status()
-        next_i = st.accepted - origin.seq0
-        if not 0 <= next_i <= total:
-            raise DeviceError(f"{self.link.spec}: controller's block count {st.accepted} does not match the job "
-                              f"(origin {origin.seq0}, {total} blocks)")
-        free = st.free
-        started = st.state != "idle"
-        state = "done"
-        last_progress = 0.0
-        while True:
-            stop = self._apply_commands()
-            if stop:
-                state = "stopped"
-                st = self.read_status()
-                break
-            if next_i < total and free > 0 and st.state != "alarm":
-                seq = origin.seq0 + next_i + 1
-                slot = (seq - 1) % rmap.slots
-                n = min(free, rmap.blocks_per_write, total - next_i, rmap.slots - slot)
-                regs: list[int] = []
-                for k in range(n):
-                    regs += encode_block(self.blocks[next_i + k], seq + k, rmap)
-                try:
-                    self.link.write(rmap.slot_address(seq), regs)
-                    self.writes += 1
-                    next_i += n
-                    free -= n
-                except ModbusExceptionResponse as err:
-                    if err.code != ILLEGAL_VALUE:
-                        raise
-                    free = 0   # out of step (a gap): the status read below resynchronises
-                if not started and (next_i == total or free == 0):
-                    self.command("start")
-                    started = True
-                continue
-            st = self.read_status()
-            if st.state == "alarm":
-                state = "alarm"
-                break
-            next_i = max(0, st.accepted - origin.seq0)
-            free = st.free
-            executed = st.executed - origin.exec0
-            now = time.monotonic()
-            if self.on_progress is not None and (now - last_progress > 0.1 or executed >= total):
-                self.on_progress(StreamProgress(total, next_i, executed, st))
-                last_progress = now
-            if executed >= total:
-                break
-            if started and st.state == "idle":
-                state = "stopped"   # stopped from elsewhere (panel, another master)
-                break
-            if free == 0 or next_i >= total:
-                time.sleep(self.poll)
-        c = self.link.counters
-        report = StreamReport(
-            state=state, total=total, sent=max(0, st.accepted - origin.seq0), executed=st.executed - origin.exec0,
-            elapsed_s=time.monotonic() - t0, writes=self.writes, status_reads=self.status_reads,
-            timeouts=c.timeouts, reconnects=c.reconnects, busy=c.busy, origin=asdict(origin),
-            last_status=asdict(st))
-        self.report = report
-        if self.on_progress is not None:
-            self.on_progress(StreamProgress(total, report.sent, report.executed, st))
-        if state == "alarm":
+        self.open_job(origin)
+        while self.step() is None:
+            pass
+        assert self.report is not None and self.last_status is not None
+        if self.state == "alarm":
+            st = self.last_status
             raise ControllerAlarm(f"{self.link.spec}: controller alarm {st.alarm} at line {st.line}", code=st.alarm)
-        return report
+        return self.report
 
     def _apply_commands(self) -> bool:
         with self._cmd_lock:

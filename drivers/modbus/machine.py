@@ -1,0 +1,323 @@
+"""A Modbus cutter as a :class:`~cellctl.machine.MachineBackend`, so a :class:`MachineController`
+(the CLI, the terminal UI) drives it exactly like a GRBL machine.
+
+The program's lines go through :func:`drivers.modbus.program.program_blocks`; the job's observer (the
+journal) hears ``on_sent`` before a line's first block is written, ``on_ack`` once the controller has
+executed the line's last block, ``on_position`` with each status read (throttled) and ``on_end``.
+The job's place in the controller's counters (:class:`JobOrigin`) is kept in ``JOB_DIR/modbus-origin.json``
+so a new process can resume after the old one died. Positions mm, times s.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import logging
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from cellctl.errors import ConfigError, ControllerAlarm, DeviceError, JournalError, LinkLost
+from cellctl.fsio import atomic_write
+from cellctl.gcode import Interpreter
+from cellctl.machine.backend import MachineBackend
+from cellctl.machine.snapshot import (JOB_ALARM, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST, JOB_NONE, JOB_RUNNING,
+                                      JOB_STOPPED, AlarmInfo, Job, MachineSnapshot)
+from cellctl.modbus_profiles import ControllerStatus, MotionBlock, RegisterMap, load_regmap
+from cellctl.profile import MachineProfile, load_profile
+from drivers.grbl.program import ProgramLine
+from drivers.modbus.link import ModbusLink
+from drivers.modbus.program import ModbusProgram, program_blocks
+from drivers.modbus.streamer import JobOrigin, ModbusStreamer, StreamProgress
+
+log = logging.getLogger("cellctl.machine.modbus")
+ORIGIN_FILE = "modbus-origin.json"
+STATE_NAMES = {"idle": "Idle", "run": "Run", "hold": "Hold:1", "held": "Hold:0", "alarm": "Alarm"}
+
+
+def save_origin(job_dir: Path, origin: JobOrigin, program: str) -> None:
+    """Record where the job sits in the controller's counters (atomic)."""
+    with atomic_write(job_dir / ORIGIN_FILE) as fh:
+        json.dump({**asdict(origin), "program": program}, fh)
+
+
+def load_origin(job_dir: Path) -> JobOrigin:
+    path = job_dir / ORIGIN_FILE
+    try:
+        data = json.loads(path.read_text())
+        return JobOrigin(int(data["job_id"]), int(data["seq0"]), int(data["exec0"]))
+    except OSError as err:
+        raise JournalError(f"{path}: no Modbus job origin to resume from: {err.strerror}") from err
+    except (ValueError, KeyError, TypeError) as err:
+        raise JournalError(f"{path}: corrupt Modbus job origin: {err}") from err
+
+
+class ModbusMachine(MachineBackend):
+    """One Modbus motion controller at ``url`` laid out by ``rmap``; ``machine`` gives the work origin."""
+
+    def __init__(self, url: str, rmap: RegisterMap | None = None, machine: MachineProfile | None = None,
+                 job_dir: str | Path | None = None, poll_s: float = 0.1, slice_s: float = 0.03,
+                 link: ModbusLink | None = None) -> None:
+        self.rmap = rmap or load_regmap()
+        self.machine = machine or load_profile()
+        self.link = link or ModbusLink(url, device_id=self.rmap.device_id)
+        self.url = url
+        self.job_dir = Path(job_dir) if job_dir else None
+        self.poll_s, self.slice_s = poll_s, slice_s
+        self.status: ControllerStatus | None = None
+        self._link_state = "closed"
+        self._job: Job | None = None
+        self._job_state = JOB_NONE
+        self._streamer: ModbusStreamer | None = None
+        self._program: ModbusProgram | None = None
+        self._texts: dict[int, str] = {}
+        self._cum: list[int] = []          # blocks up to and including each program line
+        self._sent_lines = 0               # program lines reported on_sent
+        self._acked_lines = 0              # program lines reported on_ack
+        self._message = ""
+        self._alarm: AlarmInfo | None = None
+        self._t0 = 0.0
+        self._t1: float | None = None
+        self._last_poll = 0.0
+        self._last_pos = 0.0
+
+    # --- connection ---------------------------------------------------------------------------
+
+    def connect(self) -> None:
+        self.link.connect()
+        self._link_state = "connected"
+        self.status = self._scratch().read_status()
+
+    def _scratch(self) -> ModbusStreamer:
+        return ModbusStreamer(self.link, self.rmap, [])
+
+    def close(self) -> None:
+        self.link.close()
+        self._link_state = "closed"
+
+    def rearm(self) -> None:
+        self.link.close()
+        self.connect()
+        self._message = "link re-armed"
+
+    def on_link_lost(self, err: Exception) -> None:
+        self._link_state = "link lost"
+        self._message = f"link lost: {err}"
+        if self._job_state in (JOB_RUNNING, JOB_HOLD):
+            self._end(JOB_LINK_LOST, self._message)
+
+    # --- jobs ---------------------------------------------------------------------------------
+
+    def _prepare(self, job: Job) -> ModbusStreamer:
+        if self._job_state in (JOB_RUNNING, JOB_HOLD):
+            raise DeviceError(f"{self.url}: a job is already running")
+        st = self._scratch().read_status()
+        interp = Interpreter(position=st.position, wcs={"G54": self.machine.work_origin})
+        lines = list(job.lines)
+        self._texts = {pl.source: pl.text for pl in lines}
+        self._program = program_blocks(((pl.source, pl.text) for pl in lines), self.rmap, interp,
+                                       self.machine.kinematics.arc_tolerance, job.name)
+        counts: dict[int, int] = {}
+        for b in self._program.blocks:
+            counts[b.line] = counts.get(b.line, 0) + 1
+        self._cum, total = [], 0
+        for n in self._program.lines:
+            total += counts.get(n, 0)
+            self._cum.append(total)
+        self._job = job
+        self._sent_lines = self._acked_lines = 0
+        self._alarm = None
+        self._t0, self._t1 = time.monotonic(), None
+        return ModbusStreamer(self.link, self.rmap, self._program.blocks, on_progress=self._on_progress)
+
+    def start(self, job: Job, job_id: int | None = None) -> None:
+        streamer = self._prepare(job)
+        origin = streamer.begin(job_id or (int(time.time()) % 65535 + 1))
+        self._save(origin, job.name)
+        self._open(streamer, origin, f"streaming {job.name}: {len(streamer.blocks)} blocks")
+
+    def resume_job(self, job: Job, executed_lines: int) -> str:
+        """Continue a job a dead process was streaming; ``executed_lines``: program lines the journal
+        saw executed. Returns how it resumed (the controller's own counts win when it still has the job)."""
+        if self.job_dir is None:
+            raise ConfigError("resuming a Modbus job needs its job folder")
+        origin = load_origin(self.job_dir)
+        streamer = self._prepare(job)
+        known = self._cum[executed_lines - 1] if 0 < executed_lines <= len(self._cum) else 0
+        origin, how = streamer.reattach(origin, known)
+        self._save(origin, job.name)
+        self._open(streamer, origin, f"resumed {job.name}: {how}")
+        # lines the controller already executed are not reported again
+        st = streamer.last_status
+        done = st.executed - origin.exec0 if st else 0
+        self._acked_lines = bisect.bisect_right(self._cum, done)
+        self._sent_lines = self._acked_lines
+        return how
+
+    def _save(self, origin: JobOrigin, name: str) -> None:
+        if self.job_dir is not None:
+            save_origin(self.job_dir, origin, name)
+
+    def _open(self, streamer: ModbusStreamer, origin: JobOrigin, message: str) -> None:
+        streamer.open_job(origin)
+        self._streamer = streamer
+        self._job_state = JOB_RUNNING
+        self._message = message
+        log.info("%s", message)
+
+    def _end(self, state: str, message: str) -> None:
+        self._job_state = state
+        self._t1 = time.monotonic()
+        self._message = message
+        if self._job is not None and self._job.observer is not None:
+            self._job.observer.on_end(state, message)
+
+    def busy(self) -> bool:
+        return self._job_state in (JOB_RUNNING, JOB_HOLD)
+
+    def service(self, now: float) -> None:
+        s = self._streamer
+        if s is None or self._job_state not in (JOB_RUNNING, JOB_HOLD):
+            if now - self._last_poll >= self.poll_s and self._link_state == "connected":
+                self._last_poll = now
+                self.status = self._scratch().read_status()
+            else:
+                time.sleep(0.005)
+            return
+        deadline = time.monotonic() + self.slice_s
+        try:
+            while time.monotonic() < deadline:
+                self._report_sent(s)
+                end = s.step()
+                if s.last_status is not None:
+                    self.status = s.last_status
+                if end is not None:
+                    self._finish(end)
+                    return
+        except ControllerAlarm as err:
+            self._end(JOB_ALARM, str(err))
+
+    def _report_sent(self, s: ModbusStreamer) -> None:
+        """on_sent (write-ahead) for every line whose first block is in the next write."""
+        obs = self._job.observer if self._job else None
+        if obs is None or self._program is None:
+            return
+        upto = min(len(s.blocks), s.next_i + self.rmap.blocks_per_write)
+        lines = self._program.lines
+        while self._sent_lines < len(lines):
+            k = self._sent_lines
+            first = self._cum[k - 1] if k else 0
+            if first >= upto and not (s.next_i >= len(s.blocks)):
+                break
+            obs.on_sent(ProgramLine(self._texts[lines[k]], lines[k]))
+            self._sent_lines += 1
+
+    def _on_progress(self, p: StreamProgress) -> None:
+        self.status = p.status
+        if p.status.state == "hold" or p.status.state == "held":
+            if self._job_state == JOB_RUNNING:
+                self._job_state = JOB_HOLD
+        elif self._job_state == JOB_HOLD:
+            self._job_state = JOB_RUNNING
+        obs = self._job.observer if self._job else None
+        if obs is None or self._program is None:
+            return
+        lines = self._program.lines
+        while self._acked_lines < len(lines) and self._cum[self._acked_lines] <= p.executed \
+                and self._acked_lines < self._sent_lines:
+            n = lines[self._acked_lines]
+            obs.on_ack(ProgramLine(self._texts[n], n), True, None)
+            self._acked_lines += 1
+        now = time.monotonic()
+        if now - self._last_pos > 0.2:
+            self._last_pos = now
+            line = lines[self._acked_lines - 1] if self._acked_lines else 0
+            obs.on_position(line, p.status.position, STATE_NAMES.get(p.status.state, p.status.state))
+
+    def _finish(self, end: str) -> None:
+        s = self._streamer
+        assert s is not None and s.report is not None
+        r = s.report
+        if end == "done":
+            self._end(JOB_FINISHED, f"finished: {r.executed} blocks of {len(self._program.lines) if self._program else 0}"
+                                    f" lines in {r.elapsed_s:.1f} s")
+        elif end == "alarm":
+            st = s.last_status
+            code = st.alarm if st else 0
+            names = {v: k for k, v in self.rmap.alarms.items()}
+            self._alarm = AlarmInfo(code, names.get(code, "alarm"))
+            self._end(JOB_ALARM, f"alarm {code} ({self._alarm.text}) at line {st.line if st else 0}")
+        else:
+            self._end(JOB_STOPPED, f"stopped after {r.executed} of {r.total} blocks")
+
+    # --- intents ------------------------------------------------------------------------------
+
+    def _direct(self, name: str) -> None:
+        if self._link_state != "connected":
+            raise LinkLost(f"{self.url}: link lost; re-arm first")
+        self._scratch().command(name)
+
+    def hold(self) -> None:
+        if self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
+            self._streamer.hold()
+        else:
+            self._direct("hold")
+
+    def resume(self) -> None:
+        if self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
+            self._streamer.resume()
+        else:
+            self._direct("resume")
+
+    def stop(self) -> None:
+        if self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
+            self._streamer.stop()
+        else:
+            self._direct("stop")
+
+    def reset(self) -> None:
+        self.stop()
+        self._direct("reset_alarm")
+
+    def unlock(self) -> None:
+        self._direct("reset_alarm")
+
+    def jog(self, dx: float, dy: float, dz: float, feed: float) -> None:
+        """A relative move of (dx, dy, dz) mm at ``feed`` mm/min, as a one-block job."""
+        if self._job_state in (JOB_RUNNING, JOB_HOLD):
+            raise DeviceError(f"{self.url}: cannot jog while a job runs")
+        s = self._scratch()
+        st = s.read_status()
+        x, y, z = st.position
+        s.blocks = [MotionBlock("line", x + dx, y + dy, z + dz, feed, line=0)]
+        origin = s.begin(0)
+        s.run(origin)
+
+    def jog_cancel(self) -> None:
+        self._direct("stop")
+
+    def override(self, kind: str, percent: int) -> None:
+        raise DeviceError(f"{self.url}: the Modbus register map {self.rmap.name!r} has no {kind} override")
+
+    def home(self) -> None:
+        raise DeviceError(f"{self.url}: the Modbus register map {self.rmap.name!r} has no homing command")
+
+    # --- snapshot -----------------------------------------------------------------------------
+
+    def snapshot(self) -> MachineSnapshot:
+        st, s = self.status, self._streamer
+        total = len(self._program.lines) if self._program and self._job else 0
+        wco = self.machine.work_origin
+        mpos = st.position if st else None
+        wpos = tuple(p - o for p, o in zip(mpos, wco)) if mpos else None
+        line = self._program.lines[self._acked_lines - 1] if self._program and self._acked_lines else 0
+        t_end = self._t1 if self._t1 is not None else time.monotonic()
+        return MachineSnapshot(
+            link=self._link_state, state=STATE_NAMES.get(st.state, st.state) if st else "Unknown",
+            job=self._job_state, mpos=mpos, wpos=wpos, planner_free=st.free if st else None,  # type: ignore[arg-type]
+            line=line, lines_total=total, lines_sent=self._sent_lines, lines_acked=self._acked_lines,
+            progress=min(1.0, self._acked_lines / total) if total else 0.0,
+            spindle=float(st.spindle) if st else None, last_alarm=self._alarm, message=self._message,
+            version=self.rmap.name, elapsed_s=(t_end - self._t0) if self._job else 0.0,
+            bytes_sent=s.writes if s else 0,
+        )
