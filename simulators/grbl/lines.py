@@ -1,0 +1,382 @@
+"""The main loop's line execution: G-code lines turned into planner moves, dwells, syncs, pauses.
+
+Grbl's ``gc_execute_line`` blocks inside ``mc_line`` while the planner is full,
+inside ``protocol_buffer_synchronize`` for G4 / M0 / M2 / spindle and coolant
+changes, and in the suspend loop during a hold. Here the same line is a queue
+of *steps*; the main loop runs steps until one has to wait, and reads no new
+line until the queue is empty. The line's ``ok`` / ``error:N`` is the last step.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+from cellctl.errors import GcodeError
+from cellctl.gcode import Block
+
+from simulators.grbl import report
+from simulators.grbl.execlog import make_record
+from simulators.grbl.homing import homing_plan
+from simulators.grbl.syscmd import system_command
+
+if TYPE_CHECKING:
+    from simulators.grbl.controller import GrblController
+
+STATUS_GC_LOCK = 9
+STATUS_OVERFLOW = 11
+STATUS_TRAVEL_EXCEEDED = 15
+
+
+class LineRunner:
+    """Executes received lines for a :class:`GrblController` (which owns state and machine)."""
+
+    def __init__(self, ctl: GrblController) -> None:
+        self.ctl = ctl
+        self.steps: deque[tuple[Any, ...]] = deque()
+        self.kin_dirty = False
+        self.spindle = "M5"   # spindle state actually applied (after the sync)
+        self.speed = 0.0
+        self.coolant = "M9"
+
+    # ------------------------------------------------------------------ spindle / coolant
+    def spindle_on(self) -> bool:
+        return self.spindle != "M5" and not self.ctl.spindle_stop_ovr
+
+    def coolant_on(self) -> bool:
+        return self.coolant != "M9"
+
+    def spindle_flag(self) -> str:
+        if not self.spindle_on():
+            return ""
+        return "S" if self.spindle == "M3" else "C"
+
+    def coolant_flags(self) -> str:
+        return ("F" if "M8" in self.coolant else "") + ("M" if "M7" in self.coolant else "")
+
+    def spindle_rpm(self) -> float:
+        """``sys.spindle_speed``: programmed S scaled by the override, clamped to $30/$31 (rpm)."""
+        if not self.spindle_on():
+            return 0.0
+        st = self.ctl.settings
+        rpm = self.speed * 0.01 * self.ctl.s_ovr
+        rpm_max, rpm_min = st[30], st[31]
+        if rpm_min >= rpm_max or rpm >= rpm_max:
+            return rpm_max
+        if rpm <= rpm_min:
+            return 0.0 if rpm == 0.0 else rpm_min
+        return rpm
+
+    def toggle_coolant(self, word: str) -> None:
+        words = set(self.coolant.split()) - {"M9"}
+        words ^= {word}
+        text = " ".join(sorted(words)) or "M9"
+        self.coolant = text
+        self.ctl.interp.state = replace(self.ctl.interp.state, coolant=text)
+
+    # ------------------------------------------------------------------ main loop
+    def abort(self) -> None:
+        """A reset: drop the line in progress (it gets no response)."""
+        self.steps.clear()
+        self.ctl._held_line = None
+        self.spindle, self.speed, self.coolant = "M5", 0.0, "M9"
+
+    def main_loop(self) -> None:
+        """Run pending steps, then take new lines while nothing waits; auto cycle start."""
+        ctl = self.ctl
+        while True:
+            if not self._run_steps():
+                break
+            if ctl.state in ("Hold", "Door", "Sleep") or ctl.homing_until is not None:
+                break  # the suspend loop: no lines are read
+            if ctl.reset_at is not None or ctl.locked or ctl.close_requested or ctl.stalled \
+                    or ctl.stall_request is not None:
+                break
+            if ctl.now < ctl.busy_until:
+                break
+            if ctl._held_line is not None:
+                text, count = ctl._held_line
+                ctl._held_line = None
+                self.execute_line(text, False, count)
+                continue
+            got = ctl.next_line()
+            if got is None:
+                break
+            text, overflow, count = got
+            if self._line_faults(text, count):
+                continue
+            self.execute_line(text, overflow, count)
+            if ctl.config.line_time > 0:
+                ctl.busy_until = ctl.now + ctl.config.line_time
+        if ctl.state == "Idle" and ctl.machine.moving() and ctl.reset_at is None:
+            ctl._resume_motion()  # protocol_auto_cycle_start
+
+    def _line_faults(self, text: str, count: int) -> bool:
+        """Faults keyed to the received-line count; True when the line was consumed by one."""
+        ctl, f = self.ctl, self.ctl.faults
+        if count <= 0:
+            return False
+        if f.stall is not None and f.stall[0] == count:
+            ctl.stall_request = f.stall[1]
+            f.fired.append(f"stall:{count}")
+            f.stall = None
+            ctl._held_line = (text, count)
+            return True
+        if f.reset_at_line is not None and f.reset_at_line == count:
+            f.reset_at_line = None
+            f.fired.append(f"reset_at_line:{count}")
+            ctl.soft_reset()
+            return True
+        if f.error_at_line is not None and f.error_at_line[0] == count:
+            code = f.error_at_line[1]
+            f.error_at_line = None
+            f.fired.append(f"error_at_line:{count}")
+            self.steps.append(("respond", f"error:{code}", count))
+            self._run_steps()
+            return True
+        return False
+
+    def execute_line(self, text: str, overflow: bool, count: int) -> None:
+        ctl = self.ctl
+        if overflow:
+            status: int | None = STATUS_OVERFLOW
+        elif not text:
+            status = 0
+        elif text[0] == "$":
+            status = system_command(ctl, text, count)
+        elif ctl.state in ("Alarm", "Jog"):
+            status = STATUS_GC_LOCK
+        else:
+            status = self.gcode(text, count)
+        if status is not None:
+            self.steps.append(("respond", "ok" if status == 0 else f"error:{status}", count))
+        self._run_steps()
+
+    # ------------------------------------------------------------------ G-code
+    def gcode(self, text: str, count: int) -> int | None:
+        """Parse one G-code line into steps; a status code now, or None when steps were queued."""
+        ctl = self.ctl
+        before = ctl.interp.state
+        wco_before = ctl.interp.wco()
+        try:
+            blocks = ctl.interp.execute(text, count)
+        except GcodeError as err:
+            return err.code or 1
+        after = ctl.interp.state
+        if ctl.interp.wco() != wco_before:
+            ctl.counters.wco = 0
+        n_word = self._n_word(text)
+        spindle_change = after.spindle != before.spindle or (after.speed != before.speed and after.spindle != "M5")
+        if spindle_change:
+            if not ctl.settings.laser_mode:
+                self.steps.append(("sync",))
+            self.steps.append(("spindle", after.spindle, after.speed))
+        if after.coolant != before.coolant:
+            self.steps.append(("sync",))
+            self.steps.append(("coolant", after.coolant))
+        for b in blocks:
+            self._queue_block(b, n_word)
+        self.steps.append(("respond", "ok", count))
+        return None
+
+    @staticmethod
+    def _n_word(text: str) -> int:
+        if not text.startswith("N"):
+            return 0
+        digits = ""
+        for c in text[1:]:
+            if not c.isdigit():
+                break
+            digits += c
+        return int(digits) if digits else 0
+
+    def _queue_block(self, b: Block, n_word: int) -> None:
+        if b.kind in ("rapid", "line", "arc", "jog"):
+            self.steps.append(("block", b, n_word))
+        elif b.kind == "dwell":
+            self.steps.append(("sync",))
+            self.steps.append(("dwell", b))
+        elif b.kind == "pause":
+            self.steps.append(("sync",))
+            self.steps.append(("pause",))
+        elif b.kind == "end":
+            self.steps.append(("sync",))
+            self.steps.append(("end",))
+
+    # ------------------------------------------------------------------ steps
+    def _run_steps(self) -> bool:
+        """Run queued steps; True when the queue is empty (the line has finished)."""
+        ctl = self.ctl
+        m = ctl.machine
+        check = ctl.state == "Check"
+        while self.steps:
+            if ctl.reset_at is not None or ctl.locked:
+                return False
+            step = self.steps[0]
+            kind = step[0]
+            if kind == "respond":
+                self.steps.popleft()
+                _, text, count = step
+                f = ctl.faults
+                if f.swallow_ok_at_line is not None and f.swallow_ok_at_line == count and text == "ok":
+                    f.swallow_ok_at_line = None
+                    f.fired.append(f"swallow_ok_at_line:{count}")
+                else:
+                    ctl.send(text)
+                if f.close_after_lines is not None and count >= f.close_after_lines:
+                    f.close_after_lines = None
+                    f.fired.append(f"close_after_lines:{count}")
+                    ctl.close_requested = True
+                continue
+            if kind == "block":
+                _, b, n_word = step
+                moves = m.moves_for(b)
+                for mv in moves:
+                    if ctl.settings.soft_limits and not ctl.settings.within_travel(mv.end) and b.kind != "jog":
+                        self._soft_limit()
+                        return False
+                if check:
+                    self.steps.popleft()
+                    continue
+                self.steps.popleft()
+                self.steps.appendleft(("moves", b, deque(moves)))
+                m.start_block(b, n_word, len(moves))
+                if b.kind == "jog" and ctl.state == "Idle":
+                    ctl.state = "Jog"
+                continue
+            if kind == "moves":
+                pending: deque[Any] = step[2]
+                while pending and m.free() > 0:
+                    m.push(pending.popleft())
+                if pending:
+                    if ctl.state == "Idle":
+                        ctl._resume_motion()  # auto cycle start: the planner is full
+                    return False
+                self.steps.popleft()
+                continue
+            if kind == "sync":
+                if check:
+                    self.steps.popleft()
+                    continue
+                if m.moving() or ctl.state in ("Run", "Hold", "Door"):
+                    if ctl.state == "Idle":
+                        ctl._resume_motion()
+                    return False
+                self.steps.popleft()
+                continue
+            if kind == "spindle":
+                self.steps.popleft()
+                if not check:
+                    self.spindle, self.speed = step[1], step[2]
+                    ctl.counters.ovr = 0
+                continue
+            if kind == "coolant":
+                self.steps.popleft()
+                if not check:
+                    self.coolant = step[1]
+                    ctl.counters.ovr = 0
+                continue
+            if kind == "dwell":
+                b = step[1]
+                if check:
+                    self.steps.popleft()
+                    continue
+                self.steps.popleft()
+                self.steps.appendleft(("dwelling", b, ctl.now + b.dwell))
+                continue
+            if kind == "dwelling":
+                if ctl.now < step[2] - 1e-12:
+                    return False
+                self.steps.popleft()
+                b = step[1]
+                pos = m.position
+                ctl.log.append(make_record(b.line, pos, pos, "G4", 0.0, b.wco, dwell=b.dwell))
+                continue
+            if kind == "pause":
+                self.steps.popleft()
+                if not check:
+                    ctl.state = "Hold"
+                    ctl.hold_complete = True
+                    self.steps.appendleft(("paused",))
+                continue
+            if kind == "paused":
+                if ctl.state in ("Hold", "Door"):
+                    return False
+                self.steps.popleft()
+                continue
+            if kind == "end":
+                self.steps.popleft()
+                ctl.send(report.msg(report.MSG_PROGRAM_END))
+                if not check:
+                    self.spindle, self.coolant = "M5", "M9"
+                continue
+            if kind == "reset":
+                self.steps.popleft()
+                ctl.soft_reset()
+                return False
+            if kind == "homing":
+                self.steps.popleft()
+                self._start_homing()
+                return False
+            raise AssertionError(f"unknown step {kind}")
+        return True
+
+    def _soft_limit(self) -> None:
+        """``limits_soft_check``: controlled stop if moving, then ALARM:2 and the critical lock.
+
+        The offending line gets no response; everything queued is discarded.
+        """
+        ctl = self.ctl
+        self.steps.clear()
+        ctl.soft_limit = True
+        if ctl.machine.moving() and ctl.state == "Run":
+            ctl.machine.hold()
+            ctl.state = "Hold"
+            ctl.hold_complete = False
+            ctl.pending_soft_limit = True
+            return
+        ctl.machine.stop_dead()
+        ctl.alarm(2, critical=True)
+
+    # ------------------------------------------------------------------ homing
+    def start_homing(self) -> None:
+        self.steps.append(("homing",))
+
+    def _start_homing(self) -> None:
+        ctl = self.ctl
+        ctl.state = "Home"
+        phys = tuple(p + o for p, o in zip(ctl.machine.position, ctl.phys_offset))
+        duration, final = homing_plan(ctl.settings, phys)  # type: ignore[arg-type]
+        ctl.homing_until = ctl.now + duration
+        ctl.homing_target = final
+
+    def finish_homing(self) -> None:
+        ctl = self.ctl
+        final = ctl.homing_target or (0.0, 0.0, 0.0)
+        ctl.homing_until = None
+        ctl.homing_target = None
+        ctl.machine.rebuild(ctl.settings.kinematics(ctl.config.planner_blocks), final)
+        ctl.phys_offset = (0.0, 0.0, 0.0)
+        ctl.interp.position = final
+        if ctl.status_deferred:
+            ctl.send(ctl.status_line())
+            ctl.status_deferred = False
+        ctl.state = "Idle"
+        self.run_startup_lines()
+        ctl.send("ok")
+
+    def run_startup_lines(self) -> None:
+        """``system_execute_startup``: each stored $N line runs and reports ``>line:ok``."""
+        ctl = self.ctl
+        for text in ctl.settings.startup_lines:
+            if not text:
+                continue
+            try:
+                blocks = ctl.interp.execute(text, 0)
+                status = "ok"
+            except GcodeError as err:
+                blocks, status = [], f"error:{err.code or 1}"
+            ctl.send(f">{text}:{status}")
+            for b in blocks:
+                self._queue_block(b, 0)
