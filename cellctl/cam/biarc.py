@@ -154,27 +154,32 @@ def _circle3(a: np.ndarray, m: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, f
     return c, float(np.hypot(*(a - c)))
 
 
-def _try_fit(pts: np.ndarray, i: int, j: int, tol: float) -> float | None:
-    """Bulge of a line/arc through pts[i..j] within tol (0.0 for a line), or None."""
+def _try_fit(pts: np.ndarray, i: int, j: int, tol: float, mid_tol: float) -> float | None:
+    """Bulge of a line/arc through pts[i..j] (0.0 for a line), or None.
+
+    Vertices must lie within ``tol`` and edge midpoints within ``mid_tol`` (the polyline's own chord error).
+    """
     a, b = pts[i], pts[j]
     inner = pts[i + 1:j]
     mids = 0.5 * (pts[i:j] + pts[i + 1:j + 1])
-    chk = np.vstack([inner, mids]) if len(inner) else mids
     d = b - a
     n = float(np.hypot(*d))
     if n < 1e-12:
         return None
-    dev_line = np.abs((chk[:, 0] - a[0]) * d[1] - (chk[:, 1] - a[1]) * d[0]) / n
-    if float(dev_line.max(initial=0.0)) <= tol:
+    dev_in = np.abs((inner[:, 0] - a[0]) * d[1] - (inner[:, 1] - a[1]) * d[0]) / n
+    dev_mid = np.abs((mids[:, 0] - a[0]) * d[1] - (mids[:, 1] - a[1]) * d[0]) / n
+    if float(dev_in.max(initial=0.0)) <= tol and float(dev_mid.max(initial=0.0)) <= tol:
         return 0.0
-    if j - i < 3:
+    if j - i < 2:
         return None
     m = pts[(i + j) // 2]
     cr = _circle3(a, m, b)
     if cr is None:
         return None
     c, r = cr
-    if float(np.max(np.abs(np.hypot(*(chk - c).T) - r))) > tol:
+    if float(np.max(np.abs(np.hypot(*(inner - c).T) - r), initial=0.0)) > tol:
+        return None
+    if float(np.max(np.abs(np.hypot(*(mids - c).T) - r))) > mid_tol:
         return None
     # sweep: consistent turning through the points
     ang = np.unwrap(np.arctan2(pts[i:j + 1, 1] - c[1], pts[i:j + 1, 0] - c[0]))
@@ -187,8 +192,12 @@ def _try_fit(pts: np.ndarray, i: int, j: int, tol: float) -> float | None:
     return float(np.tan(sw / 4.0))
 
 
-def fit_polyline(pts: np.ndarray, tol: float, src: int = 0) -> Segments:
-    """Lines and arcs within ``tol`` mm of the polyline ``pts`` (M, 2), same start and end."""
+def fit_polyline(pts: np.ndarray, tol: float, src: int = 0, mid_tol: float | None = None) -> Segments:
+    """Lines and arcs within ``tol`` mm of the vertices of polyline ``pts`` (M, 2), same start and end.
+
+    ``mid_tol`` (default ``tol``) bounds the distance of edge midpoints: pass tol + the polyline's chord error.
+    """
+    mid_tol = tol if mid_tol is None else mid_tol
     pts = np.asarray(pts, dtype=float)
     keep = np.ones(len(pts), dtype=bool)
     keep[1:] = np.hypot(*np.diff(pts, axis=0).T) > 1e-9
@@ -204,7 +213,7 @@ def fit_polyline(pts: np.ndarray, tol: float, src: int = 0) -> Segments:
         hi = None
         while True:
             j = min(i + step, n - 1)
-            bl = _try_fit(pts, i, j, tol)
+            bl = _try_fit(pts, i, j, tol, mid_tol)
             if bl is None:
                 hi = j
                 break
@@ -215,7 +224,7 @@ def fit_polyline(pts: np.ndarray, tol: float, src: int = 0) -> Segments:
         if hi is not None:
             while hi - lo > 1:
                 mid = (lo + hi) // 2
-                bl = _try_fit(pts, i, mid, tol)
+                bl = _try_fit(pts, i, mid, tol, mid_tol)
                 if bl is None:
                     hi = mid
                 else:

@@ -149,6 +149,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     for k, oc in enumerate(owner_contour):
         first_cut_of.setdefault(oc, k)
     items = []
+    with_vertices = opt.lead == "none"  # a tangent lead wants the middle of a segment, not a corner
     for k, cut in enumerate(cuts):
         oc = owner_contour[k]
         after = -1
@@ -157,7 +158,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         if cut.role == "open":
             items.append(Item(np.array([cut.path.start[0], cut.path.end[-1]]), False, -1))
         else:
-            items.append(Item(candidates(cut.path), True, after))
+            items.append(Item(candidates(cut.path, vertices=with_vertices), True, after))
     start = np.zeros(2)
     if opt.optimise:
         tour = plan_tour(items, (0.0, 0.0))
@@ -173,7 +174,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
             if tour and tour.choice[i] == 1:
                 cut.path = cut.path.reversed()
         else:
-            cut.path = rotate_to(cut.path, tour.choice[i] if tour else 0)
+            choice = tour.choice[i] if tour else 0
+            cut.path = rotate_to(cut.path, choice if with_vertices else choice + len(cut.path))
             add_leads(cut, opt.lead, opt.lead_length, tol.chord)
             add_tabs(cut, opt.tabs, opt.tab_width)
         if cut.note:

@@ -64,7 +64,7 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
                       f"{c.role} {where} ({c.area:.3f} mm^2) vanishes under a {2 * radius:.3f} mm kerf: not cut")
     paths = []
     for ring in rings:
-        seg = fit_polyline(ring, arc_fit, src)
+        seg = fit_polyline(ring, arc_fit, src, mid_tol=arc_fit + chord)
         if len(seg) == 0:
             continue
         if signed_area(seg) < 0:

@@ -36,9 +36,14 @@ def oriented(seg: Segments, role: str) -> Segments:
     return seg.reversed() if role == "outer" else seg
 
 
-def candidates(seg: Segments) -> np.ndarray:
-    """Entry candidates (mm): every vertex, then every segment midpoint."""
-    return np.vstack([seg.start, _mid_vec(seg)])
+def candidates(seg: Segments, vertices: bool = True) -> np.ndarray:
+    """Entry candidates (mm): every vertex (when ``vertices``), then every segment midpoint.
+
+    Candidate k < n is vertex k, k >= n the midpoint of segment k - n (see :func:`rotate_to`); without
+    vertices the indices are shifted by n — midpoints suit a tangent lead, corners do not.
+    """
+    mids = _mid_vec(seg)
+    return np.vstack([seg.start, mids]) if vertices else mids
 
 
 def _mid_vec(seg: Segments) -> np.ndarray:

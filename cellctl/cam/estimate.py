@@ -1,0 +1,33 @@
+"""Cut-time estimate: our own G-code re-read by ``cellctl.gcode.Interpreter`` and timed by the shared
+kinematic model ``cellctl.motion.estimate_time`` (the same planner as the GRBL simulator). Times s.
+
+No planner lives here: when ``cellctl.motion`` is not available the estimate is ``None``, never a guess.
+"""
+
+from __future__ import annotations
+
+from cellctl.gcode import Block, Interpreter, clean_line
+from cellctl.profile import MachineProfile
+
+
+def program_blocks(text: str, prof: MachineProfile) -> list[Block]:
+    """Blocks (machine mm) of a program run from the work origin at safe Z with G54 = the profile's origin."""
+    interp = Interpreter(position=prof.to_machine((0.0, 0.0, prof.safe_z)), wcs={"G54": prof.work_origin})
+    blocks: list[Block] = []
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = clean_line(raw)
+        if line:
+            blocks.extend(interp.execute(line, n))
+    return blocks
+
+
+def estimate_seconds(text: str, prof: MachineProfile) -> float | None:
+    """Estimated run time of a program, s, or None while the shared motion model is unavailable."""
+    try:
+        from cellctl.motion import estimate_time
+    except ImportError:
+        return None
+    return float(estimate_time(program_blocks(text, prof), prof.kinematics))
+
+
+__all__ = ["program_blocks", "estimate_seconds"]

@@ -1,0 +1,94 @@
+"""``cellctl cam IN.dxf -o OUT.nc``: a DXF pattern to G-code for the machine profile.
+
+Everything is planned in memory first; only a job that builds completely is
+written, each file atomically (write beside, then rename), so a refused job never
+leaves a half-written or stale-but-new output behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from pathlib import Path
+
+from cellctl.cam.job import PLACEMENTS, CamOptions, plan_job
+from cellctl.cam.post import POSTS
+from cellctl.cam.preview import render_png, render_svg
+from cellctl.cam.tolerances import Tolerances
+from cellctl.cam.estimate import estimate_seconds
+from cellctl.errors import ConfigError
+from cellctl.fsio import atomic_write_bytes, atomic_write_text
+from cellctl.profile import CUTTER_MODES, load_profile
+
+log = logging.getLogger("cellctl.cam")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("cam", help="DXF pattern to G-code toolpaths (knife, laser, plasma, router)",
+                       description="Convert a DXF drawing into G-code for the machine profile. Lengths in mm.")
+    p.add_argument("dxf", metavar="IN.dxf", help="DXF drawing (text or binary, any version; damaged files are recovered)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.nc", help="G-code file to write")
+    p.add_argument("--machine", metavar="PROFILE.toml", help="machine profile (default: the built-in profile)")
+    p.add_argument("--mode", choices=CUTTER_MODES, help="cutter mode (default: the profile's cutter.mode)")
+    p.add_argument("--post", choices=POSTS, default="grbl", help="post-processor (default grbl)")
+    p.add_argument("--kerf", type=float, metavar="MM", help="cut width; the path is offset by half (default: profile)")
+    p.add_argument("--feed", type=float, metavar="MM_PER_MIN", help="cutting feed (default: profile)")
+    p.add_argument("--units", metavar="UNIT", help="drawing units when the file says none or lies: mm, cm, m, in, ft ...")
+    p.add_argument("--layers", metavar="A,B", help="only these layers (comma separated, case-insensitive)")
+    p.add_argument("--lead", choices=("arc", "line", "none"), default="arc", help="lead-in/out shape (default arc)")
+    p.add_argument("--lead-length", type=float, default=2.0, metavar="MM", help="lead radius/length (default 2)")
+    p.add_argument("--tabs", type=int, default=0, metavar="N", help="tabs (bridges) per part outline (default 0)")
+    p.add_argument("--tab-width", type=float, default=3.0, metavar="MM", help="tab width (default 3)")
+    p.add_argument("--tab-height", type=float, default=0.5, metavar="MM", help="router: material left under a tab")
+    p.add_argument("--tolerance", type=float, default=0.01, metavar="MM",
+                   help="chord tolerance for splines/ellipses (biarcs) and previews (default 0.01)")
+    p.add_argument("--gap", type=float, default=0.01, metavar="MM",
+                   help="endpoints closer than this are joined when chaining contours (default 0.01)")
+    p.add_argument("--cut-open", action="store_true", help="also cut open contours as drawn (no kerf, no leads)")
+    p.add_argument("--place", choices=PLACEMENTS, default="as-is",
+                   help="as-is: DXF coordinates are work coordinates (default); lower-left / center: move the "
+                        "drawing into the work envelope")
+    p.add_argument("--no-optimise", action="store_true", help="cut in drawing order from the first vertex")
+    p.add_argument("--preview", metavar="OUT.svg", help="write an SVG preview (and a PNG beside it)")
+    p.add_argument("--png", metavar="OUT.png", help="write the PNG preview here (default: beside the SVG)")
+    p.add_argument("--report", metavar="OUT.json", help="write statistics as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    prof = load_profile(args.machine)
+    try:
+        tol = Tolerances(gap=args.gap, chord=args.tolerance)
+    except ConfigError as err:
+        raise ConfigError(f"{args.dxf}: {err}") from err
+    layers = tuple(s.strip() for s in args.layers.split(",") if s.strip()) if args.layers else None
+    opt = CamOptions(kerf=args.kerf, mode=args.mode, feed=args.feed, units=args.units, layers=layers,
+                     lead=args.lead, lead_length=args.lead_length, tabs=args.tabs, tab_width=args.tab_width,
+                     tab_height=args.tab_height, post=args.post, cut_open=args.cut_open, place=args.place,
+                     optimise=not args.no_optimise, tol=tol)
+    result = plan_job(args.dxf, prof, opt)
+    text = result.gcode
+    est = estimate_seconds(text, prof)
+    result.stats["estimated_time_s"] = est
+    result.stats["plan_seconds"] = time.perf_counter() - t0
+    # render everything before writing anything, then write each file atomically
+    svg = render_svg(result.program, str(args.dxf)) if args.preview else None
+    png = render_png(result.program) if (args.preview or args.png) else None
+    atomic_write_text(args.output, text)
+    if svg is not None:
+        atomic_write_text(args.preview, svg)
+    if png is not None:
+        atomic_write_bytes(args.png or str(Path(args.preview).with_suffix(".png")), png)
+    if args.report:
+        atomic_write_text(args.report, json.dumps(result.stats, indent=2, default=float) + "\n")
+    for w in result.warnings:
+        log.warning("%s", w)
+    s = result.stats
+    eta = f", est. {est:.1f} s" if est is not None else ""
+    print(f"{args.output}: {s['parts']} parts, {s['holes']} holes, {s['cuts']} cuts, "
+          f"cut {s['cut_length_mm']:.1f} mm, travel {s['travel_length_mm']:.1f} mm, {s['pierces']} pierces{eta}"
+          + (f"; {len(result.warnings)} warnings (-v to list)" if result.warnings else ""))
+    return 0
