@@ -104,7 +104,7 @@ class DotParams:
     min_fill: float = 0.8
     min_contrast: float = 20.0
     threshold: float | None = None
-    background_px: int = 61
+    background_px: int = 31
 
 
 @dataclass(frozen=True)
@@ -121,13 +121,34 @@ class Blob:
     reason: str = ""
 
 
-def _plane_background(patch: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    """Least-squares plane a + b x + c y through ``patch`` at the ``ring`` pixels, evaluated everywhere."""
+def noise_sigma(img: np.ndarray) -> float:
+    """Robust estimate of the pixel noise, grey levels (MAD of horizontal neighbour differences)."""
+    sub = img[::3].astype(np.float32)
+    diff = np.abs(sub[:, 1:] - sub[:, :-1])
+    return float(1.4826 * np.median(diff) / np.sqrt(2.0))
+
+
+def _plane_background(patch: np.ndarray, ring: np.ndarray, noise: float) -> np.ndarray:
+    """Robust plane a + b x + c y through ``patch`` at the ``ring`` pixels, evaluated everywhere.
+
+    Starts from the ring's median and keeps only ring pixels within 4 noise sigmas (``noise``, grey
+    levels) of the current model, so a neighbouring edge or another surface in part of the ring does
+    not tilt the plane.
+    """
     h, w = patch.shape
     yy, xx = np.mgrid[0:h, 0:w]
-    a = np.stack([np.ones(ring.sum()), xx[ring], yy[ring]], axis=1)
-    coef, *_ = np.linalg.lstsq(a, patch[ring], rcond=None)
-    return coef[0] + coef[1] * xx + coef[2] * yy
+    vals = patch[ring]
+    med = float(np.median(vals))
+    model = np.full(patch.shape, med)
+    for _ in range(3):
+        res = patch - model
+        sel = ring & (np.abs(res) < max(4.0 * noise, 1.5))
+        if sel.sum() < 12:
+            break
+        a = np.stack([np.ones(sel.sum()), xx[sel], yy[sel]], axis=1)
+        coef, *_ = np.linalg.lstsq(a, patch[sel], rcond=None)
+        model = coef[0] + coef[1] * xx + coef[2] * yy
+    return model
 
 
 def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
@@ -146,12 +167,13 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
         if allowed.shape != (h, w):
             raise CaptureError(f"dot mask shape {allowed.shape} does not match image {(h, w)}")
     n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    noise = noise_sigma(img)
     blobs: list[Blob] = []
     for i in range(1, n):
         x0, y0, bw, bh, area = (int(v) for v in stats[i])
         if area < params.min_area or area > params.max_area:
             continue
-        pad = max(3, int(0.5 * max(bw, bh)) + 2)
+        pad = 8
         xa, ya, xb, yb = x0 - pad, y0 - pad, x0 + bw + pad, y0 + bh + pad
         if xa < 0 or ya < 0 or xb > w or yb > h:
             continue  # cut by the image border: its centroid would be biased
@@ -160,13 +182,18 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
             continue
         patch = img[ya:yb, xa:xb].astype(np.float64)
         core = cv2.dilate(comp.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
-        ring = ~cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
+        outer = cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (11, 11))).astype(bool)
+        ring = outer & ~cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
         others = (labels[ya:yb, xa:xb] > 0) & ~comp
         ring &= ~cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
         if ring.sum() < 12:
             continue
-        sig = patch - _plane_background(patch, ring)
-        wgt = np.where(core, sig, 0.0)
+        sig = patch - _plane_background(patch, ring, noise)
+        peak = float(sig[comp].max()) if comp.any() else 0.0
+        # the weighting support comes from the background-subtracted spot itself (symmetric for a
+        # symmetric spot), not from the top-hat, which can reach towards a nearby darker surface
+        spot = cv2.dilate((core & (sig > 0.12 * peak)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        wgt = np.where(spot & core, np.clip(sig, 0.0, None), 0.0)
         total = wgt.sum()
         if total <= 0:
             continue
