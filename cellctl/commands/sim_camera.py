@@ -1,0 +1,53 @@
+"""``cellctl sim camera``: render a synthetic capture session with its truth."""
+
+from __future__ import annotations
+
+import argparse
+
+from cellctl.errors import ConfigError
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"resolution {text!r} is not WxH, e.g. 3072x2048") from None
+    if w < 64 or h < 64:
+        raise argparse.ArgumentTypeError(f"resolution {text!r} is too small")
+    return w, h
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from simulators.camera.scenes import SCENES
+
+    p = sub.add_parser("camera", help="render synthetic frames of the cell with known truth")
+    p.add_argument("--scene", default="saddle", choices=sorted(SCENES), help="object on the plate (default saddle)")
+    p.add_argument("--views", type=int, default=24, help="number of convergent views (default 24)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (poses, noise, blobs)")
+    p.add_argument("--spurious", type=float, default=0.0, help="spurious blobs as a fraction of the dots, e.g. 0.1")
+    p.add_argument("--resolution", type=_resolution, default=(3072, 2048), help="WxH px (default 3072x2048)")
+    p.add_argument("--dot-pitch", type=float, default=50.0, help="projected dot grid pitch, mm (default 50)")
+    p.add_argument("--dot-radius", type=float, default=3.0, help="projected dot radius, mm (default 3)")
+    p.add_argument("--calib-views", type=int, default=12, help="calibration board frames (0: none; default 12)")
+    p.add_argument("--calib-pattern", default="charuco", choices=("charuco", "chessboard", "circles", "acircles"))
+    p.add_argument("--format", dest="fmt", default="png", choices=("png", "jpg"))
+    p.add_argument("-o", "--output", required=True, help="folder to write frames, truth.json, plate.json into")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from simulators.camera.simulator import SimSettings, simulate
+
+    if args.views < 1 or args.views > 500:
+        raise ConfigError(f"--views {args.views}: give 1..500")
+    if not 0.0 <= args.spurious <= 1.0:
+        raise ConfigError(f"--spurious {args.spurious}: give a fraction 0..1")
+    if args.dot_pitch <= 4 * args.dot_radius or args.dot_radius <= 0:
+        raise ConfigError(f"--dot-pitch {args.dot_pitch} mm must exceed 4x --dot-radius {args.dot_radius} mm")
+    settings = SimSettings(scene=args.scene, views=args.views, seed=args.seed, spurious=args.spurious,
+                           resolution=args.resolution, dot_pitch=args.dot_pitch, dot_radius=args.dot_radius,
+                           calib_views=args.calib_views, calib_pattern=args.calib_pattern, fmt=args.fmt)
+    truth = simulate(args.output, settings)
+    print(f"{args.views} views of {args.scene} ({len(truth['dots'])} dots) and {args.calib_views} calibration "
+          f"frames -> {args.output} in {truth['render_time_s']:.1f} s")
+    return 0
