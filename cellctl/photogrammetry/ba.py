@@ -17,11 +17,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from cellctl.errors import GeometryError
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, ProjectionModel
 from cellctl.photogrammetry.robust import loss_terms
-from cellctl.photogrammetry.schur import SchurStructure, back_substitute, point_covariances, reduced_system, sum_by_runs
+from cellctl.photogrammetry.schur import (SchurStructure, camera_pair_blocks, per_camera_gram, point_covariances,
+                                          scatter_blocks, subtract_pairs, sum_by_runs)
 
 _DIAG_MIN, _DIAG_MAX = 1e-6, 1e32
 
@@ -74,6 +76,52 @@ class BAResult:
     history: list[float]
 
 
+@dataclass
+class _Lin:
+    """One linearisation: weighted Jacobians (point order), camera-ordered A, U, g, V, gp."""
+
+    a: np.ndarray            # (nobs, 2, m) camera-side Jacobian
+    jx: np.ndarray           # (nobs, 2, 3) point Jacobian
+    ac: np.ndarray           # (2 nobs, m) rows of a in camera order
+    u: np.ndarray            # (n, n) camera-side block of J^T J
+    g: np.ndarray            # (n,) camera-side gradient
+    v: np.ndarray            # (npt, 3, 3) point blocks
+    gp: np.ndarray           # (npt, 3) point gradients
+    fixed_cols: np.ndarray   # reduced-system columns held fixed
+
+
+def _mat_vec(m: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Batched (N,3,3) @ (N,3)."""
+    return np.einsum("nij,nj->ni", m, x)
+
+
+def _inverse_cholesky_factors(v: np.ndarray) -> np.ndarray:
+    """``L`` (N,3,3) upper triangular with ``v^-1 = L L^T`` for symmetric positive definite v (N,3,3).
+
+    Closed form: ``v = Lv Lv^T`` (Cholesky, lower) and ``L = Lv^-T``. Raises LinAlgError when a
+    block is not positive definite.
+    """
+    a00 = v[:, 0, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        l00 = np.sqrt(a00)
+        l10 = v[:, 1, 0] / l00
+        l20 = v[:, 2, 0] / l00
+        l11 = np.sqrt(v[:, 1, 1] - l10 * l10)
+        l21 = (v[:, 2, 1] - l20 * l10) / l11
+        l22 = np.sqrt(v[:, 2, 2] - l20 * l20 - l21 * l21)
+    if not (np.all(np.isfinite(l22)) and np.all(l00 > 0) and np.all(l11 > 0) and np.all(l22 > 0)):
+        raise np.linalg.LinAlgError("point block not positive definite")
+    out = np.zeros_like(v)
+    # inverse of the lower-triangular Lv, stored transposed
+    i00, i11, i22 = 1.0 / l00, 1.0 / l11, 1.0 / l22
+    i10 = -l10 * i00 * i11
+    i21 = -l21 * i11 * i22
+    i20 = (l10 * l21 - l11 * l20) * i00 * i11 * i22
+    out[:, 0, 0], out[:, 1, 1], out[:, 2, 2] = i00, i11, i22
+    out[:, 0, 1], out[:, 1, 2], out[:, 0, 2] = i10, i21, i20
+    return out
+
+
 class _Solver:
     """The LM loop over a problem whose observations are sorted by point."""
 
@@ -114,30 +162,35 @@ class _Solver:
         return c
 
     # -- linearisation -------------------------------------------------------------------
-    def linearise(self, cams, pts, intr):
-        """Weighted Jacobian products: U blocks, gradients, W, V (undamped)."""
+    def linearise(self, cams, pts, intr) -> "_Lin":
+        """Weighted Jacobians and the undamped blocks U (dense), g, V, gp."""
         p, st = self.p, self.st
         uv, jc, jx, ji = p.model.jacobians(cams, intr, p.obs_cam, pts[p.obs_pt])
         r = uv - p.uv
-        _, w = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
         a = np.concatenate([jc, ji[:, :, self.sel]], axis=2) if len(self.sel) else jc
         if self.o.loss != "none":
+            _, w = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
             sw = np.sqrt(w)[:, None]
             r = r * sw
             a = a * sw[:, :, None]
             jx = jx * sw[:, :, None]
-        ncam, m = st.cam_cols.shape
+        n = st.n_reduced
+        m = a.shape[2]
         # per camera: U_c = A_c^T A_c and g_c = A_c^T r_c over its stacked (2 n_c, m) rows
         ac = a[st.cam_order].reshape(-1, m)
         rc = r[st.cam_order].reshape(-1)
-        bounds = (np.r_[st.cam_starts, len(st.cam_order)] * 2).tolist()
-        u_cam = np.zeros((ncam, m, m))
-        g_cam = np.zeros((ncam, m))
-        for i, c in enumerate(st.cam_ids.tolist()):
-            lo, hi = bounds[i], bounds[i + 1]
-            u_cam[c] = ac[lo:hi].T @ ac[lo:hi]
-            g_cam[c] = ac[lo:hi].T @ rc[lo:hi]
-        wt_obs = jx[:, 0, :, None] * a[:, 0, None, :] + jx[:, 1, :, None] * a[:, 1, None, :]
+        bnd = st.cam_bounds
+        u_cam = np.empty((len(st.cam_ids), m, m))
+        g_cam = np.empty((len(st.cam_ids), m))
+        for i in range(len(st.cam_ids)):
+            blk = ac[2 * bnd[i]:2 * bnd[i + 1]]
+            np.matmul(blk.T, blk, out=u_cam[i])
+            np.matmul(blk.T, rc[2 * bnd[i]:2 * bnd[i + 1]], out=g_cam[i])
+        seen_cols = st.cam_cols[np.asarray(st.cam_ids, dtype=np.intp)]
+        u = np.zeros((n, n))
+        scatter_blocks(u, seen_cols, seen_cols, u_cam)
+        g = np.zeros(n)
+        np.add.at(g, seen_cols, g_cam)
         v_obs = jx[:, 0, :, None] * jx[:, 0, None, :] + jx[:, 1, :, None] * jx[:, 1, None, :]
         gp_obs = jx[:, 0, :] * r[:, 0, None] + jx[:, 1, :] * r[:, 1, None]
         npt = len(pts)
@@ -148,43 +201,73 @@ class _Solver:
         if self.prior_w is not None:
             v[:, [0, 1, 2], [0, 1, 2]] += self.prior_w[:, None]
             gp += self.prior_w[:, None] * (pts - self.p.prior_points)
-        g_cam[self.fixed_cam] = 0.0
-        gp[self.frozen_pt] = 0.0
-        return u_cam, g_cam, wt_obs, v, gp
-
-    def solve_step(self, lin, lam: float):
-        """Damped step (dc, dp) and the model's predicted decrease, or None if not solvable."""
-        u_cam, g_cam, w_obs, v, gp = lin
-        st = self.st
-        n = st.n_reduced
-        du = np.zeros(n)
-        diag_u = u_cam[:, np.arange(u_cam.shape[1]), np.arange(u_cam.shape[1])]
-        np.add.at(du, st.cam_cols, diag_u)
-        du = np.clip(du, _DIAG_MIN, _DIAG_MAX)
-        dv = np.clip(v[:, [0, 1, 2], [0, 1, 2]], _DIAG_MIN, _DIAG_MAX)
-        vd = v.copy()
-        vd[:, [0, 1, 2], [0, 1, 2]] += lam * dv
-        v_inv = np.linalg.inv(np.where(self.frozen_pt[:, None, None], np.eye(3), vd))
-        v_inv[self.frozen_pt] = 0.0
-        s, rhs, _ = reduced_system(st, u_cam, g_cam, w_obs, v_inv, gp)
-        s[np.diag_indices(n)] += lam * du
         fixed_cols = st.cam_cols[self.fixed_cam, : self.p.cams.shape[1]].ravel()
-        if len(fixed_cols):
-            s[fixed_cols, :] = 0.0
-            s[:, fixed_cols] = 0.0
-            s[fixed_cols, fixed_cols] = 1.0
-            rhs[fixed_cols] = 0.0
+        g[fixed_cols] = 0.0
+        gp[self.frozen_pt] = 0.0
+        return _Lin(a, jx, ac, u, g, v, gp, fixed_cols)
+
+    def reduce(self, lin: "_Lin", lam: float):
+        """Damped reduced system: (S, rhs, L (npt,3,3) with V^-1 = L L^T, Z (nobs,3,m), diagonals)."""
+        st = self.st
+        du = np.clip(np.diag(lin.u), _DIAG_MIN, _DIAG_MAX)
+        dv = np.clip(lin.v[:, [0, 1, 2], [0, 1, 2]], _DIAG_MIN, _DIAG_MAX)
+        vd = lin.v.copy()
+        vd[:, [0, 1, 2], [0, 1, 2]] += lam * dv
+        vd[self.frozen_pt] = np.eye(3)
+        ell = _inverse_cholesky_factors(vd)  # V^-1 = L L^T
+        ell[self.frozen_pt] = 0.0
+        jx, a = lin.jx, lin.a
+        z = np.swapaxes(jx @ ell[st.obs_pt], 1, 2) @ a  # Z_o = L^T J_o^T A_o
+        s = lin.u.copy()
+        s[np.diag_indices_from(s)] += lam * du
+        seen_cols = st.cam_cols[np.asarray(st.cam_ids, dtype=np.intp)]
+        scatter_blocks(s, seen_cols, seen_cols, -per_camera_gram(st, z))
+        subtract_pairs(s, st, camera_pair_blocks(st, z))
+        # rhs = -g + W V^-1 gp, with W V^-1 gp = sum_o A_o^T J_o (V^-1 gp)_p
+        zp = _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), lin.gp))
+        e = np.einsum("nij,nj->ni", jx, zp[st.obs_pt])
+        ec = e[st.cam_order].reshape(-1)
+        bnd = st.cam_bounds
+        m = a.shape[2]
+        rhs_cam = np.empty((len(st.cam_ids), m))
+        for i in range(len(st.cam_ids)):
+            np.matmul(lin.ac[2 * bnd[i]:2 * bnd[i + 1]].T, ec[2 * bnd[i]:2 * bnd[i + 1]], out=rhs_cam[i])
+        rhs = -lin.g
+        np.add.at(rhs, seen_cols, rhs_cam)
+        fc = lin.fixed_cols
+        if len(fc):
+            s[fc, :] = 0.0
+            s[:, fc] = 0.0
+            s[fc, fc] = 1.0
+            rhs[fc] = 0.0
+        return s, rhs, ell, z, du, dv
+
+    def back_substitute(self, lin: "_Lin", ell: np.ndarray, dc: np.ndarray) -> np.ndarray:
+        """Point steps ``dp = V^-1 (-gp - W^T dc)`` (npt, 3)."""
+        st = self.st
+        bnd = st.cam_bounds
+        e = np.empty(2 * len(st.obs_pt))
+        for i, c in enumerate(st.cam_ids):
+            np.matmul(lin.ac[2 * bnd[i]:2 * bnd[i + 1]], dc[st.cam_cols[c]], out=e[2 * bnd[i]:2 * bnd[i + 1]])
+        eo = np.empty((len(st.obs_pt), 2))
+        eo[st.cam_order] = e.reshape(-1, 2)
+        q = lin.jx[:, 0, :] * eo[:, 0, None] + lin.jx[:, 1, :] * eo[:, 1, None]
+        acc = np.zeros_like(lin.gp)
+        acc[st.pt_ids] = sum_by_runs(q, st.pt_starts)
+        return _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), -lin.gp - acc))
+
+    def solve_step(self, lin: "_Lin", lam: float):
+        """Damped step (dc, dp) and the model's predicted decrease, or None if not solvable."""
         try:
+            s, rhs, ell, _, du, dv = self.reduce(lin, lam)
             dc = scipy.linalg.cho_solve(scipy.linalg.cho_factor(s, lower=True, check_finite=False), rhs,
                                         check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             return None
-        dp = back_substitute(st, dc, w_obs, v_inv, gp)
+        dp = self.back_substitute(lin, ell, dc)
         dp[self.frozen_pt] = 0.0
-        g_c = np.zeros(n)
-        np.add.at(g_c, st.cam_cols, g_cam)
         # predicted decrease of 1/2|r + J d|^2 for the step solving (H + lam D) d = -g
-        pred = 0.5 * (lam * (dc @ (du * dc) + np.sum(dv * dp * dp)) - g_c @ dc - np.sum(gp * dp))
+        pred = 0.5 * (lam * (dc @ (du * dc) + np.sum(dv * dp * dp)) - lin.g @ dc - np.sum(lin.gp * dp))
         return dc, dp, pred
 
     def apply(self, cams, pts, intr, dc, dp):
@@ -197,8 +280,16 @@ class _Solver:
 
 
 def solve(prob: BAProblem, opts: BAOptions | None = None) -> BAResult:
-    """Run the bundle adjustment; returns a :class:`BAResult` (input arrays are not modified)."""
-    opts = opts or BAOptions()
+    """Run the bundle adjustment; returns a :class:`BAResult` (input arrays are not modified).
+
+    BLAS is held to one thread meanwhile: the products are small (one GEMM a camera pair) and
+    threading them only costs synchronisation, badly so on a loaded machine.
+    """
+    with threadpool_limits(1, user_api="blas"):
+        return _solve(prob, opts or BAOptions())
+
+
+def _solve(prob: BAProblem, opts: BAOptions) -> BAResult:
     if len(prob.uv) == 0:
         raise GeometryError("bundle adjustment: no observations")
     t0 = time.perf_counter()
@@ -218,7 +309,7 @@ def solve(prob: BAProblem, opts: BAOptions | None = None) -> BAResult:
     lin = solver.linearise(cams, pts, intr)
     while it < opts.max_iterations:
         it += 1
-        gmax = max(float(np.abs(lin[1]).max(initial=0.0)), float(np.abs(lin[4]).max(initial=0.0)))
+        gmax = max(float(np.abs(lin.g).max(initial=0.0)), float(np.abs(lin.gp).max(initial=0.0)))
         if gmax < opts.gradient_tolerance:
             termination = "gradient_tolerance"
             break
@@ -269,19 +360,20 @@ def point_precision(prob: BAProblem, result: BAResult) -> np.ndarray:
                  obs_cam=np.asarray(prob.obs_cam)[order], obs_pt=np.asarray(prob.obs_pt)[order],
                  uv=np.asarray(prob.uv, float)[order])
     solver = _Solver(sp, BAOptions(loss="none"))
-    u_cam, g_cam, w_obs, v, gp = solver.linearise(sp.cams, sp.points, sp.intrinsics)
-    st = solver.st
-    frozen = solver.frozen_pt
-    v_inv = np.linalg.inv(np.where(frozen[:, None, None], np.eye(3), v))
-    v_inv[frozen] = 0.0
-    s, _, y = reduced_system(st, u_cam, g_cam, w_obs, v_inv, gp)
-    fixed_cols = st.cam_cols[solver.fixed_cam, : sp.cams.shape[1]].ravel()
-    keep = np.setdiff1d(np.arange(st.n_reduced), fixed_cols)
-    s_inv = np.zeros_like(s)
-    s_inv[np.ix_(keep, keep)] = scipy.linalg.pinvh(s[np.ix_(keep, keep)])
-    cov = point_covariances(st, s_inv, y, v_inv)
+    with threadpool_limits(1, user_api="blas"):
+        lin = solver.linearise(sp.cams, sp.points, sp.intrinsics)
+        s, _, ell, z, _, _ = solver.reduce(lin, 0.0)
+        st = solver.st
+        frozen = solver.frozen_pt
+        keep = np.setdiff1d(np.arange(st.n_reduced), lin.fixed_cols)
+        s_inv = np.zeros_like(s)
+        s_inv[np.ix_(keep, keep)] = scipy.linalg.pinvh(s[np.ix_(keep, keep)])
+        lo = ell[st.obs_pt]
+        yt = lo @ z                                  # V^-1 W_o^T = L Z_o
+        v_inv = ell @ np.swapaxes(ell, 1, 2)
+        cov = point_covariances(st, s_inv, yt, v_inv)
     n_res = 2 * len(sp.uv)
-    n_par = st.n_reduced - len(fixed_cols) + 3 * int((~frozen).sum())
+    n_par = len(keep) + 3 * int((~frozen).sum())
     r = result.residuals
     sigma2 = float(np.sum(r * r)) / max(n_res - n_par, 1)
     sd = np.sqrt(np.clip(cov[:, [0, 1, 2], [0, 1, 2]], 0.0, None) * sigma2)

@@ -21,20 +21,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cellctl.photogrammetry.rotation import rotate_points, rotation_jacobian_factors, rotation_matrices
+from cellctl.photogrammetry.rotation import rotation_jacobian_factors, rotation_matrices
 
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
 
 def _transform(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Camera-frame points ``R X + t`` (N, 3) for observations of cameras ``cam_idx``."""
-    c = cams[cam_idx]
-    return rotate_points(c[:, :3], x) + c[:, 3:6]
+    r = rotation_matrices(cams[:, :3])[cam_idx]
+    return np.einsum("nij,nj->ni", r, x) + cams[cam_idx, 3:6]
 
 
-def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched ``a @ b`` for (N, 2, 3) x (N, 3, k), by broadcasting (faster than stacked matmul here)."""
-    return a[:, :, 0, None] * b[:, None, 0, :] + a[:, :, 1, None] * b[:, None, 1, :] + a[:, :, 2, None] * b[:, None, 2, :]
+def _cross_rows(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``q x v`` for q (N, 3) and each row of v (N, 2, 3)."""
+    qx, qy, qz = q[:, None, 0], q[:, None, 1], q[:, None, 2]
+    vx, vy, vz = v[:, :, 0], v[:, :, 1], v[:, :, 2]
+    return np.stack([qy * vz - qz * vy, qz * vx - qx * vz, qx * vy - qy * vx], -1)
 
 
 def _transform_jac(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
@@ -52,8 +54,7 @@ def _transform_jac(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
 def _chain(duv_dp: np.ndarray, rx: np.ndarray, fac: np.ndarray, r: np.ndarray):
     """(duv/dw, duv/dX) from duv/dP (N,2,3): ``duv/dw = duv/dP (-[RX]x) C``, ``duv/dX = duv/dP R``."""
     # v^T (-[q]x) = (q x v)^T for each row v of duv/dP
-    d = np.cross(rx[:, None, :], duv_dp)
-    return _mul(d, fac), _mul(duv_dp, r)
+    return _cross_rows(rx, duv_dp) @ fac, duv_dp @ r
 
 
 @dataclass(frozen=True)
