@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from cellctl.gcode import Block, arc_points
 from cellctl.profile import Kinematics
@@ -24,6 +24,8 @@ class Move:
     ``feed`` is the requested rate in mm/min (rapids: the axis-limited max rate). A dwell is a Move
     with ``start == end`` and ``dwell > 0``; ``sync`` marks any point where Grbl drains its planner
     before going on (G4 including ``G4 P0``, M0, M2, M30): the tool stops there.
+    ``block`` is the interpreted block the move came from (None for hand-made moves) and ``last``
+    is true on its final chord, so a simulator can log one record per executed block.
     """
 
     start: Vec3
@@ -33,6 +35,8 @@ class Move:
     line: int = 0
     dwell: float = 0.0
     sync: bool = False
+    block: Block | None = field(default=None, compare=False, repr=False)
+    last: bool = True
 
     @property
     def length(self) -> float:
@@ -72,16 +76,17 @@ def moves_from_blocks(blocks: Iterable[Block], kin: Kinematics) -> list[Move]:
     out: list[Move] = []
     for b in blocks:
         if b.kind == "rapid":
-            out.append(Move(b.start, b.end, rapid_rate(b.start, b.end, kin), True, b.line))
+            out.append(Move(b.start, b.end, rapid_rate(b.start, b.end, kin), True, b.line, block=b))
         elif b.kind in ("line", "jog"):
-            out.append(Move(b.start, b.end, b.feed, False, b.line))
+            out.append(Move(b.start, b.end, b.feed, False, b.line, block=b))
         elif b.kind == "arc":
             prev = b.start
-            for p in arc_points(b, kin.arc_tolerance):
-                out.append(Move(prev, p, b.feed, False, b.line))
+            pts = arc_points(b, kin.arc_tolerance)
+            for k, p in enumerate(pts, 1):
+                out.append(Move(prev, p, b.feed, False, b.line, block=b, last=k == len(pts)))
                 prev = p
         elif b.kind in ("dwell", "pause", "end"):
-            out.append(Move(b.start, b.start, 0.0, False, b.line, dwell=b.dwell, sync=True))
+            out.append(Move(b.start, b.start, 0.0, False, b.line, dwell=b.dwell, sync=True, block=b))
     return out
 
 
