@@ -1,0 +1,127 @@
+"""Fixtures for the Modbus tests: simulators on loopback TCP and on pty pairs, programs, ground truth."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+
+from cellctl.gcode import Interpreter
+from cellctl.modbus_profiles import MotionBlock, RegisterMap, load_regmap, quantize
+from cellctl.profile import load_profile
+from drivers.modbus.program import ModbusProgram, program_blocks
+from simulators.modbus.server import ModbusCutterSimulator, SimConfig
+
+MODES = {"rapid": "G0", "line": "G1", "arc_cw": "G2", "arc_ccw": "G3", "dwell": "G4"}
+
+# A small cutting job in work coordinates (G54 = the machine profile's work origin -200,-200,-10):
+# rapids, plunges, lines, both arc directions, a dwell, spindle and coolant changes.
+PROGRAM = """\
+G21 G90 G94 G54
+G0 Z5
+G0 X10 Y10
+M3 S10000
+G1 Z-1 F300
+G1 X60 F1200
+G2 X80 Y30 I0 J20
+G1 Y60
+G3 X60 Y80 I-20 J0
+G1 X10
+G1 Y10
+G4 P0.2
+G0 Z5
+M8
+G0 X100 Y100
+G1 Z-1 F300
+G2 X100 Y100 I15 J0 F1500
+G0 Z5
+M5 M9
+G0 X0 Y0
+"""
+
+
+def program_lines(text: str = PROGRAM) -> list[tuple[int, str]]:
+    return [(n, t) for n, t in enumerate(text.splitlines(), 1) if t.strip()]
+
+
+def make_program(text: str = PROGRAM, rmap: RegisterMap | None = None) -> ModbusProgram:
+    """The program as blocks, from the controller's power-up position (0, 0, 0)."""
+    machine = load_profile()
+    return program_blocks(program_lines(text), rmap or load_regmap(),
+                          Interpreter(position=(0.0, 0.0, 0.0), wcs={"G54": machine.work_origin}),
+                          machine.kinematics.arc_tolerance)
+
+
+def expected_records(blocks: list[MotionBlock], rmap: RegisterMap | None = None) -> list[tuple]:
+    """(line, mode, end rounded to 0.001 mm) of every block the cutter logs, in order."""
+    rm = rmap or load_regmap()
+    out = []
+    for b in blocks:
+        if b.kind in MODES:
+            q = quantize(b, rm)
+            out.append((b.line, MODES[b.kind], tuple(round(v, 3) for v in q.end)))
+    return out
+
+
+def logged_records(records: list[dict]) -> list[tuple]:
+    return [(r["line"], r["mode"], tuple(round(v, 3) for v in r["end"])) for r in records]
+
+
+def assert_continuous(records: list[dict]) -> None:
+    """Each executed block starts where the previous one ended (no block skipped or doubled)."""
+    for a, b in zip(records, records[1:]):
+        assert b["start"] == pytest.approx(a["end"], abs=1e-9), (a, b)
+
+
+def wait_until(pred: Callable[[], Any], timeout: float, what: str, step: float = 0.01) -> Any:
+    deadline = time.monotonic() + timeout
+    while True:
+        value = pred()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(step)
+
+
+@pytest.fixture
+def modbus_sim(tmp_path) -> Iterator[Callable[..., ModbusCutterSimulator]]:
+    """Factory: ``modbus_sim(mode="tcp"|"rtu", **SimConfig fields)`` -> a started simulator."""
+    started: list[ModbusCutterSimulator] = []
+
+    def make(mode: str = "tcp", **kw: Any) -> ModbusCutterSimulator:
+        kw.setdefault("time_scale", 50.0)
+        if mode == "tcp":
+            cfg = SimConfig(tcp=("127.0.0.1", 0), **kw)
+        else:
+            kw.setdefault("baud", 115200)
+            cfg = SimConfig(rtu=str(tmp_path / f"rtu{len(started)}"), **kw)
+        sim = ModbusCutterSimulator(cfg)
+        sim.start()
+        started.append(sim)
+        return sim
+
+    yield make
+    for sim in started:
+        with contextlib.suppress(Exception):
+            sim.stop()
+
+
+class Kit:
+    """The helpers above, handed to tests as the ``mbkit`` fixture (test modules cannot import conftest)."""
+
+    PROGRAM = PROGRAM
+    program_lines = staticmethod(program_lines)
+    make_program = staticmethod(make_program)
+    expected_records = staticmethod(expected_records)
+    logged_records = staticmethod(logged_records)
+    assert_continuous = staticmethod(assert_continuous)
+    wait_until = staticmethod(wait_until)
+
+
+@pytest.fixture
+def mbkit() -> type[Kit]:
+    return Kit
