@@ -69,6 +69,8 @@ class GrblSimulator:
         if self._thread is not None:
             raise DeviceError("simulator already started")
         self.link = PtyLink(self.config.baud, self.config.link)
+        self.link.tick(1.0)
+        self.link.write(self.controller.take_output())  # power-up banner, before anyone can open the port
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="grbl-sim", daemon=True)
         self._thread.start()

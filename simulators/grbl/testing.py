@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import time
+from collections import deque
 from collections.abc import Iterator
 from typing import Any
 
@@ -40,11 +41,13 @@ def running_simulator(**config: Any) -> Iterator[GrblSimulator]:
 class GrblClient:
     """Reads ``\\r\\n``-terminated replies from a simulator port; writes raw bytes."""
 
-    def __init__(self, path: str, timeout: float = 10.0, wait_banner: bool = True) -> None:
+    def __init__(self, path: str, timeout: float = 10.0, reset: bool = True) -> None:
         self.port = serial.Serial(path, 115200, timeout=0.05)
         self.timeout = timeout
         self._buf = b""
-        if wait_banner:
+        self._backlog: deque[str] = deque()
+        if reset:  # pyserial flushes input on open, so the power-up banner is gone: ask for a new one
+            self.write(b"\x18")
             self.wait_for(lambda s: s.startswith("Grbl 1.1h"))
 
     def close(self) -> None:
@@ -61,6 +64,8 @@ class GrblClient:
 
     def readline(self, timeout: float | None = None) -> str | None:
         """One reply line without its line ending (empty lines skipped); None on timeout."""
+        if self._backlog:
+            return self._backlog.popleft()
         deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
         while True:
             while b"\n" in self._buf:
@@ -90,6 +95,23 @@ class GrblClient:
         return self.wait_for(lambda s: s == "ok" or s.startswith("error:"), timeout)
 
     def status(self, timeout: float | None = None) -> str:
-        """Send ``?`` and return the next status report."""
+        """Send ``?`` and return the next status report (other lines stay readable)."""
         self.write(b"?")
-        return self.wait_for(lambda s: s.startswith("<"), timeout)[-1]
+        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        skipped: list[str] = []
+        while True:
+            line = self._read_wire(max(0.0, deadline - time.monotonic()))
+            if line is None:
+                self._backlog.extend(skipped)
+                raise AssertionError(f"no status report; got {skipped!r}")
+            if line.startswith("<"):
+                self._backlog.extend(skipped)
+                return line
+            skipped.append(line)
+
+    def _read_wire(self, timeout: float) -> str | None:
+        saved, self._backlog = self._backlog, deque()
+        try:
+            return self.readline(timeout)
+        finally:
+            self._backlog = saved
