@@ -246,6 +246,10 @@ class GrblMachine(MachineBackend):
     def _on_status(self, rep: StatusReport, now: float) -> None:
         assert self.link is not None
         self.status = self.link.tracker.update(rep)
+        if self._poll_out_since is not None and now - self._poll_out_since > max(1.0, 3 * self.poll_interval):
+            msg = f"controller silent for {now - self._poll_out_since:.1f} s (no status reply; stalled?)"
+            self._events.append(msg)
+            log.warning("%s", msg)
         self._poll_out_since = None
         self._last_status_t = now
         if self._job is not None and self._job.observer is not None and self.status.mpos is not None \
@@ -498,11 +502,13 @@ class GrblMachine(MachineBackend):
         job = self._job
         if job is None or job.estimate_s is None or self._job_state in JOB_ENDED:
             return None if job is None or self._job_state not in JOB_ENDED else 0.0
-        done_s = 0.0
-        for mark_line, t in job.time_marks:
+        prev_line, prev_t = 0, 0.0
+        done_s = job.estimate_s
+        for mark_line, t in job.time_marks:   # interpolate linearly between (line, s) marks
             if mark_line > line:
+                done_s = prev_t + (t - prev_t) * (line - prev_line) / (mark_line - prev_line)
                 break
-            done_s = t
+            prev_line, prev_t = mark_line, t
         return max(0.0, job.estimate_s - done_s)
 
     @property
