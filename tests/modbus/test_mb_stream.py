@@ -1,0 +1,110 @@
+"""Streaming G-code to the Modbus cutter over TCP and RTU: the executed log equals the program,
+through every injected fault."""
+
+from __future__ import annotations
+
+import pytest
+
+from cellctl.job.journal import JobJournal, read_journal
+from cellctl.machine import JOB_FINISHED, Job, MachineController
+from cellctl.modbus_profiles import load_regmap
+from drivers.grbl.program import ProgramLine
+from drivers.modbus.link import ModbusExceptionResponse, ModbusLink
+from drivers.modbus.machine import ModbusMachine
+from drivers.modbus.streamer import ModbusStreamer
+
+RMAP = load_regmap()
+
+
+def zigzag(n: int) -> str:
+    """A work-coordinate program of ``n`` short cuts (mm): many more blocks than ring slots."""
+    out = ["G21 G90 G54", "G0 Z1", "G0 X5 Y5", "G1 Z-1 F600"]
+    for k in range(n):
+        out.append(f"G1 X{5 + (k % 2) * 3} Y{5 + 0.5 * (k + 1):.1f} F3000")
+    out += ["G0 Z5"]
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.parametrize("mode", ["tcp", "rtu"])
+def test_stream_through_the_machine_controller(modbus_sim, mbkit, tmp_path, mode: str) -> None:
+    sim = modbus_sim(mode, time_scale=100.0)
+    prog = mbkit.make_program()
+    journal = JobJournal(tmp_path / "job", header={"program": "PROGRAM"})
+    lines = [ProgramLine(t, n) for n, t in mbkit.program_lines()]
+    backend = ModbusMachine(sim.url, job_dir=tmp_path / "job")
+    with MachineController(backend) as ctl:
+        ctl.start(Job(lines=lines, total=len(lines), name="PROGRAM", observer=journal)).result(10)
+        snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=120)
+    journal.close()
+    assert snap.job == JOB_FINISHED, snap.message
+    assert snap.lines_acked == len(lines) and snap.progress == 1.0
+    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(prog.blocks)
+    mbkit.assert_continuous(sim.executed)
+    assert sim.cutter.counters.rejected == 0
+    summary = read_journal(tmp_path / "job")
+    assert summary.ended == JOB_FINISHED and summary.last_acked == lines[-1].source
+    assert summary.acked_count == len(lines)
+    # the spindle and coolant outputs ran in program order: M3 S10000, M8, M5 M9
+    assert sim.cutter.spindle == 0 and sim.cutter.aux == 0
+
+
+FAULTS = [
+    ("tcp", "drop", {"drop_after_blocks": 40}),
+    ("tcp", "stall", {"stall_after_blocks": (30, 1.2)}),
+    ("tcp", "exception-transient", {"exception_after_blocks": (25, 4, 3)}),
+    ("tcp", "busy", {"exception_after_blocks": (50, 6, 4)}),
+    ("rtu", "stall", {"stall_after_blocks": (30, 1.2)}),
+    ("rtu", "crc", {"corrupt_crc_after_blocks": (20, 3)}),
+    ("rtu", "exception-transient", {"exception_after_blocks": (45, 4, 2)}),
+]
+
+
+@pytest.mark.parametrize("mode,name,fault", FAULTS, ids=[f"{m}-{n}" for m, n, _ in FAULTS])
+def test_every_fault_nothing_lost_nothing_doubled(modbus_sim, mbkit, mode: str, name: str, fault: dict) -> None:
+    sim = modbus_sim(mode, time_scale=200.0)
+    for k, v in fault.items():
+        setattr(sim.faults, k, v)
+    prog = mbkit.make_program(zigzag(90))
+    assert len(prog.blocks) > 2 * RMAP.slots
+    link = ModbusLink(sim.url.replace("?", "?timeout=0.3&") if "?" in sim.url else sim.url + "?timeout=0.3")
+    s = ModbusStreamer(link, RMAP, prog.blocks)
+    report = s.run(s.begin(job_id=11))
+    link.close()
+    assert sim.faults.fired, "the fault never fired"
+    assert report.state == "done" and report.executed == len(prog.blocks)
+    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(prog.blocks)
+    mbkit.assert_continuous(sim.executed)
+    c = link.counters
+    if name == "drop":
+        assert c.lost >= 1 and c.reconnects >= 1
+    elif name in ("stall", "crc"):
+        assert c.timeouts >= (3 if name == "crc" else 1)
+    elif name == "busy":
+        assert c.busy == 4
+    else:
+        assert c.exceptions == fault["exception_after_blocks"][2]
+
+
+def test_a_permanent_exception_is_one_clear_error(modbus_sim, mbkit) -> None:
+    sim = modbus_sim("tcp")
+    sim.faults.exception_after_blocks = (10, 2, 1)
+    prog = mbkit.make_program(zigzag(40))
+    link = ModbusLink(sim.url)
+    s = ModbusStreamer(link, RMAP, prog.blocks)
+    with pytest.raises(ModbusExceptionResponse, match=r"tcp://127\.0\.0\.1:\d+: .*exception 2 \(illegal data address\)"):
+        s.run(s.begin(job_id=3))
+    link.close()
+
+
+def test_stream_stops_on_an_envelope_alarm(modbus_sim, mbkit, tmp_path) -> None:
+    sim = modbus_sim("tcp")
+    text = "G21 G90 G54\nG0 X10 Y10\nG1 X250 F2000\nG1 X20\n"   # X250 work = +50 machine: outside
+    lines = [ProgramLine(t, n) for n, t in enumerate(text.splitlines(), 1)]
+    with MachineController(ModbusMachine(sim.url)) as ctl:
+        ctl.start(Job(lines=lines, total=len(lines), name="bad")).result(10)
+        snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=60)
+    assert snap.job == "alarm" and snap.last_alarm is not None and snap.last_alarm.code == RMAP.alarms["envelope"]
+    assert "line 3" in snap.message
+    # like Grbl's soft limits the alarm comes when the block arrives: what was queued is dropped
+    assert [r["line"] for r in sim.executed] == [] and sim.cutter.state == "alarm"
+    assert sim.machine.envelope.contains(sim.cutter.status().position)
