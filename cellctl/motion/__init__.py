@@ -5,11 +5,11 @@ G-code into moves (arcs as Grbl's chords); :class:`Planner` is a Grbl 1.1h-like 
 and trapezoid executor in simulated time; :func:`estimate_time` runs it with an ideal feeder.
 """
 
-from cellctl.motion.estimate import estimate_program, estimate_time, estimate_timeline, program_blocks
+from cellctl.motion.estimate import Estimator, estimate_program, estimate_time, estimate_timeline, program_blocks
 from cellctl.motion.moves import Move, limit_by_axis, moves_from_blocks, rapid_rate
 from cellctl.motion.planner import Planner
 from cellctl.motion.profile import block_phases, hold_phases, profile_time
 
-__all__ = ["Move", "moves_from_blocks", "estimate_time", "estimate_timeline", "estimate_program",
+__all__ = ["Move", "moves_from_blocks", "estimate_time", "Estimator", "estimate_timeline", "estimate_program",
            "program_blocks", "Planner", "limit_by_axis", "rapid_rate", "block_phases", "hold_phases",
            "profile_time"]

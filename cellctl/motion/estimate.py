@@ -65,6 +65,39 @@ def estimate_timeline(moves_or_blocks: Iterable[Move | Block], kin: Kinematics) 
     return times
 
 
+class Estimator:
+    """Streaming form of :func:`estimate_time` for programs too long to hold in memory.
+
+    ``add`` moves or blocks in any number of chunks; the planner state carries over between chunks,
+    so the total equals ``estimate_time`` over the whole program. ``elapsed`` is the time (s) of
+    the moves already completed; ``finish()`` drains the buffer and returns the total.
+    """
+
+    def __init__(self, kin: Kinematics, position: Vec3 | None = None) -> None:
+        self.kin = kin
+        self.elapsed = 0.0
+        self.moves = 0
+        self._planner: Planner | None = None if position is None else Planner(kin, position)
+
+    def add(self, moves_or_blocks: Iterable[Move | Block]) -> None:
+        """Queue more moves (or interpreted blocks), running the planner whenever its buffer is full."""
+        for m in _as_moves(moves_or_blocks, self.kin):
+            p = self._planner
+            if p is None:
+                p = self._planner = Planner(self.kin, m.start)
+            while p.free() <= 0:
+                self.elapsed += p.run_head()[0]
+            p.push(m)
+            self.moves += 1
+
+    def finish(self) -> float:
+        """Run everything still buffered; the total time in seconds."""
+        p = self._planner
+        while p is not None and not p.is_empty():
+            self.elapsed += p.run_head()[0]
+        return self.elapsed
+
+
 def program_blocks(lines: Iterable[str], position: Vec3 = (0.0, 0.0, 0.0),
                    wcs: dict[str, tuple[float, float, float]] | None = None) -> list[Block]:
     """Interpret G-code text lines (1-based line numbers) into blocks; GcodeError names the line."""
@@ -84,4 +117,4 @@ def estimate_program(lines: Sequence[str] | Iterable[str], kin: Kinematics,
     return estimate_time(program_blocks(lines, position, wcs), kin)
 
 
-__all__ = ["estimate_time", "estimate_timeline", "estimate_program", "program_blocks"]
+__all__ = ["estimate_time", "estimate_timeline", "estimate_program", "program_blocks", "Estimator"]

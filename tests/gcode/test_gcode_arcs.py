@@ -7,7 +7,7 @@ import math
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from cellctl.gcode import Interpreter, arc_length, arc_points, arc_segments, arc_sweep
+from cellctl.gcode import Block, Interpreter, arc_length, arc_points, arc_segments, arc_sweep
 
 
 def one_arc(line: str, start: tuple[float, float, float] = (0.0, 0.0, 0.0)):
@@ -82,7 +82,8 @@ def test_chord_error_within_tolerance(r: float, a0: float, sweep: float, tol: fl
     a1 = a0 - sweep if cw else a0 + sweep
     sx, sy = r * math.cos(a0), r * math.sin(a0)
     ex, ey = r * math.cos(a1), r * math.sin(a1)
-    b = one_arc(f"{'G2' if cw else 'G3'} X{ex:.6f} Y{ey:.6f} I{-sx:.6f} J{-sy:.6f} F100", (sx, sy, 0.0))
+    # built directly: through G-code text the end would carry read_float's 8-digit rounding
+    b = Block("arc", 1, (sx, sy, 0.0), (ex, ey, 0.0), 100.0, "G2" if cw else "G3", center=(0.0, 0.0, 0.0))
     pts = [b.start] + arc_points(b, tol, strict=strict)
     n = len(pts) - 1
     bound = tol if strict else tol * ((max(n, 1) + 1) / n) ** 2 * 1.001  # one chord: count 0 or 1

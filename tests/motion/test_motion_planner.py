@@ -250,3 +250,13 @@ def test_push_on_full_buffer_is_an_error() -> None:
     assert p.free() == 0
     with pytest.raises(CellError):
         p.push(line((2, 0, 0), (3, 0, 0)))
+
+
+def test_streaming_estimator_equals_estimate_time_over_chunks() -> None:
+    from cellctl.motion import Estimator
+    moves = [line((i % 7, (i * 3) % 5, 0), ((i + 1) % 7, ((i + 1) * 3) % 5, 0), 2000.0) for i in range(300)]
+    est = Estimator(KIN)
+    for k in range(0, 300, 37):
+        est.add(moves[k:k + 37])
+    assert est.finish() == pytest.approx(estimate_time(moves, KIN), rel=1e-12)
+    assert est.moves == 300
