@@ -17,8 +17,9 @@ from cellctl.cam.segments import Segments, distance_to_segments
 
 Curve = Callable[[np.ndarray], np.ndarray]  # parameters (M,) -> points (M, 2) mm
 
-_SAMPLES = 17
-_MAX_DEPTH = 14
+_SAMPLES = 33
+_MARGIN = 0.8  # fit to 80 % of the tolerance: the curve between samples may stray a little further
+_MAX_DEPTH = 8
 _MAX_QUARTER = np.tan(np.pi / 8)  # each biarc half sweeps at most 90 deg
 
 
@@ -115,7 +116,7 @@ def fit_curve(fn: Curve, t0: float, t1: float, tol: float, src: int = 0) -> Segm
             arcs = biarc(pa, ta, pb, tb)
             if arcs is not None:
                 samples = fn(np.linspace(a, b, _SAMPLES)[1:-1])
-                if float(np.max(distance_to_segments(samples, arcs))) <= tol:
+                if float(np.max(distance_to_segments(samples, arcs))) <= _MARGIN * tol:
                     out_s.extend(arcs.start)
                     out_e.extend(arcs.end)
                     out_b.extend(arcs.bulge.tolist())

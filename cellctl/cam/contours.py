@@ -65,9 +65,9 @@ def build_contours(chains: list[Chain], sources: list[Source], chord: float, pat
     polys = shapely.polygons(rings)
     valid = shapely.is_valid(polys)
     for k in np.nonzero(~valid)[0].tolist():
-        if abs(areas[k]) < chord * chord:
-            continue  # a sliver (e.g. a closed two-vertex polyline): reported as degenerate below
         why = shapely.is_valid_reason(polys[k])
+        if why.startswith("Too few points"):
+            continue  # a closed chain without area (there and back): left out, see the open-contour report
         m = re.search(r"\[([-\d.eE+]+) ([-\d.eE+]+)\]", why)
         at = np.array([float(m.group(1)), float(m.group(2))]) if m else segs[k].start[0]
         raise GeometryError(f"{path}: self-intersecting contour at ({at[0]:.3f}, {at[1]:.3f}) mm near "

@@ -301,11 +301,11 @@ def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | N
     name, how, scale = drawing_units(doc, str(path), units)
     wanted = {lay.lower() for lay in layers} if layers else None
     if wanted is not None:
-        known = {lay.dxf.name.lower() for lay in doc.layers}
+        known = {lay.dxf.name.lower() for lay in doc.layers} | {e.dxf.get("layer", "0").lower() for e in doc.modelspace()}
         missing = sorted(wanted - known)
         if missing:
             raise DxfError(f"{path}: no layer named {', '.join(repr(m) for m in missing)} "
-                           f"(layers: {', '.join(sorted(lay.dxf.name for lay in doc.layers))})")
+                           f"(layers: {', '.join(sorted(known))})")
     col = _Collector(tol, scale)
     try:
         _walk(col, doc.modelspace(), None, None, wanted, 0)
