@@ -260,3 +260,50 @@ def test_streaming_estimator_equals_estimate_time_over_chunks() -> None:
         est.add(moves[k:k + 37])
     assert est.finish() == pytest.approx(estimate_time(moves, KIN), rel=1e-12)
     assert est.moves == 300
+
+
+def test_hold_during_dwell_pauses_it() -> None:
+    p = Planner(KIN)
+    p.push(Move((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, dwell=1.0, sync=True))
+    p.push(line((0, 0, 0), (10, 0, 0)))
+    p.advance(0.4)
+    p.hold()
+    assert p.held and p.dwelling
+    p.advance(5.0)
+    assert p.dwelling and p.position == (0.0, 0.0, 0.0)
+    p.resume()
+    p.advance(0.59)
+    assert p.dwelling
+    p.advance(0.02)
+    assert not p.dwelling and p.current is not None and p.current.end == (10.0, 0.0, 0.0)
+
+
+def test_blocks_pushed_during_hold_are_planned_and_run_after_resume(drive) -> None:  # type: ignore[no-untyped-def]
+    p = Planner(KIN)
+    p.push(line((0, 0, 0), (100, 0, 0)))
+    p.advance(1.0)
+    p.hold()
+    p.advance(1.0)
+    assert p.held
+    p.push(line((100, 0, 0), (200, 0, 0)))  # collinear: no stop expected at x = 100 after resume
+    p.resume()
+    speeds = []
+    drive(p, [], dt=0.001, on_step=lambda pl, t: speeds.append((pl.position[0], pl.speed)))
+    near_100 = [v for x, v in speeds if 99.0 < x < 101.0]
+    assert min(near_100) == pytest.approx(3000.0)
+    assert p.position == (200.0, 0.0, 0.0)
+
+
+def test_override_change_during_hold_and_after() -> None:
+    p = Planner(KIN)
+    p.push(line((0, 0, 0), (500, 0, 0), 1200.0))
+    p.advance(2.0)
+    p.hold()
+    p.feed_override = 200  # must not speed the hold up
+    p.advance(0.01)
+    assert p.speed < 1200.0
+    p.advance(1.0)
+    assert p.held
+    p.resume()
+    p.advance(2.0)
+    assert p.speed == pytest.approx(2400.0)
