@@ -460,7 +460,10 @@ class Interpreter:
             h = 4.0 * r * r - x * x - y * y
             if h < 0:
                 raise fail(34, f"{motion} R{values['R']:g} is too small for the chord")
-            h = -math.sqrt(h) / math.hypot(x, y)
+            chord = math.hypot(x, y)
+            if chord == 0.0:  # only helical travel: Grbl divides by zero here; refuse instead
+                raise fail(33, f"{motion} R: start and end coincide in the {plane} plane")
+            h = -math.sqrt(h) / chord
             if motion == "G3":
                 h = -h
             if r < 0:

@@ -210,6 +210,7 @@ def test_program_end_resets_modal_groups_like_grbl(end: str, run) -> None:
     ("G2 Z1 I1 F10", [], 32),          # no axis word in plane
     ("G2 X0 Y0 R5 F10", [], 33),       # R arc to the current point
     ("G2 X10 Y0 I3 J0 F10", [], 33),   # radii differ by 4 mm
+    ("G2 X0 Y0 Z5 R5 F10", [], 33),    # R arc with no travel in the plane
     ("G2 X10 Y0 R4 F10", [], 34),      # radius shorter than half the chord
     ("G2 X10 Y0 F10", [], 35),         # no IJK in plane
     ("G2 X10 Y0 K5 F10", [], 35),
