@@ -55,8 +55,8 @@ def arc_segments(radius: float, sweep: float, tolerance: float, strict: bool = F
     Grbl rounds down, so its chords may sit up to ``tol * ((n + 1) / n)^2`` from the circle;
     ``strict=True`` rounds up instead so that no chord is farther than ``tol``.
     """
-    if tolerance <= 0.0 or radius <= 0.0:
-        raise ValueError(f"arc tolerance ({tolerance} mm) and radius ({radius} mm) must be positive")
+    if not tolerance > 0.0:
+        raise ValueError(f"arc tolerance must be positive, got {tolerance} mm")
     q = tolerance * (2.0 * radius - tolerance)
     if q <= 0.0:
         return 0

@@ -7,7 +7,7 @@ import math
 from hypothesis import given, settings, strategies as st
 
 from cellctl.errors import GcodeError
-from cellctl.gcode import GRBL_ERRORS, Interpreter
+from cellctl.gcode import GRBL_ERRORS, Interpreter, arc_length, arc_points
 
 G_CODES = [0, 1, 2, 3, 4, 10, 17, 18, 19, 20, 21, 28, 28.1, 30, 30.1, 38.2, 40, 43.1, 49, 53, 54, 55, 59,
            61, 80, 90, 91, 91.1, 92, 92.1, 93, 94, 1.5, 999]
@@ -38,5 +38,8 @@ def test_random_lines_execute_or_raise_grbl_errors(lines) -> None:  # type: igno
             assert math.isfinite(b.feed) and b.feed >= 0
             if b.center is not None:
                 assert all(math.isfinite(v) for v in b.center)
+                pts = arc_points(b, 0.01)
+                assert pts[-1] == b.end and all(math.isfinite(v) for p in pts for v in p)
+                assert math.isfinite(arc_length(b))
         if blocks and blocks[-1].kind not in ("pause", "end", "dwell"):
             assert blocks[-1].end == it.position
