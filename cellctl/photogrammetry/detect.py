@@ -74,6 +74,14 @@ def detect_markers(gray: np.ndarray, plate: BasePlate) -> dict[int, np.ndarray]:
     return found
 
 
+def require_markers(frame: str, found: dict[int, np.ndarray], minimum: int = 4) -> dict[int, np.ndarray]:
+    """``found`` unchanged if it holds at least ``minimum`` markers, else CaptureError naming ``frame``."""
+    if len(found) < minimum:
+        what = "no coded targets" if not found else f"only {len(found)} coded target(s) ({sorted(found)})"
+        raise CaptureError(f"{frame}: {what} of the base plate visible (need {minimum})")
+    return found
+
+
 def markers_mask(shape: tuple[int, ...], markers: dict[int, np.ndarray], grow: float = 1.7) -> np.ndarray:
     """uint8 mask (255 = search here) excluding every marker quad scaled by ``grow`` about its centre.
 
@@ -95,16 +103,20 @@ class DotParams:
     principal axes; min_fill: area / area of the moment-equivalent ellipse (1 for an ellipse, ~0.5 for
     rings and crosses); min_contrast: peak above the local background, grey levels; threshold:
     segmentation level on the top-hat, grey levels (None: half of min_contrast); background_px: width
-    of the top-hat structuring element, px (must exceed the largest dot diameter).
+    of the top-hat structuring element, px (must exceed the largest dot diameter); min_surround: least
+    ratio of the local background to the spot's peak level — a projected dot adds light to a lit
+    surface (ratio = ambient / (ambient + projector), about 0.6 in the cell), whereas the white bits of a
+    printed target sit in black ink (ratio about 0.1).
     """
 
     min_area: float = 6.0
     max_area: float = 2500.0
     max_elongation: float = 3.5
-    min_fill: float = 0.8
+    min_fill: float = 0.88
     min_contrast: float = 20.0
     threshold: float | None = None
     background_px: int = 31
+    min_surround: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -207,8 +219,14 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
         elong = float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
         fill = float(area / (4.0 * np.pi * np.sqrt(max(ev[0] * ev[1], 1e-12))))
         contrast = float(sig[comp].max())
+        level = float(patch[comp].max())
+        surround = float(np.median((patch - sig)[comp])) / max(level, 1e-9)
         reason = ""
         if contrast < params.min_contrast:
+            reason = "low contrast"
+        elif surround < params.min_surround:
+            reason = "dark surround (printed, not projected)"
+        elif contrast < params.min_contrast:
             reason = "low contrast"
         elif elong > params.max_elongation:
             reason = "elongated"

@@ -205,9 +205,14 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     denom = np.einsum("ij,ij->i", n_t, dv)
     sv = (off_t - n_t @ centre) / np.where(np.abs(denom) < 1e-12, 1e-12, denom)
     surf = tri < scene.n_surface
+    s_plane = sv.copy()
     sv[surf] = _refine_on_surface(scene.surface, centre, dv[surf], sv[surf])
     hit = centre + sv[:, None] * dv
-    keep = (sv > 0) & (~surf | scene.surface.inside(hit[:, 0], hit[:, 1]))
+    # at the rim a refined hit may step off the domain: keep the mesh's own hit there
+    off = surf & ~(scene.surface.inside(hit[:, 0], hit[:, 1]) & (np.abs(sv - s_plane) < 5.0))
+    sv[off] = s_plane[off]
+    hit[off] = centre + s_plane[off, None] * dv[off]
+    keep = sv > 0
     rows, cols, hit, surf, tri = rows[keep], cols[keep], hit[keep], surf[keep], tri[keep]
     pts[rows, cols] = hit
     nrm = np.where(surf[:, None], scene.surface.normal(hit[:, 0], hit[:, 1]), scene.normals[tri])
