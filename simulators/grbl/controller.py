@@ -15,6 +15,7 @@ import logging
 from collections import deque
 from typing import Any
 
+from cellctl.errors import ConfigError
 from cellctl.gcode import Interpreter, firmware_line
 
 from simulators.grbl import report, rx
@@ -41,10 +42,10 @@ class GrblController:
         self.config = config
         self.faults = faults if faults is not None else config.faults
         self.settings = GrblSettings()
-        for n, v in sorted(config.settings.items()):
+        # EEPROM content: order does not matter, so $20 (which needs $22) goes last
+        for n, v in sorted(config.settings.items(), key=lambda kv: (int(kv[0]) == 20, int(kv[0]))):
             code = self.settings.store(int(n), float(v))
             if code:
-                from cellctl.errors import ConfigError
                 raise ConfigError(f"setting ${n}={v}: rejected by the firmware with error:{code}")
         self.settings.startup_lines = list(config.startup_lines)
         self.log = log_ if log_ is not None else ExecutedLog(None)

@@ -117,7 +117,6 @@ class GrblSimulator:
         link = self.link
         assert link is not None
         ctl = self.controller
-        scale = self.config.time_scale
         tick = self.config.tick
         stall_until: float | None = None
         last = time.monotonic()
@@ -134,7 +133,7 @@ class GrblSimulator:
             now = time.monotonic()
             wall = min(now - last, MAX_WALL_GAP)
             last = now
-            dt = wall * scale
+            dt = wall * self.config.time_scale  # may be changed at run time
             link.tick(dt)
             if stall_until is not None and now >= stall_until:
                 stall_until = None
