@@ -15,29 +15,21 @@ from dataclasses import replace
 
 from cellctl.errors import GcodeError
 from cellctl.gcode.arcs import arc_sweep
+from cellctl.gcode.commands import AX_MOTION, AX_NON_MODAL, AX_NONE, AX_TLO, scan_words
 from cellctl.gcode.state import MM_PER_INCH, PLANE_AXES, Block, ModalState, Vec3
 from cellctl.gcode.words import clean_line, gcode_error, parse_words
 
 MAX_LINE_NUMBER = 10_000_000
-MAX_TOOL_NUMBER = 255
 N_COORDINATE_SYSTEM = 6
 WCS_NAMES = ("G54", "G55", "G56", "G57", "G58", "G59")
 
-_AX_NONE, _AX_NON_MODAL, _AX_MOTION, _AX_TLO = 0, 1, 2, 3
-_VALUE_LETTERS = frozenset("FIJKLNPRSTXYZ")
-_AXIS_INDEX = {"X": 0, "Y": 1, "Z": 2}
+_AX_NONE, _AX_NON_MODAL, _AX_MOTION, _AX_TLO = AX_NONE, AX_NON_MODAL, AX_MOTION, AX_TLO
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
 _NEEDS_CLEANING = re.compile(r"[a-z\s(;/]")
 
 
 def _vec(v: tuple[float, ...] | list[float]) -> Vec3:
     return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _split(value: float) -> tuple[int, int]:
-    """Grbl's integer part and 100x mantissa of a command value (``G91.1`` -> (91, 10))."""
-    iv = int(value)
-    return iv, int(round(100.0 * (value - iv)))
 
 
 class Interpreter:
@@ -132,125 +124,11 @@ class Interpreter:
     def _run(self, words: list[tuple[str, float]], line_no: int, jog: bool) -> list[Block]:  # noqa: C901
         st = self.state
         fail = lambda code, detail="": gcode_error(code, detail, line_no)  # noqa: E731
-        motion = "G1" if jog else st.motion
-        plane, units, distance = st.plane, st.units, st.distance
-        feed_mode = "G94" if jog else st.feed_mode
-        wcs, spindle = st.wcs, st.spindle
-        coolant = set(st.coolant.split()) - {"M9"}
-        non_modal: str | None = None
-        axis_command = _AX_NONE
-        tlo_mode: str | None = None
-        flow: str | None = None
-        groups: set[str] = set()
-        values: dict[str, float] = {}
-        xyz: dict[int, float] = {}
-        ijk: dict[int, float] = {}
-
-        for letter, value in words:
-            if letter == "G":
-                if value < 0 or value >= 256:
-                    raise fail(20, f"G{value:g}")
-                iv, mant = _split(value)
-                if iv in (10, 28, 30, 92, 4, 53):
-                    if iv in (10, 28, 30, 92) and mant == 0:
-                        if axis_command:
-                            raise fail(24, f"G{iv} with another axis command")
-                        axis_command = _AX_NON_MODAL
-                    group = "G0"
-                    non_modal = f"G{iv}"
-                    if iv in (28, 30, 92):
-                        if mant not in (0, 10):
-                            raise fail(20, f"G{value:g}")
-                        if mant == 10:
-                            non_modal = f"G{iv}.1"
-                        mant = 0
-                elif iv in (0, 1, 2, 3, 38):
-                    if axis_command:
-                        raise fail(24, f"G{iv} with another axis command")
-                    axis_command = _AX_MOTION
-                    group = "G1"
-                    if iv == 38:
-                        raise fail(20, f"G{value:g} probing is not supported by this controller model")
-                    motion = f"G{iv}"
-                elif iv == 80:
-                    group, motion = "G1", "G80"
-                elif iv in (17, 18, 19):
-                    group, plane = "G2", f"G{iv}"
-                elif iv in (90, 91):
-                    if mant == 0:
-                        group, distance = "G3", f"G{iv}"
-                    else:
-                        group = "G4"
-                        if mant != 10 or iv == 90:
-                            raise fail(20, f"G{value:g} (only G91.1 arc IJK mode)")
-                        mant = 0
-                elif iv in (93, 94):
-                    group, feed_mode = "G5", f"G{iv}"
-                elif iv in (20, 21):
-                    group, units = "G6", f"G{iv}"
-                elif iv == 40:
-                    group = "G7"
-                elif iv in (43, 49):
-                    group = "G8"
-                    if axis_command:
-                        raise fail(24, f"G{value:g} with another axis command")
-                    axis_command = _AX_TLO
-                    if iv == 49:
-                        tlo_mode = "G49"
-                    elif mant == 10:
-                        tlo_mode = "G43.1"
-                    else:
-                        raise fail(20, f"G{value:g} (only G43.1 and G49)")
-                    mant = 0
-                elif 54 <= iv <= 59:
-                    group, wcs = "G12", f"G{iv}"
-                elif iv == 61:
-                    group = "G13"
-                    if mant != 0:
-                        raise fail(20, f"G{value:g}")
-                else:
-                    raise fail(20, f"G{value:g}")
-                if mant > 0:
-                    raise fail(23, f"G{value:g}")
-                if group in groups:
-                    raise fail(21, f"G{value:g}")
-                groups.add(group)
-            elif letter == "M":
-                if value < 0:
-                    raise fail(23, f"M{value:g}")
-                iv, mant = _split(value)
-                if mant > 0:
-                    raise fail(23, f"M{value:g}")
-                if iv in (0, 1, 2, 30):
-                    group = "M4"
-                    flow = None if iv == 1 else f"M{iv}"  # M1 optional stop: ignored, as Grbl
-                elif iv in (3, 4, 5):
-                    group, spindle = "M7", f"M{iv}"
-                elif iv in (7, 8, 9):
-                    group = "M8"
-                    if iv == 9:
-                        coolant = set()
-                    else:
-                        coolant.add(f"M{iv}")
-                else:
-                    raise fail(20, f"M{value:g}")
-                if group in groups:
-                    raise fail(21, f"M{value:g}")
-                groups.add(group)
-            else:
-                if letter not in _VALUE_LETTERS:
-                    raise fail(20, f"{letter} words are not supported")
-                if letter == "T" and value > MAX_TOOL_NUMBER:
-                    raise fail(38, f"T{value:g} > {MAX_TOOL_NUMBER}")
-                if letter in values:
-                    raise fail(25, f"{letter} twice")
-                if letter in "FNPTS" and value < 0:
-                    raise fail(4, f"{letter}{value:g}")
-                values[letter] = value
-                if letter in _AXIS_INDEX:
-                    xyz[_AXIS_INDEX[letter]] = value
-                elif letter in "IJK":
-                    ijk["IJK".index(letter)] = value
+        sc = scan_words(words, st, jog, fail)
+        motion, plane, units, distance = sc.motion, sc.plane, sc.units, sc.distance
+        feed_mode, wcs, spindle, coolant = sc.feed_mode, sc.wcs, sc.spindle, sc.coolant
+        non_modal, axis_command, tlo_mode, flow = sc.non_modal, sc.axis_command, sc.tlo_mode, sc.flow
+        groups, values, xyz, ijk = sc.groups, sc.values, sc.xyz, sc.ijk
 
         # ---- step 3: error checks and conversions (Grbl order)
         used: set[str] = set()
