@@ -80,10 +80,12 @@ def run_colmap(bal: BalProblem) -> dict | None:
         config.add_image(c + 1)
     t0 = time.perf_counter()
     adjuster = pycolmap.create_default_bundle_adjuster(opts, config, rec)
+    t1 = time.perf_counter()
     summary = adjuster.solve()
     elapsed = time.perf_counter() - t0
+    solve_only = time.perf_counter() - t1
     s = summary.ceres_summary if hasattr(summary, "ceres_summary") else summary
-    out = {"time_s": elapsed}
+    out = {"time_s": elapsed, "solve_only_time_s": solve_only}
     for key in ("initial_cost", "final_cost", "num_successful_steps", "num_unsuccessful_steps"):
         if hasattr(s, key):
             out[key] = float(getattr(s, key))
@@ -123,8 +125,10 @@ def main() -> int:
         result["colmap_ceres"] = {**theirs[-1], "time_s_median": t_col, "time_s_all": [c["time_s"] for c in theirs]}
         result["time_ratio_cellctl_over_ceres"] = t_ours / t_col
         fc = theirs[-1].get("final_cost", float("nan"))
-        print(f"COLMAP/Ceres BA: final cost {fc:.2f} px^2, median {t_col:.3f} s "
-              "(setup of its problem included)")
+        t_col_solve = statistics.median(c["solve_only_time_s"] for c in theirs)
+        result["colmap_ceres"]["solve_only_time_s_median"] = t_col_solve
+        print(f"COLMAP/Ceres BA: final cost {fc:.2f} px^2, median {t_col:.3f} s with its problem set-up, "
+              f"{t_col_solve:.3f} s solve only")
         print(f"time ratio cellctl / Ceres = {t_ours / t_col:.2f}")
     else:
         print("pycolmap not installed: no side-by-side Ceres run (pip install '.[bench]')")

@@ -44,6 +44,14 @@ class BAProblem:
     fixed_cams: np.ndarray | None = None     # (ncam,) bool
     prior_points: np.ndarray | None = None   # (npt, 3) known positions for the prior
     prior_sigma: np.ndarray | None = None    # (npt,) std dev of the prior, inf = none
+    obs_sigma: np.ndarray | None = None      # (nobs,) std dev of each observation, px (default 1)
+
+    def sorted_by_point(self) -> tuple["BAProblem", np.ndarray]:
+        """The same problem with its observations sorted by point, and the permutation used."""
+        order = np.argsort(self.obs_pt, kind="stable")
+        sig = None if self.obs_sigma is None else np.asarray(self.obs_sigma, float)[order]
+        return replace(self, obs_cam=np.asarray(self.obs_cam)[order], obs_pt=np.asarray(self.obs_pt)[order],
+                       uv=np.asarray(self.uv, float)[order], obs_sigma=sig), order
 
 
 @dataclass(frozen=True)
@@ -141,6 +149,7 @@ class _Solver:
         seen[prob.obs_pt] = True
         self.frozen_pt = self.fixed_pt | ~seen
         self.fixed_cam = np.zeros(ncam, bool) if prob.fixed_cams is None else prob.fixed_cams.astype(bool)
+        self.inv_sigma = None if prob.obs_sigma is None else 1.0 / np.asarray(prob.obs_sigma, float)
         if prob.prior_sigma is not None:
             w = np.where(np.isfinite(prob.prior_sigma), 1.0 / np.square(prob.prior_sigma), 0.0)
             self.prior_w = w
@@ -149,11 +158,14 @@ class _Solver:
 
     # -- cost ---------------------------------------------------------------------------
     def residuals(self, cams, pts, intr) -> np.ndarray:
+        """Unweighted reprojection errors (nobs, 2) px."""
         p = self.p
         return p.model.project(cams, intr, p.obs_cam, pts[p.obs_pt]) - p.uv
 
     def cost(self, cams, pts, intr) -> float:
         r = self.residuals(cams, pts, intr)
+        if self.inv_sigma is not None:
+            r = r * self.inv_sigma[:, None]
         rho, _ = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
         c = 0.5 * float(rho.sum())
         if self.prior_w is not None:
@@ -168,6 +180,11 @@ class _Solver:
         uv, jc, jx, ji = p.model.jacobians(cams, intr, p.obs_cam, pts[p.obs_pt])
         r = uv - p.uv
         a = np.concatenate([jc, ji[:, :, self.sel]], axis=2) if len(self.sel) else jc
+        if self.inv_sigma is not None:
+            isg = self.inv_sigma[:, None]
+            r = r * isg
+            a = a * isg[:, :, None]
+            jx = jx * isg[:, :, None]
         if self.o.loss != "none":
             _, w = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
             sw = np.sqrt(w)[:, None]
@@ -293,9 +310,7 @@ def _solve(prob: BAProblem, opts: BAOptions) -> BAResult:
     if len(prob.uv) == 0:
         raise GeometryError("bundle adjustment: no observations")
     t0 = time.perf_counter()
-    order = np.argsort(prob.obs_pt, kind="stable")
-    sp = replace(prob, obs_cam=np.asarray(prob.obs_cam)[order], obs_pt=np.asarray(prob.obs_pt)[order],
-                 uv=np.asarray(prob.uv, float)[order])
+    sp, order = prob.sorted_by_point()
     solver = _Solver(sp, opts)
     cams = np.array(prob.cams, float)
     pts = np.array(prob.points, float)
@@ -356,9 +371,7 @@ def point_precision(prob: BAProblem, result: BAResult) -> np.ndarray:
     Fixed points get 0. Needs a datum (control points or fixed cameras).
     """
     order = np.argsort(prob.obs_pt, kind="stable")
-    sp = replace(prob, cams=result.cams, points=result.points, intrinsics=result.intrinsics,
-                 obs_cam=np.asarray(prob.obs_cam)[order], obs_pt=np.asarray(prob.obs_pt)[order],
-                 uv=np.asarray(prob.uv, float)[order])
+    sp, order = replace(prob, cams=result.cams, points=result.points, intrinsics=result.intrinsics).sorted_by_point()
     solver = _Solver(sp, BAOptions(loss="none"))
     with threadpool_limits(1, user_api="blas"):
         lin = solver.linearise(sp.cams, sp.points, sp.intrinsics)
@@ -374,7 +387,7 @@ def point_precision(prob: BAProblem, result: BAResult) -> np.ndarray:
         cov = point_covariances(st, s_inv, yt, v_inv)
     n_res = 2 * len(sp.uv)
     n_par = len(keep) + 3 * int((~frozen).sum())
-    r = result.residuals
+    r = result.residuals if prob.obs_sigma is None else result.residuals / np.asarray(prob.obs_sigma)[:, None]
     sigma2 = float(np.sum(r * r)) / max(n_res - n_par, 1)
     sd = np.sqrt(np.clip(cov[:, [0, 1, 2], [0, 1, 2]], 0.0, None) * sigma2)
     sd[frozen] = 0.0

@@ -1,0 +1,206 @@
+"""Matching projected dots across oriented views: epipolar candidates, multi-view consistency.
+
+The dots carry no identity, so a dot is matched by geometry alone. For each not yet matched dot
+of a view, the dots of a few partner views (well converged on the object) that lie near its
+epipolar line are candidates; each candidate pair is triangulated and the point projected into
+every view, and the hypothesis that lands on a dot in the most views wins. A track is kept
+when at least ``min_views`` views agree; its dots are then taken, so each detection belongs to
+at most one point. A spurious blob has no consistent partner in other views and is left over;
+a dot seen in few views still forms a track as long as ``min_views`` views see it.
+
+Inputs are per view: world->camera rotation (3, 3) and translation (3,) mm, detected dot
+centroids (N, 2) px and their normalised undistorted coordinates (N, 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cellctl.photogrammetry.camera_model import CameraModel
+from cellctl.photogrammetry.triangulate import triangulate_linear
+
+
+@dataclass(frozen=True)
+class MatchSettings:
+    """tol_px: reprojection tolerance px for a dot to support a hypothesis; epi_px: epipolar
+    band half-width px; min_views: views a track needs; partners: partner views tried per view;
+    angle_deg: preferred convergence angle to a partner, and its allowed range."""
+
+    tol_px: float = 2.0
+    epi_px: float = 3.0
+    min_views: int = 3
+    partners: int = 4
+    angle_deg: tuple[float, float, float] = (40.0, 12.0, 80.0)
+
+
+@dataclass
+class ViewDots:
+    """One oriented view with its dots."""
+
+    rmat: np.ndarray          # (3, 3) world -> camera
+    tvec: np.ndarray          # (3,) mm
+    uv: np.ndarray            # (N, 2) px
+    xn: np.ndarray            # (N, 2) normalised undistorted
+    tree: cKDTree = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.tree = cKDTree(self.uv if len(self.uv) else np.zeros((0, 2)))
+
+    @property
+    def centre(self) -> np.ndarray:
+        return -self.rmat.T @ self.tvec
+
+
+@dataclass
+class Tracks:
+    """Matched dots: observation k is dot ``obs_dot[k]`` of view ``obs_view[k]`` of point ``obs_point[k]``."""
+
+    obs_view: np.ndarray
+    obs_dot: np.ndarray
+    obs_point: np.ndarray
+    points: np.ndarray        # (n_points, 3) mm, linear triangulation
+    n_points: int
+
+
+def _project(cam: CameraModel, v: ViewDots, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel positions of points x (M, 3) in view v and whether they lie in front of it."""
+    pc = x @ v.rmat.T + v.tvec
+    front = pc[:, 2] > 1e-6
+    xy = pc[:, :2] / np.where(front, pc[:, 2], 1.0)[:, None]
+    k1, k2, p1, p2, k3 = cam.dist
+    x_, y_ = xy[:, 0], xy[:, 1]
+    r2 = x_ * x_ + y_ * y_
+    rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x_ * rad + 2 * p1 * x_ * y_ + p2 * (r2 + 2 * x_ * x_)
+    yd = y_ * rad + p1 * (r2 + 2 * y_ * y_) + 2 * p2 * x_ * y_
+    return np.column_stack([cam.fx * xd + cam.cx, cam.fy * yd + cam.cy]), front
+
+
+def _partners(views: list[ViewDots], i: int, target: np.ndarray, s: MatchSettings) -> list[int]:
+    pref, lo, hi = (np.radians(a) for a in s.angle_deg)
+    di = views[i].centre - target
+    di /= np.linalg.norm(di)
+    scored = []
+    for j, v in enumerate(views):
+        if j == i or len(v.uv) == 0:
+            continue
+        dj = v.centre - target
+        dj /= np.linalg.norm(dj)
+        ang = float(np.arccos(np.clip(di @ dj, -1.0, 1.0)))
+        if lo <= ang <= hi:
+            scored.append((abs(ang - pref), j))
+    return [j for _, j in sorted(scored)[: s.partners]]
+
+
+def _support(cam: CameraModel, views: list[ViewDots], free: list[np.ndarray], x: np.ndarray,
+             tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,))."""
+    hits = np.full((len(x), len(views)), -1, dtype=np.intp)
+    ssd = np.zeros(len(x))
+    for k, v in enumerate(views):
+        if len(v.uv) == 0:
+            continue
+        uv, front = _project(cam, v, x)
+        d, idx = v.tree.query(uv, distance_upper_bound=tol)
+        ok = front & np.isfinite(d)
+        ok[ok] &= free[k][idx[ok]]
+        hits[ok, k] = idx[ok]
+        ssd[ok] += d[ok] ** 2
+    return hits, ssd
+
+
+def _triangulate_hits(views: list[ViewDots], hits: np.ndarray) -> np.ndarray:
+    """Linear triangulation of each row of ``hits`` (M, V) over its views."""
+    m, nv = hits.shape
+    pt, vw = np.nonzero(hits >= 0)
+    xn = np.array([views[v].xn[hits[p, v]] for p, v in zip(pt.tolist(), vw.tolist())]).reshape(-1, 2)
+    rm = np.array([v.rmat for v in views])
+    tv = np.array([v.tvec for v in views])
+    return triangulate_linear(rm, tv, xn, vw, pt, m)
+
+
+def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | None = None,
+               settings: MatchSettings = MatchSettings()) -> Tracks:
+    """Tracks of dots seen consistently in at least ``settings.min_views`` views.
+
+    target: a point (mm) the views converge on, for choosing partner views (default: the
+    point closest to all optical axes).
+    """
+    s = settings
+    if target is None:
+        target = _convergence_point(views)
+    free = [np.ones(len(v.uv), bool) for v in views]
+    obs_v: list[int] = []
+    obs_d: list[int] = []
+    obs_p: list[int] = []
+    pts: list[np.ndarray] = []
+    f = cam.fx
+    for i, vi in enumerate(views):
+        for j in _partners(views, i, target, s):
+            ui = np.flatnonzero(free[i])
+            uj = np.flatnonzero(free[j])
+            if len(ui) == 0 or len(uj) == 0:
+                continue
+            vj = views[j]
+            r_ij = vj.rmat @ vi.rmat.T
+            t_ij = vj.tvec - r_ij @ vi.tvec
+            tx = np.array([[0, -t_ij[2], t_ij[1]], [t_ij[2], 0, -t_ij[0]], [-t_ij[1], t_ij[0], 0]])
+            e = tx @ r_ij
+            hi_ = np.column_stack([vi.xn[ui], np.ones(len(ui))])
+            hj = np.column_stack([vj.xn[uj], np.ones(len(uj))])
+            lines = hi_ @ e.T                                   # epipolar lines in view j
+            dist = np.abs(lines @ hj.T) / np.linalg.norm(lines[:, :2], axis=1, keepdims=True) * f
+            a, b = np.nonzero(dist < s.epi_px)
+            if len(a) == 0:
+                continue
+            pair_hits = np.full((len(a), len(views)), -1, dtype=np.intp)
+            pair_hits[:, i] = ui[a]
+            pair_hits[:, j] = uj[b]
+            x = _triangulate_hits(views, pair_hits)
+            good = np.all(np.isfinite(x), axis=1)
+            hits, ssd = _support(cam, views, free, np.where(good[:, None], x, 0.0), s.tol_px)
+            hits[~good] = -1
+            count = (hits >= 0).sum(axis=1)
+            # the hypothesis must explain its own pair
+            count[(hits[:, i] != ui[a]) | (hits[:, j] != uj[b])] = 0
+            order = np.lexsort((ssd, -count))
+            for h in order.tolist():
+                if count[h] < s.min_views:
+                    break
+                row = hits[h]
+                vs = np.flatnonzero(row >= 0)
+                if not all(free[v][row[v]] for v in vs):
+                    continue
+                # re-triangulate on all views and gather once more with the better point
+                x1 = _triangulate_hits(views, row[None, :])
+                if not np.all(np.isfinite(x1)):
+                    continue
+                row2, _ = _support(cam, views, free, x1, s.tol_px)
+                row2 = row2[0]
+                if (row2 >= 0).sum() < s.min_views or row2[i] != row[i]:
+                    continue
+                p = len(pts)
+                for v in np.flatnonzero(row2 >= 0).tolist():
+                    free[v][row2[v]] = False
+                    obs_v.append(v)
+                    obs_d.append(int(row2[v]))
+                    obs_p.append(p)
+                pts.append(_triangulate_hits(views, row2[None, :])[0])
+    points = np.array(pts).reshape(-1, 3)
+    return Tracks(np.array(obs_v, dtype=np.intp), np.array(obs_d, dtype=np.intp), np.array(obs_p, dtype=np.intp),
+                  points, len(points))
+
+
+def _convergence_point(views: list[ViewDots]) -> np.ndarray:
+    """Least-squares point closest to all optical axes, mm."""
+    a = np.zeros((3, 3))
+    b = np.zeros(3)
+    for v in views:
+        d = v.rmat[2]                      # optical axis in world coordinates
+        p = np.eye(3) - np.outer(d, d)
+        a += p
+        b += p @ v.centre
+    return np.linalg.lstsq(a, b, rcond=None)[0]

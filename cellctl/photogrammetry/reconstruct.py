@@ -1,0 +1,212 @@
+"""Reconstruction core: per-view detections -> oriented, bundle-adjusted 3D dots in the base frame.
+
+Pure: takes detections (coded-target corners and dot centroids, px) and the camera and plate
+descriptions; returns a :class:`Model`. Steps: PnP pose per view from its coded targets;
+network check; dot matching across views (:mod:`matching`); linear triangulation; bundle
+adjustment over all views with the plate's marker centres as fixed control points (datum and
+scale, mm, base-plate frame) weighted by their measured precision; outlier rejection;
+per-point precision from the covariance.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cellctl.errors import CaptureError, GeometryError
+from cellctl.photogrammetry.ba import BAOptions, BAProblem, BAResult, point_precision, solve
+from cellctl.photogrammetry.camera_model import CameraModel
+from cellctl.photogrammetry.matching import MatchSettings, ViewDots, match_dots
+from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
+from cellctl.photogrammetry.plate import BasePlate
+from cellctl.photogrammetry.projection import INTRINSIC_NAMES, BrownModel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ViewDetections:
+    """What one frame shows: coded targets id -> (4, 2) corners px, dot centroids (N, 2) px."""
+
+    name: str
+    markers: dict[int, np.ndarray]
+    dots: np.ndarray
+
+
+@dataclass(frozen=True)
+class ReconSettings:
+    """min_markers: coded targets a view needs for its pose; min_views: oriented views needed;
+    refine: intrinsics refined in the adjustment (names from ``INTRINSIC_NAMES``); reject_k:
+    outlier threshold in robust standard deviations; reject_floor_px: never reject below this
+    residual px; sigma_dot_px / sigma_control_px: starting precisions of the observations
+    (re-estimated from the residuals); match: dot-matching tolerances."""
+
+    min_markers: int = 4
+    min_views: int = 3
+    refine: tuple[str, ...] = ()
+    reject_k: float = 4.0
+    reject_floor_px: float = 0.08
+    sigma_dot_px: float = 0.05
+    sigma_control_px: float = 0.15
+    rounds: int = 6
+    match: MatchSettings = MatchSettings()
+
+
+@dataclass
+class Model:
+    """Result: points mm (base frame), their standard deviations mm, poses, residuals px."""
+
+    points: np.ndarray                 # (n, 3) mm
+    sigma: np.ndarray                  # (n, 3) mm, one standard deviation per axis
+    n_views: np.ndarray                # (n,) observations kept per point
+    poses: list[ViewPose]              # adjusted poses of the oriented views
+    intrinsics: np.ndarray             # (9,) fx fy cx cy k1 k2 p1 p2 k3 after the adjustment
+    obs_view: np.ndarray               # dot observations kept: view index into poses
+    obs_point: np.ndarray
+    residuals: np.ndarray              # (N, 2) px of the kept dot observations
+    control_view: np.ndarray           # control (marker-centre) observations: view index
+    control_residuals: np.ndarray      # (M, 2) px
+    excluded: dict[str, str] = field(default_factory=dict)   # frame -> why it was not used
+    stats: dict = field(default_factory=dict)
+
+
+def _intrinsics(cam: CameraModel) -> np.ndarray:
+    d = cam.dist
+    return np.array([cam.fx, cam.fy, cam.cx, cam.cy, d[0], d[1], d[2], d[3], d[4]])
+
+
+def orient_views(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
+                 s: ReconSettings) -> tuple[list[ViewPose], list[ViewDetections], dict[str, str]]:
+    """PnP poses of the views that show enough coded targets; the others with the reason."""
+    poses, used, excluded = [], [], {}
+    for d in dets:
+        try:
+            poses.append(pose_from_markers(d.name, d.markers, plate, cam, s.min_markers))
+            used.append(d)
+        except CaptureError as err:
+            excluded[d.name] = str(err)
+            log.warning("not using %s", err)
+    if len(poses) < s.min_views:
+        bad = "; ".join(excluded.values()) or "no frames"
+        raise CaptureError(f"too few views with the base plate's coded targets: {len(poses)} of {len(dets)} "
+                           f"(need {s.min_views}): {bad}")
+    check_network(poses, s.min_views)
+    return poses, used, excluded
+
+
+def _robust_sigma(r: np.ndarray) -> float:
+    """Robust standard deviation of residual coordinates (1.4826 MAD about 0)."""
+    return float(1.4826 * np.median(np.abs(r))) if r.size else 0.0
+
+
+def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
+                settings: ReconSettings = ReconSettings()) -> Model:
+    """Reconstruct the dots seen in ``dets``; CaptureError / GeometryError naming frames on bad input."""
+    s = settings
+    t0 = time.perf_counter()
+    stats: dict = {}
+    poses, used, excluded = orient_views(dets, cam, plate, s)
+    stats["orient_s"] = time.perf_counter() - t0
+    # matching on the PnP poses
+    t1 = time.perf_counter()
+    views = []
+    for p, d in zip(poses, used):
+        rmat = _rodrigues(p.rvec)
+        dots = np.asarray(d.dots, float).reshape(-1, 2)
+        views.append(ViewDots(rmat, p.tvec, dots, cam.undistort(dots)))
+    tracks = match_dots(views, cam, settings=s.match)
+    stats["match_s"] = time.perf_counter() - t1
+    stats["dots_detected"] = int(sum(len(v.uv) for v in views))
+    stats["tracks"] = int(tracks.n_points)
+    if tracks.n_points == 0:
+        raise GeometryError(f"no projected dot could be matched in {s.match.min_views} or more of the "
+                            f"{len(poses)} oriented views ({', '.join(p.name for p in poses)})")
+    # control points: the centres of every plate marker
+    ids = plate.marker_ids()
+    ctrl_xyz = np.array([plate.markers[i].mean(axis=0) for i in ids])
+    index = {m: k for k, m in enumerate(ids)}
+    cv, cp, cuv = [], [], []
+    for vi, d in enumerate(used):
+        mids = [m for m in sorted(d.markers) if m in index]
+        if mids:
+            cuv.append(marker_centres(np.array([d.markers[m] for m in mids]), cam))
+            cv += [vi] * len(mids)
+            cp += [index[m] for m in mids]
+    cv_a, cp_a, cuv_a = np.array(cv, np.intp), np.array(cp, np.intp), np.vstack(cuv)
+    dot_uv = np.array([views[v].uv[k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())]).reshape(-1, 2)
+    t2 = time.perf_counter()
+    result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s, stats)
+    stats["adjust_s"] = time.perf_counter() - t2
+    n = tracks.n_points
+    counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
+    good = counts >= 2
+    sd = point_precision(prob, result)[:n]
+    new_poses = [ViewPose(p.name, result.cams[i, :3].copy(), result.cams[i, 3:].copy(), p.rms_px, p.n_markers)
+                 for i, p in enumerate(poses)]
+    remap = -np.ones(n, np.intp)
+    remap[good] = np.arange(int(good.sum()))
+    k = int(keep_dot.sum())
+    dot_res, ctrl_res = result.residuals[:k], result.residuals[k:]
+    kept_pt = tracks.obs_point[keep_dot]
+    in_good = good[kept_pt]
+    stats.update({"points": int(good.sum()), "sigma_dot_px": sig[0], "sigma_control_px": sig[1],
+                  "total_s": time.perf_counter() - t0})
+    return Model(points=result.points[:n][good], sigma=sd[good], n_views=counts[good], poses=new_poses,
+                 intrinsics=result.intrinsics, obs_view=tracks.obs_view[keep_dot][in_good],
+                 obs_point=remap[kept_pt[in_good]], residuals=dot_res[in_good], control_view=cv_a[keep_ctrl],
+                 control_residuals=ctrl_res, excluded=excluded, stats=stats)
+
+
+def _rodrigues(rvec: np.ndarray) -> np.ndarray:
+    from cellctl.photogrammetry.rotation import rotation_matrices
+    return rotation_matrices(np.asarray(rvec, float).reshape(1, 3))[0]
+
+
+def _adjust(poses, tracks, dot_uv, cv, cp, cuv, ctrl_xyz, cam, s: ReconSettings, stats: dict):
+    """Bundle adjustment with outlier rejection and re-estimated observation precisions."""
+    n = tracks.n_points
+    cams = np.array([np.r_[p.rvec, p.tvec] for p in poses])
+    pts = np.vstack([tracks.points, ctrl_xyz])
+    fixed = np.r_[np.zeros(n, bool), np.ones(len(ctrl_xyz), bool)]
+    intr = _intrinsics(cam)
+    keep_dot = np.ones(len(dot_uv), bool)
+    keep_ctrl = np.ones(len(cuv), bool)
+    sig_d, sig_c = s.sigma_dot_px, s.sigma_control_px
+    rejected = 0
+    result = prob = None
+    for rnd in range(s.rounds):
+        prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view[keep_dot], cv[keep_ctrl]],
+                         np.r_[tracks.obs_point[keep_dot], n + cp[keep_ctrl]], np.vstack([dot_uv[keep_dot], cuv[keep_ctrl]]),
+                         intrinsics=intr, refine=tuple(s.refine), fixed_points=fixed,
+                         obs_sigma=np.r_[np.full(int(keep_dot.sum()), sig_d), np.full(int(keep_ctrl.sum()), sig_c)])
+        result = solve(prob, BAOptions(loss="huber", loss_scale=3.0, max_iterations=60))
+        cams, pts, intr = result.cams, result.points, result.intrinsics
+        nd = int(keep_dot.sum())
+        rd, rc = result.residuals[:nd], result.residuals[nd:]
+        sig_d = max(_robust_sigma(rd), 1e-3)
+        sig_c = max(_robust_sigma(rc), 1e-3)
+        bad_d = np.linalg.norm(rd, axis=1) > max(s.reject_k * sig_d, s.reject_floor_px)
+        bad_c = np.linalg.norm(rc, axis=1) > max(s.reject_k * sig_c, s.reject_floor_px)
+        if not bad_d.any() and not bad_c.any():
+            break
+        idx_d = np.flatnonzero(keep_dot)
+        idx_c = np.flatnonzero(keep_ctrl)
+        keep_dot[idx_d[bad_d]] = False
+        keep_ctrl[idx_c[bad_c]] = False
+        rejected += int(bad_d.sum() + bad_c.sum())
+    # final, plain least squares on the kept observations with the estimated precisions
+    prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view[keep_dot], cv[keep_ctrl]],
+                     np.r_[tracks.obs_point[keep_dot], n + cp[keep_ctrl]], np.vstack([dot_uv[keep_dot], cuv[keep_ctrl]]),
+                     intrinsics=intr, refine=tuple(s.refine), fixed_points=fixed,
+                     obs_sigma=np.r_[np.full(int(keep_dot.sum()), sig_d), np.full(int(keep_ctrl.sum()), sig_c)])
+    result = solve(prob, BAOptions(loss="none", max_iterations=60))
+    stats.update({"rejected_observations": rejected, "ba_rounds": rnd + 1,
+                  "ba_final_cost": result.final_cost, "ba_termination": result.termination,
+                  "intrinsics_refined": list(s.refine)})
+    return result, keep_dot, keep_ctrl, prob, (sig_d, sig_c)
+
+
+__all__ = ["ViewDetections", "ReconSettings", "Model", "reconstruct", "orient_views", "INTRINSIC_NAMES"]
