@@ -17,7 +17,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from cellctl.errors import ConfigError, ControllerAlarm, DeviceError, JournalError, LinkLost
+from cellctl.errors import ConfigError, ControllerAlarm, DeviceError, EnvelopeError, JournalError, LinkLost
 from cellctl.fsio import atomic_write
 from cellctl.gcode import Interpreter
 from cellctl.machine.backend import MachineBackend
@@ -117,6 +117,11 @@ class ModbusMachine(MachineBackend):
         self._texts = {pl.source: pl.text for pl in lines}
         self._program = program_blocks(((pl.source, pl.text) for pl in lines), self.rmap, interp,
                                        self.machine.kinematics.arc_tolerance, job.name)
+        for b in self._program.blocks:
+            if b.kind not in ("output",) and not self.machine.envelope.contains(b.end):
+                where = ", ".join(self.machine.envelope.violations(b.end))
+                raise EnvelopeError(f"{job.name}:{b.line}: move leaves the travel envelope ({where}, machine mm)",
+                                    line=b.line)
         counts: dict[int, int] = {}
         for b in self._program.blocks:
             counts[b.line] = counts.get(b.line, 0) + 1
@@ -136,14 +141,17 @@ class ModbusMachine(MachineBackend):
         self._save(origin, job.name)
         self._open(streamer, origin, f"streaming {job.name}: {len(streamer.blocks)} blocks")
 
-    def resume_job(self, job: Job, executed_lines: int) -> str:
-        """Continue a job a dead process was streaming; ``executed_lines``: program lines the journal
-        saw executed. Returns how it resumed (the controller's own counts win when it still has the job)."""
+    def resume_job(self, job: Job, last_executed_line: int) -> str:
+        """Continue a job a dead process was streaming; ``last_executed_line``: the last source line the
+        journal saw executed (0: none). Returns how it resumed (the controller's own counts win while it
+        still has the job; the journal only counts when the controller lost it)."""
         if self.job_dir is None:
             raise ConfigError("resuming a Modbus job needs its job folder")
         origin = load_origin(self.job_dir)
         streamer = self._prepare(job)
-        known = self._cum[executed_lines - 1] if 0 < executed_lines <= len(self._cum) else 0
+        assert self._program is not None
+        k = bisect.bisect_right(self._program.lines, last_executed_line)   # program lines done
+        known = self._cum[k - 1] if k > 0 else 0
         origin, how = streamer.reattach(origin, known)
         self._save(origin, job.name)
         self._open(streamer, origin, f"resumed {job.name}: {how}")

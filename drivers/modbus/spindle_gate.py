@@ -102,7 +102,12 @@ class VfdGatedMachine(MachineBackend):
         self._last_check = 0.0
         self._ended: tuple[str, str] | None = None
         self._acked_before = 0
-        self.events: list[tuple[str, float, float]] = []   # (what, rpm, monotonic time) for reports and tests
+        self.spindle_events: list[tuple[str, float, float]] = []   # (what, rpm, monotonic time) for reports and tests
+
+    def __getattr__(self, name: str):  # noqa: ANN204 - the inner backend's extras (read_info, link, settings ...)
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
 
     def job_observer(self):  # noqa: ANN201 - a JobObserver or None
         return self._job.observer if self._job is not None else None
@@ -138,7 +143,7 @@ class VfdGatedMachine(MachineBackend):
     def _start_segment(self) -> None:
         assert self._job is not None and self._segs is not None
         j = self._job
-        self.events.append(("segment", self.spindle.target_rpm, time.monotonic()))
+        self.spindle_events.append(("segment", self.spindle.target_rpm, time.monotonic()))
         self.inner.start(Job(lines=self._segs.segment(), total=j.total, name=j.name, check=j.check,
                              observer=_SegmentObserver(self), estimate_s=j.estimate_s))
 
@@ -149,7 +154,7 @@ class VfdGatedMachine(MachineBackend):
             rpm, direction = self._segs.pending
             self._segs.pending = None
             self.spindle.set(rpm, direction)
-            self.events.append(("spindle", rpm * direction, time.monotonic()))
+            self.spindle_events.append(("spindle", rpm * direction, time.monotonic()))
             self._waiting_since = time.monotonic()
             return
         if job_state != JOB_FINISHED and self.spindle.direction:
@@ -174,7 +179,7 @@ class VfdGatedMachine(MachineBackend):
             return
         self._last_check = now
         if self.spindle.at_speed():
-            self.events.append(("at speed", self.spindle.output_rpm(), time.monotonic()))
+            self.spindle_events.append(("at speed", self.spindle.output_rpm(), time.monotonic()))
             self._waiting_since = None
             self._start_segment()
         elif now - self._waiting_since > self.spindle.config.timeout:

@@ -67,11 +67,13 @@ class ModbusStreamer:
     """Streams one job's blocks; :meth:`hold`, :meth:`resume`, :meth:`stop` may be called from any thread."""
 
     def __init__(self, link: ModbusLink, rmap: RegisterMap, blocks: list[MotionBlock], *, poll: float = 0.005,
-                 on_progress: Callable[[StreamProgress], None] | None = None) -> None:
+                 idle_poll: float = 0.05, on_progress: Callable[[StreamProgress], None] | None = None) -> None:
+        """``poll`` s between status reads while the ring is full; ``idle_poll`` once everything is sent."""
         self.link = link
         self.rmap = rmap
         self.blocks = blocks
         self.poll = poll
+        self.idle_poll = idle_poll
         self.on_progress = on_progress
         self._commands: list[str] = []
         self._cmd_lock = threading.Lock()
@@ -217,7 +219,9 @@ class ModbusStreamer:
             return self._finish("done", st)
         if self.started and st.state == "idle":
             return self._finish("stopped", st)   # stopped from elsewhere (panel, another master)
-        if self.free == 0 or self.next_i >= total:
+        if self.next_i >= total:
+            time.sleep(self.idle_poll)
+        elif self.free == 0:
             time.sleep(self.poll)
         return None
 
