@@ -141,7 +141,9 @@ class Emitter:
             return
         self.check_path(seg, self.pos[2], kind)
         c, _ = arc_geometry(seg.start, seg.end, seg.bulge)
-        arc = np.abs(seg.bulge) > 1e-9
+        # an arc whose sagitta is below the output resolution is a straight line (and a huge I/J)
+        sagitta = np.abs(seg.bulge) * 0.5 * np.hypot(*(seg.end - seg.start).T)
+        arc = sagitta > 2e-4
         ij = c - seg.start
         out = self.lines
         first = True
