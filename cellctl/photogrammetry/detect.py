@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from cellctl.errors import CaptureError
+from cellctl.photogrammetry.marker_edges import refine_quad
 from cellctl.photogrammetry.plate import BasePlate
 
 log = logging.getLogger(__name__)
@@ -48,10 +49,16 @@ def marker_detector(dictionary: str) -> cv2.aruco.ArucoDetector:
     return cv2.aruco.ArucoDetector(_aruco_dictionary(dictionary), params)
 
 
-def detect_markers(gray: np.ndarray, plate: BasePlate) -> dict[int, np.ndarray]:
+def _marker_bits(dictionary: str) -> int:
+    """Cells across a marker of ``dictionary`` including its one-cell black border."""
+    return int(dictionary.split("_")[1].split("X")[0]) + 2
+
+
+def detect_markers(gray: np.ndarray, plate: BasePlate, refine: bool = True) -> dict[int, np.ndarray]:
     """Coded targets of ``plate`` found in ``gray``: id -> (4, 2) corners px (ArUco order).
 
-    Ids not on the plate and ids seen more than once (ambiguous) are dropped.
+    Corners are refined from the markers' outer edges (:mod:`cellctl.photogrammetry.marker_edges`)
+    unless ``refine`` is False.  Ids not on the plate and ids seen more than once (ambiguous) are dropped.
     """
     img = as_gray(gray)
     if img.dtype != np.uint8:
@@ -71,6 +78,10 @@ def detect_markers(gray: np.ndarray, plate: BasePlate) -> dict[int, np.ndarray]:
             continue
         seen.add(m)
         found[m] = quad.reshape(4, 2).astype(np.float64)
+    if refine and found:
+        fimg = img.astype(np.float32)
+        bits = _marker_bits(plate.dictionary)
+        found = {m: refine_quad(fimg, refine_quad(fimg, q, bits), bits) for m, q in found.items()}
     return found
 
 

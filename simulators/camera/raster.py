@@ -26,6 +26,16 @@ class RayMap:
     camera: CameraModel
     xn: np.ndarray
     yn: np.ndarray
+    _r2: np.ndarray | None = None
+
+    def radius2(self) -> np.ndarray:
+        """Squared distance (h, w) float32 of every pixel from the principal point, 1 at the image corner."""
+        if self._r2 is None:
+            w, h = self.camera.image_size
+            xx = (np.arange(w, dtype=np.float32) - np.float32(self.camera.cx)) ** 2
+            yy = (np.arange(h, dtype=np.float32) - np.float32(self.camera.cy)) ** 2
+            self._r2 = (yy[:, None] + xx[None, :]) / np.float32((w / 2) ** 2 + (h / 2) ** 2)
+        return self._r2
 
     @classmethod
     def build(cls, camera: CameraModel) -> "RayMap":

@@ -192,7 +192,9 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     tu, tv = scene.texture.texel(px, py)
     tu = np.where(s > 0, tu, -10).astype(np.float32)
     albedo = sample_texture(scene.texture.image, tu, tv, scene.texture.border).astype(np.float32) / 255.0
-    pts = np.stack([px, py, np.zeros_like(px)], axis=-1)
+    pts = np.zeros((h, w, 3), np.float32)
+    pts[..., 0] = px
+    pts[..., 1] = py
     nz = np.ones((h, w), np.float32)
     ndotl = np.full((h, w), lighting.key_dir[2] / np.linalg.norm(lighting.key_dir), np.float32)
     what = np.zeros((h, w), np.int8)
@@ -232,12 +234,10 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     img = radiance * np.float32(255.0)
     blobs = draw_spurious(img, spurious, rng, avoid_uv, blob_radius_px) if spurious > 0 else []
     if optics.vignetting:
-        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-        r2 = ((xx - cam.cx) ** 2 + (yy - cam.cy) ** 2) / np.float32((w / 2) ** 2 + (h / 2) ** 2)
-        img *= 1 - np.float32(optics.vignetting) * r2
+        img *= 1 - np.float32(optics.vignetting) * rays.radius2()
     if optics.blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), optics.blur_sigma)
     sigma = np.sqrt(optics.read_noise**2 + optics.shot_gain * np.maximum(img, 0))
     img = img + sigma * rng.standard_normal((h, w), dtype=np.float32)
     image = np.clip(np.round(img), 0, 255).astype(np.uint8)
-    return Rendered(image, pts.astype(np.float32), what, blobs)
+    return Rendered(image, pts, what, blobs)

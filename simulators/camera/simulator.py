@@ -71,8 +71,7 @@ def render_board_frame(spec_tex, rays: RayMap, pose: Pose, rng: np.random.Genera
     tu = np.where(s > 0, tu, -10).astype(np.float32)
     img = sample_texture(spec_tex.image, tu, tv, spec_tex.border).astype(np.float32) * np.float32(0.92)
     if optics.vignetting:
-        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-        img *= 1 - np.float32(optics.vignetting) * ((xx - cam.cx) ** 2 + (yy - cam.cy) ** 2) / np.float32((w / 2) ** 2 + (h / 2) ** 2)
+        img *= 1 - np.float32(optics.vignetting) * rays.radius2()
     img = cv2.GaussianBlur(img, (0, 0), optics.blur_sigma)
     img += np.sqrt(optics.read_noise**2 + optics.shot_gain * np.maximum(img, 0)) * rng.standard_normal((h, w), dtype=np.float32)
     return np.clip(np.round(img), 0, 255).astype(np.uint8)

@@ -1,0 +1,100 @@
+"""Sub-pixel refinement of a coded target's outer corners from its four edges.
+
+OpenCV's corner refinement works on saddle (X) corners; a marker's outer corner is an L corner
+(black square on white paper), where it is biased by a few tenths of a pixel.  Here each of the
+four outer edges is located to sub-pixel precision along many normals (centroid of the intensity
+derivative across the edge), a quadratic curve is fitted to each edge (lens distortion bends
+straight edges slightly), and each corner is the intersection of its two edge curves.  Image
+coordinates px.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def _edge_points(img: np.ndarray, a: np.ndarray, b: np.ndarray, outward: np.ndarray, half: float,
+                 samples: int) -> np.ndarray:
+    """Sub-pixel points (K, 2) px on the dark-to-bright edge from a to b (bright on the ``outward`` side)."""
+    length = float(np.linalg.norm(b - a))
+    t = np.linspace(0.12, 0.88, samples)
+    offs = np.arange(-half, half + 1e-9, 0.25)
+    base = a[None, :] + (b - a)[None, :] * t[:, None]
+    pts = base[:, None, :] + offs[None, :, None] * outward[None, None, :]
+    prof = cv2.remap(img, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+    deriv = np.gradient(prof, axis=1)
+    peak = deriv.max(axis=1)
+    good = peak > 0.3 * np.median(peak)
+    w = np.clip(deriv - 0.25 * peak[:, None], 0, None)
+    tot = w.sum(axis=1)
+    good &= tot > 0
+    off = (w * offs[None, :]).sum(axis=1) / np.where(tot > 0, tot, 1)
+    del length
+    return (base + off[:, None] * outward[None, :])[good]
+
+
+def _fit_edge(points: np.ndarray, a: np.ndarray, tangent: np.ndarray, normal: np.ndarray):
+    """Quadratic e(s) = c0 + c1 s + c2 s^2 of the normal offset e against arc position s (from a)."""
+    s = (points - a) @ tangent
+    e = (points - a) @ normal
+    keep = np.ones(len(s), bool)
+    coef = np.zeros(3)
+    for _ in range(2):
+        if keep.sum() < 5:
+            return None
+        coef = np.polyfit(s[keep], e[keep], 2 if keep.sum() >= 8 else 1)
+        if len(coef) == 2:
+            coef = np.r_[0.0, coef]
+        res = e - np.polyval(coef, s)
+        mad = 1.4826 * np.median(np.abs(res[keep])) + 0.02
+        keep = np.abs(res) < 3.5 * mad
+    return coef
+
+
+def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray:
+    """Refined corners (4, 2) px of a marker ``quad`` (ArUco order) whose outer edges are dark-inside,
+    bright-outside; ``bits`` across the marker including its border (4x4 dictionary: 6).
+
+    Returns the input unchanged when an edge cannot be measured (too small, too blurred)."""
+    img = gray if gray.dtype == np.float32 else gray.astype(np.float32)
+    q = np.asarray(quad, dtype=np.float64).reshape(4, 2)
+    centre = q.mean(axis=0)
+    edges = []
+    for k in range(4):
+        a, b = q[k], q[(k + 1) % 4]
+        length = float(np.linalg.norm(b - a))
+        if length < 12:
+            return q
+        tangent = (b - a) / length
+        normal = np.array([-tangent[1], tangent[0]])
+        if normal @ ((a + b) / 2 - centre) < 0:
+            normal = -normal
+        half = float(np.clip(0.35 * length / bits, 1.0, 4.0))
+        pts = _edge_points(img, a, b, normal, half, int(np.clip(length / 2, 10, 80)))
+        coef = _fit_edge(pts, a, tangent, normal) if len(pts) >= 5 else None
+        if coef is None:
+            return q
+        edges.append((a, tangent, normal, coef))
+    out = np.empty((4, 2))
+    for k in range(4):
+        ea, eb = edges[(k - 1) % 4], edges[k]   # the edge ending at corner k, the edge starting there
+        p = q[k].copy()
+        for _ in range(6):
+            lines = []
+            for a, t, n, c in (ea, eb):
+                s = (p - a) @ t
+                e = np.polyval(c, s)
+                de = np.polyval(np.polyder(c), s)
+                lines.append((a + s * t + e * n, t + de * n))
+            (p1, d1), (p2, d2) = lines
+            m = np.array([d1, -d2]).T
+            if abs(np.linalg.det(m)) < 1e-9:
+                return q
+            u = np.linalg.solve(m, p2 - p1)
+            p = p1 + u[0] * d1
+        out[k] = p
+    if np.abs(out - q).max() > 3.0:
+        return q
+    return out
