@@ -53,8 +53,10 @@ def limit_by_axis(limits: Sequence[float], unit: Sequence[float]) -> float:
     """Grbl's ``limit_value_by_axis_maximum``: the largest value along ``unit`` with no axis over its limit."""
     best = math.inf
     for lim, u in zip(limits, unit):
-        if u != 0.0:
-            best = min(best, lim / abs(u))
+        if u:
+            v = lim / (u if u > 0.0 else -u)
+            if v < best:
+                best = v
     return best
 
 

@@ -94,6 +94,8 @@ class Planner:
         self._pt = 0.0
         self._ps0 = 0.0       # distance into the block where the current phase starts, mm
         self._stops_mid = False
+        self._dirty = False   # head profile not yet computed from _v_start
+        self._v_start = 0.0
 
     # ------------------------------------------------------------------ queries
     def free(self) -> int:
@@ -110,7 +112,9 @@ class Planner:
         return self._blocks[0].move if self._blocks else None
 
     def _state(self) -> tuple[float, float]:
-        """(distance travelled into the head block mm, speed mm/s)."""
+        """(distance travelled since the head's profile was computed mm, speed mm/s)."""
+        if self._dirty:
+            return 0.0, self._v_start
         if self._pi >= len(self._phases):
             v = self._phases[-1][1] if self._phases else 0.0
             return self._ps0, v
@@ -297,7 +301,17 @@ class Planner:
         return self._blocks[1].entry_sqr if len(self._blocks) > 1 else 0.0
 
     def _profile_head(self, v: float) -> None:
-        """Compute the head block's phases from speed ``v`` (mm/s) over its remaining distance."""
+        """Mark the head block's profile to be computed from speed ``v`` (mm/s) when next needed."""
+        self._v_start = v
+        self._dirty = True
+        self._pi, self._pt, self._ps0 = 0, 0.0, 0.0
+
+    def _ensure_profile(self) -> None:
+        """Compute the head block's phases (deferred so that a burst of pushes costs one profile)."""
+        if not self._dirty:
+            return
+        self._dirty = False
+        v = self._v_start
         b = self._blocks[0]
         self._pi, self._pt, self._ps0 = 0, 0.0, 0.0
         self._stops_mid = False
@@ -354,6 +368,8 @@ class Planner:
                 t -= b.dwell_left
                 self._finish_head(done)
                 continue
+            if self._dirty:
+                self._ensure_profile()
             if self._pi >= len(self._phases):
                 if self._stops_mid:
                     self.held = True
@@ -369,7 +385,8 @@ class Planner:
             else:
                 self._pt += t
                 t = 0.0
-        if blocks and not self.held and not blocks[0].barrier and self._pi >= len(self._phases):
+        if blocks and not self.held and not blocks[0].barrier and not self._dirty \
+                and self._pi >= len(self._phases):
             # the profile ended exactly at dt: finish now so completion is reported promptly
             if self._stops_mid:
                 self.held = True
@@ -387,6 +404,7 @@ class Planner:
         if b.barrier:
             t = b.dwell_left
         else:
+            self._ensure_profile()
             t = (self._durs[self._pi] - self._pt if self._pi < len(self._durs) else 0.0) \
                 + sum(self._durs[self._pi + 1:])
         self.time += t
