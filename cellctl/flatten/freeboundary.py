@@ -73,7 +73,8 @@ def lscm(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.nd
     free = np.setdiff1d(np.arange(2 * n), pinned)
     af = a[:, free].tocsc()
     rhs = -(a[:, pinned] @ pin_val)
-    sol = spla.splu((af.T @ af).tocsc(), permc_spec="MMD_AT_PLUS_A").solve(af.T @ rhs)
+    sol = spla.splu((af.T @ af).tocsc(), permc_spec="MMD_AT_PLUS_A",
+                    options={"SymmetricMode": True}).solve(af.T @ rhs)
     z = np.empty(2 * n)
     z[free] = sol
     z[pinned] = pin_val
@@ -98,13 +99,61 @@ def tutte(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.n
     if len(inner):
         lii = lap[inner][:, inner].tocsc()
         rhs = -(lap[inner][:, boundary] @ circle)
-        x[inner] = spla.splu(lii, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+        x[inner] = spla.splu(lii, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(rhs)
     return _area_scale(v, f, x)
 
 
-def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> tuple[np.ndarray, str]:
-    """LSCM layout if it has no folded triangle, else the Tutte layout; returns (x, method name)."""
+def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """As-rigid-as-possible layout (n, 2) mm (Liu et al. 2008 local/global) from ``x0`` (n, 2) mm.
+
+    Local step: each triangle's best rotation (2x2 SVD) from its own plane to the layout; global step:
+    the cotangent-Laplacian system (factored once, vertex 0 pinned). Not guaranteed fold-free.
+    """
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    n = len(v)
+    loc, _ = _local_frames(v, f)
+    cot = np.empty((len(f), 3))
+    for k in range(3):                       # weight of the edge opposite corner k
+        a = loc[:, (k + 1) % 3] - loc[:, k]
+        b = loc[:, (k + 2) % 3] - loc[:, k]
+        cot[:, k] = 0.5 * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]) / np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    ei = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    ej = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
+    w = np.concatenate([cot[:, 0], cot[:, 1], cot[:, 2]])
+    lap = sp.coo_matrix((np.concatenate([w, w, -w, -w]), (np.concatenate([ei, ej, ei, ej]),
+                        np.concatenate([ei, ej, ej, ei]))), shape=(n, n)).tocsc()
+    free = np.arange(1, n)
+    solver = spla.splu(lap[free][:, free].tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+    edges_loc = np.stack([loc[:, (k + 2) % 3] - loc[:, (k + 1) % 3] for k in range(3)], 1)   # (F, 3, 2)
+    x = np.array(x0, dtype=float)
+    for _ in range(iterations):
+        edges_x = np.stack([x[f[:, (k + 2) % 3]] - x[f[:, (k + 1) % 3]] for k in range(3)], 1)
+        cov = np.einsum("fk,fki,fkj->fij", cot, edges_x, edges_loc)
+        u, _, vt = np.linalg.svd(cov)
+        d = np.sign(np.linalg.det(u @ vt))
+        u[:, :, 1] *= d[:, None]
+        rot = u @ vt                                                        # (F, 2, 2)
+        rhs = np.zeros((n, 2))
+        re = np.einsum("fij,fkj->fki", rot, edges_loc) * cot[:, :, None]    # w * R (p_j - p_i)
+        for k in range(3):
+            np.add.at(rhs, f[:, (k + 2) % 3], re[:, k])
+            np.add.at(rhs, f[:, (k + 1) % 3], -re[:, k])
+        x[free] = solver.solve(rhs[free] - lap[free][:, [0]] @ x[[0]])
+    return x
+
+
+def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray,
+                        score=None) -> tuple[np.ndarray, str]:
+    """A fold-free start, returns (x, method name): LSCM, then ARAP from it if that stays fold-free
+    and ``score(x)`` (lower is better; default: none, ARAP preferred) says it is better; the Tutte
+    layout if LSCM folds."""
+    f = np.asarray(faces)
     x = lscm(vertices, faces, boundary)
-    if np.all(signed_areas(x, np.asarray(faces)) > 0):
-        return x, "lscm"
-    return tutte(vertices, faces, boundary), "tutte"
+    name = "lscm"
+    if not np.all(signed_areas(x, f) > 0):
+        x, name = tutte(vertices, faces, boundary), "tutte"
+    xa = arap(vertices, faces, x)
+    if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
+        return xa, f"arap (from {name})"
+    return x, name

@@ -112,8 +112,8 @@ def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = 
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
-    x0, start = free_boundary_start(v, f, boundary)
     energy = Energy.build(v, f, w_angle=angle_weight)
+    x0, start = free_boundary_start(v, f, boundary, energy.cost)
     res = minimise(energy, x0, options)
     x = res.x
     # grain: the surface's first principal axis, as laid flat (edge directions weighted by alignment)

@@ -2,9 +2,10 @@
 
 Each step solves ``(J^T J + mu * D) dx = -J^T r`` with the analytic sparse Jacobian of
 :class:`~cellctl.flatten.energy.Energy`; ``D`` is the diagonal of ``J^T J`` (plus a floor, which also
-fixes the free rigid motion). A step that would fold any triangle is halved (up to ``backtracks``
-times); a step that still folds or does not lower the energy is rejected and the damping raised.
-So a fold-free start stays fold-free.
+fixes the free rigid motion). The step is first cut to 90 % of the largest fold-free length (the
+first root of any triangle's signed-area quadratic along it), then halved until the energy drops (up
+to ``backtracks`` times); failing that the step is rejected and the damping raised. So a fold-free
+start stays fold-free.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class SolveOptions:
     cost_floor: float = 1e-24
     mu0: float = 1e-6
     max_rejects: int = 8
-    backtracks: int = 6
+    backtracks: int = 10
 
 
 @dataclass
@@ -48,6 +49,37 @@ def _solve_spd(a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
         return spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(b)
     except RuntimeError as err:  # exactly singular despite damping
         raise GeometryError(f"flattening: normal equations singular ({err})") from err
+
+
+def max_fold_free_step(faces: np.ndarray, x: np.ndarray, dx: np.ndarray) -> float:
+    """Largest ``t`` in (0, inf] such that no triangle of ``x + s * dx`` (mm) is folded for s < t.
+
+    Twice a triangle's signed area along the step is ``c + b s + a s^2``; the first positive root
+    over all triangles bounds the step (Smith & Schaefer's locally injective line search).
+    """
+    ia, ib, ic = faces[:, 0], faces[:, 1], faces[:, 2]
+    e1, e2 = x[ib] - x[ia], x[ic] - x[ia]
+    d1, d2 = dx[ib] - dx[ia], dx[ic] - dx[ia]
+
+    def cross(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+
+    c = cross(e1, e2)
+    b = cross(e1, d2) + cross(d1, e2)
+    a = cross(d1, d2)
+    t = np.full(len(faces), np.inf)
+    lin = np.abs(a) <= 1e-14 * (np.abs(b) + np.abs(c) + 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tl = -c / b
+        t = np.where(lin & (tl > 0), tl, t)
+        disc = b * b - 4 * a * c
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        r1 = (-b - sq) / (2 * a)
+        r2 = (-b + sq) / (2 * a)
+    for r in (r1, r2):
+        ok = ~lin & (disc >= 0) & (r > 0)
+        t = np.where(ok, np.minimum(t, r), t)
+    return float(t.min()) if len(t) else np.inf
 
 
 def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOptions()) -> SolveResult:
@@ -74,18 +106,19 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         while True:
             dx = _solve_spd((a + mu * damp).tocsc(), -g).reshape(-1, 2)
             accepted = False
-            alpha = 1.0
-            for _ in range(options.backtracks + 1):       # shorten a folding step before damping more
+            alpha = min(1.0, 0.9 * max_fold_free_step(energy.faces, x, dx))
+            for _ in range(options.backtracks + 1):       # shorten the step until the energy drops
                 xn = x + alpha * dx
-                folds = len(energy.flipped(xn))
-                if folds:
+                if len(energy.flipped(xn)):                 # only from round-off at the fold limit
                     out.fold_rejections += 1
                     alpha *= 0.5
                     continue
                 rn = energy.residuals(xn)
                 cn = 0.5 * float(rn @ rn)
-                accepted = cn < cost
-                break
+                if cn < cost:
+                    accepted = True
+                    break
+                alpha *= 0.5
             if accepted:
                 break
             out.rejected_steps += 1
