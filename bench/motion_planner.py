@@ -5,6 +5,7 @@ Figures (medians of several runs, printed and written to bench/results/motion_pl
   acceleration 1000 mm/s^2, 15-block look-ahead) - the CAM estimate and the streamer's ETA path;
 - Planner.advance cost: microseconds per call when stepped every 2 ms of simulated time, as the
   GRBL simulator does, over the same moves with the buffer kept full;
+- the estimate beside the naive length/feed guess for the same zig-zag;
 - achieved mean feed on 2,000 collinear 0.1 mm segments at F3000 vs the look-ahead ceiling
   sqrt(2 a L 15) (ideal feeder, so this is the best a streamer can reach).
 Run: .venv/bin/python bench/motion_planner.py
@@ -74,7 +75,9 @@ def main() -> None:
     t_straight = estimate_time(straight, KIN)
     mean_feed = 200.0 / t_straight * 60.0
     ceiling = min(math.sqrt(2 * 1000.0 * 0.1 * 15) * 60.0, 3000.0)
+    naive = sum(m.length / (m.feed / 60.0) for m in moves)
     out = {
+        "naive_length_over_feed_s": round(naive, 3),
         "estimate_moves_per_s": round(rate),
         "estimate_segments": len(moves),
         "estimate_sim_time_s": round(est, 3),
@@ -85,6 +88,8 @@ def main() -> None:
     }
     print(f"estimate_time: {rate:,.0f} moves/s over {len(moves):,} x 0.1 mm zig-zag segments "
           f"(simulated {est:.2f} s)")
+    print(f"  (a length/feed guess says {naive:.2f} s: the planner's junction and look-ahead limits "
+          f"make it {est / naive:.2f}x longer)")
     print(f"Planner.advance: {adv_us:.2f} us per call at dt = 2 ms (20,000 moves, {sim:.2f} s simulated)")
     print(f"2,000 collinear 0.1 mm segments at F3000, a = 1000 mm/s^2: mean feed {mean_feed:.0f} mm/min "
           f"(look-ahead ceiling {ceiling:.0f} mm/min, accel/decel at the ends included)")
