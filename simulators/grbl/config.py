@@ -107,7 +107,10 @@ def load_settings_file(path: str | os.PathLike[str]) -> dict[int, float]:
         text = p.read_text()
     except OSError as err:
         raise ConfigError(f"{p}: cannot read settings file: {err.strerror}") from err
+    from simulators.grbl.settings import GrblSettings
+
     out: dict[int, float] = {}
+    where: dict[int, int] = {}
     for no, raw in enumerate(text.splitlines(), 1):
         line = raw.split(";", 1)[0].split("(", 1)[0].strip().replace(" ", "")
         if not line:
@@ -119,4 +122,10 @@ def load_settings_file(path: str | os.PathLike[str]) -> dict[int, float]:
             out[int(key)] = float(val)
         except ValueError as err:
             raise ConfigError(f"{p}:{no}: bad setting {raw.strip()!r}") from err
+        where[int(key)] = no
+    scratch = GrblSettings()
+    for n in sorted(out, key=lambda k: (k == 20, k)):  # EEPROM content: $20 needs $22, whatever the order
+        code = scratch.store(n, out[n])
+        if code:
+            raise ConfigError(f"{p}:{where[n]}: ${n}={out[n]:g} rejected by the firmware with error:{code}")
     return out

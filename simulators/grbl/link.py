@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import os
 import select
+import struct
 import termios
 import tty
 from pathlib import Path
@@ -134,6 +136,16 @@ class PtyLink:
     @property
     def pending_output(self) -> int:
         return len(self._tx)
+
+    def unread_by_client(self) -> int:
+        """Bytes written to the pty that the client has not read yet (FIONREAD on the slave)."""
+        if self.closed:
+            return 0
+        try:
+            raw = fcntl.ioctl(self._slave, termios.FIONREAD, b"\0\0\0\0")
+        except OSError:
+            return 0
+        return int(struct.unpack("i", raw)[0])
 
     def close(self) -> None:
         """Close master and slave: the client sees EIO, the pts node and the symlink go away."""

@@ -12,8 +12,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from cellctl.gcode import Block
-from cellctl.motion.moves import Move, moves_from_blocks
-from cellctl.motion.planner import Planner
+from cellctl.motion import Move, Planner, moves_from_blocks
 from cellctl.profile import Kinematics
 
 from simulators.grbl.execlog import ExecutedLog, make_record

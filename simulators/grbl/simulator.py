@@ -157,12 +157,16 @@ class GrblSimulator:
             self._publish()
 
     def _close_link(self, link: PtyLink) -> None:
-        deadline = time.monotonic() + 1.0
+        deadline = time.monotonic() + 2.0
         while link.pending_output and time.monotonic() < deadline:
             link.tick(0.01 * self.config.time_scale)
             link.flush()
             time.sleep(0.001)
-        time.sleep(0.02)  # let the client read the last reply before the port vanishes
+        # let the client read the last reply before the port vanishes (a hang-up discards unread input);
+        # the pty hands bytes to the slave side asynchronously, hence the short settle first
+        time.sleep(0.05)
+        while link.unread_by_client() and time.monotonic() < deadline:
+            time.sleep(0.002)
         link.close()
         log.info("fault: link closed after line %d", self.controller.lines_received)
 
