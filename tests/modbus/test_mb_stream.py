@@ -3,11 +3,16 @@ through every injected fault."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
+
+from cellctl.errors import EnvelopeError
 
 from cellctl.job.journal import JobJournal, read_journal
 from cellctl.machine import JOB_FINISHED, Job, MachineController
 from cellctl.modbus_profiles import load_regmap
+from cellctl.profile import Envelope, load_profile
 from drivers.grbl.program import ProgramLine
 from drivers.modbus.link import ModbusExceptionResponse, ModbusLink
 from drivers.modbus.machine import ModbusMachine
@@ -96,15 +101,27 @@ def test_a_permanent_exception_is_one_clear_error(modbus_sim, mbkit) -> None:
     link.close()
 
 
-def test_stream_stops_on_an_envelope_alarm(modbus_sim, mbkit, tmp_path) -> None:
+def test_envelope_pre_check_sends_nothing(modbus_sim) -> None:
     sim = modbus_sim("tcp")
     text = "G21 G90 G54\nG0 X10 Y10\nG1 X250 F2000\nG1 X20\n"   # X250 work = +50 machine: outside
+    lines = [ProgramLine(t, n) for n, t in enumerate(text.splitlines(), 1)]
+    with MachineController(ModbusMachine(sim.url)) as ctl:
+        with pytest.raises(EnvelopeError, match=r"bad:3: move leaves the travel envelope \(X 50\.000 > 0\.000"):
+            ctl.start(Job(lines=lines, total=len(lines), name="bad")).result(10)
+    assert sim.cutter.accepted == 0
+
+
+def test_stream_stops_on_a_controller_alarm(modbus_sim) -> None:
+    # the controller's own envelope is smaller than the one the driver's machine profile says
+    small = replace(load_profile(), envelope=Envelope(x=(-100.0, 0.0), y=(-200.0, 0.0), z=(-200.0, 0.0)))
+    sim = modbus_sim("tcp", machine=small)
+    text = "G21 G90 G54\nG0 X150 Y10\nG1 X20 F2000\n"          # X150 work = -50 machine; X20 = -180: outside
     lines = [ProgramLine(t, n) for n, t in enumerate(text.splitlines(), 1)]
     with MachineController(ModbusMachine(sim.url)) as ctl:
         ctl.start(Job(lines=lines, total=len(lines), name="bad")).result(10)
         snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=60)
     assert snap.job == "alarm" and snap.last_alarm is not None and snap.last_alarm.code == RMAP.alarms["envelope"]
-    assert "line 3" in snap.message
+    assert "line 3" in snap.message and snap.state == "Alarm"
     # like Grbl's soft limits the alarm comes when the block arrives: what was queued is dropped
     assert [r["line"] for r in sim.executed] == [] and sim.cutter.state == "alarm"
-    assert sim.machine.envelope.contains(sim.cutter.status().position)
+    assert small.envelope.contains(sim.cutter.status().position)
