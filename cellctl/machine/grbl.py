@@ -240,7 +240,9 @@ class GrblMachine(MachineBackend):
             else:
                 self._on_unexpected_reset()
         elif r.kind is Kind.MSG:
-            self._message = r.text
+            self._events.append(f"controller: {r.text}")
+            if self._job_state not in JOB_ENDED:     # keep the words of how a job ended
+                self._message = r.text
             log.info("controller: %s", r.text)
 
     def _on_status(self, rep: StatusReport, now: float) -> None:

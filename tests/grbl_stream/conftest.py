@@ -78,6 +78,32 @@ def assert_prefix_once(executed: list, expected: list, partial_last: bool = Fals
     return k
 
 
+def assert_prefix_skipping(executed: list, expected: list, bad_line: int, max_gap: int = 2) -> None:
+    """Executed = expected with the corrupted line(s) at ``bad_line`` left out, a prefix, each once, in order.
+
+    Lines already in the controller's RX buffer behind a rejected line may still run (Grbl parses
+    them before the feed hold lands); when a newline was lost two lines merged into one rejected
+    line and the controller numbers later lines one lower, so after the gap only ends are compared.
+    The last record may be cut short by the stop.
+    """
+    i = 0
+    while i < len(executed) and i < len(expected) and executed[i] == expected[i]:
+        i += 1
+    assert all(line < bad_line for line, _ in executed[:i])
+    if i == len(executed):
+        return
+    if i == len(executed) - 1 and i < len(expected) and executed[i][0] == expected[i][0] < bad_line:
+        return      # stopped inside the next line before reaching the bad one
+    tail = [end for _, end in executed[i:]]
+    for gap in range(1, max_gap + 1):
+        skipped = [line for line, _ in expected[i:i + gap]]
+        rest = [end for _, end in expected[i + gap:]]
+        if bad_line in skipped and (tail[:-1] == rest[:len(tail) - 1]) and len(tail) <= len(rest):
+            return
+    raise AssertionError(f"executed log after line {bad_line} is not the program without the bad line: "
+                         f"{executed[i:i + 3]} vs {expected[i:i + 4]}")
+
+
 @pytest.fixture
 def sim_factory(tmp_path: Path) -> Iterator[Any]:
     stack = contextlib.ExitStack()
