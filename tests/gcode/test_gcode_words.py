@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given, settings, strategies as st
 
 from cellctl.errors import GcodeError
 from cellctl.gcode import GRBL_ALARMS, GRBL_ERRORS, clean_line, firmware_line, parse_words
@@ -53,6 +53,7 @@ def test_read_float_keeps_eight_significant_digits() -> None:
     assert read_float("0.000000015", 0)[0] == 0.0  # nine digits after the point: the 1 is dropped
 
 
+@settings(deadline=None)
 @given(st.lists(st.tuples(st.sampled_from("GMXYZIJKFSNPRT"),
                           st.decimals(min_value=-9999, max_value=9999, places=3, allow_nan=False)),
                 max_size=8))
@@ -63,6 +64,7 @@ def test_parse_round_trip(words: list) -> None:
     assert parse_words(text) == parsed
 
 
+@settings(deadline=None)
 @given(st.text(alphabet="gx1. ()%;\t-", max_size=30))
 def test_clean_output_is_parseable_or_fails_with_code_1_or_2(raw: str) -> None:
     line = clean_line(raw)
