@@ -443,6 +443,7 @@ class Planner:
         self.holding = self.held = False
         self._dry = False
         self._stops_mid = False
+        self._dirty = False
 
 
 __all__ = ["Planner", "MINIMUM_FEED_RATE"]
