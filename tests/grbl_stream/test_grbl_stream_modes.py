@@ -1,0 +1,104 @@
+"""Check mode, alarms, pre-flight and the `cellctl stream` command over a real pty."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from cellctl.machine import JOB_ALARM, JOB_FINISHED
+
+from .conftest import cellctl_stream, controller, executed_blocks, expected_blocks, run_job, zigzag
+
+
+def test_check_mode_lists_every_error_and_moves_nothing(sim_factory) -> None:
+    sim = sim_factory(time_scale=50.0)
+    prog = zigzag(300)
+    prog[100] = "G5X1"            # unsupported command: error:20
+    prog[200] = "G2X1Y1"          # arc with no IJK/R: error:26 or 35... whatever the firmware says
+    with controller(sim.path) as ctl:
+        snap = run_job(ctl, prog, check=True)
+        assert snap.job == JOB_FINISHED
+        assert [e.line for e in snap.errors] == [101, 201]
+        assert snap.errors[0].code == 20 and snap.lines_acked == 300
+        idle = ctl.wait(lambda s: s.state == "Idle", 10)      # check mode left ($C again soft-resets)
+        assert idle.state == "Idle"
+    assert sim.executed == []
+
+
+def test_soft_limit_alarm_halts_the_job_and_is_shown_in_words(sim_factory) -> None:
+    sim = sim_factory(time_scale=50.0, settings={**{110: 20000.0, 111: 20000.0, 112: 20000.0, 120: 3000.0,
+                                                    121: 3000.0, 122: 3000.0}, 20: 1, 22: 1})
+    prog = ["G21G90", "G53G0X-20Y-20Z-5", "G53G1X-30Y-30F3000", "G53G1X-40Y-30", "G53G1X50Y-30",
+            "G53G1X-50Y-50", "G53G1X-60Y-50"]
+    with controller(sim.path) as ctl:
+        assert ctl.snapshot().state == "Alarm"          # homing enabled: powers up locked
+        ctl.home().result(5)
+        ctl.wait(lambda s: s.state == "Idle", 60)
+        snap = run_job(ctl, prog)
+        assert snap.job == JOB_ALARM
+        assert snap.last_alarm is not None and snap.last_alarm.code == 2
+        assert "travel" in snap.last_alarm.text.lower()
+        time.sleep(0.3)
+    lines = [line for line, _ in executed_blocks(sim.executed)]
+    assert 5 not in lines and 6 not in lines and 7 not in lines
+
+
+def test_cli_streams_and_writes_the_report(sim_factory, tmp_path) -> None:
+    sim = sim_factory(time_scale=50.0)
+    prog = zigzag(1000)
+    f = tmp_path / "part.nc"
+    f.write_text("%\n(part)\n" + "\n".join(prog) + "\n%\n")
+    rep = tmp_path / "report.json"
+    r = cellctl_stream(str(f), "--port", sim.path, "--report", str(rep), "--journal", str(tmp_path / "j"))
+    assert r.returncode == 0, r.stderr
+    data = json.loads(rep.read_text())
+    assert data["lines_total"] == data["lines_acked"] == 1000 and data["errors"] == [] and data["alarms"] == []
+    assert data["bytes_sent"] == sum(len(p) + 1 for p in prog)
+    assert data["duration_s"] > 0 and data["mean_lines_per_s"] > 0 and data["estimate_s"] > 0
+    assert "100.0%" in r.stderr and "ETA" in r.stderr
+    # the controller counts received lines: $I, $$, $# of the handshake, then the program ('%' and the
+    # comment are not sent)
+    assert [(ln - 3, e) for ln, e in executed_blocks(sim.executed)] == expected_blocks(prog)
+
+
+def test_cli_check_mode_lists_errors_with_lines_and_exits_nonzero(sim_factory, tmp_path) -> None:
+    sim = sim_factory(time_scale=50.0)
+    prog = zigzag(200)
+    prog[49] = "G1X1Y1Q5"
+    prog[149] = "G4"
+    f = tmp_path / "bad.nc"
+    f.write_text("\n".join(prog) + "\n")
+    rep = tmp_path / "report.json"
+    r = cellctl_stream(str(f), "--port", sim.path, "--check", "--report", str(rep))
+    assert r.returncode != 0
+    assert f"{f}:50: error:" in r.stderr and f"{f}:150: error:" in r.stderr
+    assert len(r.stderr.strip().splitlines()[-1]) < 300          # one-line error at the end
+    data = json.loads(rep.read_text())
+    assert [e["line"] for e in data["errors"]] == [50, 150]
+    assert sim.executed == []
+
+
+def test_cli_preflight_envelope_refuses_before_the_first_byte(sim_factory, tmp_path) -> None:
+    sim = sim_factory(time_scale=50.0)
+    prog = zigzag(100)
+    prog[30] = "G1X250"           # work X250 = machine X60: outside [-200, 0]
+    prog[60] = "G1Y-20"
+    f = tmp_path / "far.nc"
+    f.write_text("\n".join(prog) + "\n")
+    before = sim.snapshot()["lines_received"]
+    r = cellctl_stream(str(f), "--port", sim.path, "--report", str(tmp_path / "r.json"))
+    assert r.returncode != 0
+    last = r.stderr.strip().splitlines()[-1]
+    assert "31" in last and "61" in last and "travel" in last
+    assert sim.snapshot()["lines_received"] - before <= 3      # only the $I/$$/$# handshake
+    assert sim.executed == []
+
+
+def test_cli_line_rate_warning(sim_factory, tmp_path) -> None:
+    sim = sim_factory(time_scale=50.0)
+    prog = ["G21G90", "G10L2P1X-100Y-100Z-10", "G1Z0F6000"] + [f"G1X{i * 0.05:.3f}" for i in range(1, 200)]
+    f = tmp_path / "dense.nc"
+    f.write_text("\n".join(prog) + "\n")
+    r = cellctl_stream(str(f), "--port", sim.path)
+    assert r.returncode == 0, r.stderr
+    assert "lines/s" in r.stderr and "warning" in r.stderr       # 6000 mm/min over 0.05 mm = 2000 lines/s
