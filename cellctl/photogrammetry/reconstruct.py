@@ -42,7 +42,9 @@ class ReconSettings:
     refine: intrinsics refined in the adjustment (names from ``INTRINSIC_NAMES``); reject_k:
     outlier threshold in robust standard deviations; reject_floor_px: never reject below this
     residual px; sigma_dot_px / sigma_control_px: starting precisions of the observations
-    (re-estimated from the residuals); match: dot-matching tolerances."""
+    (re-estimated from the residuals); keep_fraction: a point is dropped when outlier rejection
+    leaves fewer than this fraction of its observations (a dot cut by an edge or partly hidden);
+    match: dot-matching tolerances."""
 
     min_markers: int = 4
     min_views: int = 3
@@ -52,6 +54,7 @@ class ReconSettings:
     sigma_dot_px: float = 0.05
     sigma_control_px: float = 0.15
     rounds: int = 6
+    keep_fraction: float = 0.6
     match: MatchSettings = MatchSettings()
 
 
@@ -142,7 +145,11 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     stats["adjust_s"] = time.perf_counter() - t2
     n = tracks.n_points
     counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
-    good = counts >= 2
+    initial = np.bincount(tracks.obs_point, minlength=n)
+    # a dot whose observations mostly disagree (cut by an edge, partly hidden) has no single centre
+    unstable = counts < s.keep_fraction * initial
+    good = (counts >= 2) & ~unstable
+    stats["dropped_unstable_points"] = int((unstable & (counts >= 2)).sum())
     sd = point_precision(prob, result)[:n]
     new_poses = [ViewPose(p.name, result.cams[i, :3].copy(), result.cams[i, 3:].copy(), p.rms_px, p.n_markers)
                  for i, p in enumerate(poses)]
