@@ -75,7 +75,7 @@ class GrblClient:
                     return text
             if time.monotonic() > deadline:
                 return None
-            self._buf += self.port.read(4096)
+            self._buf += self.port.read(max(1, self.port.in_waiting))
 
     def wait_for(self, pred: Any, timeout: float | None = None) -> list[str]:
         """Lines read until one satisfies ``pred`` (included last); AssertionError on timeout."""

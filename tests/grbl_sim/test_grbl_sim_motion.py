@@ -126,6 +126,7 @@ def test_feed_hold_and_resume(grbl_sim, connect):
     assert "FS:0," in c.status()
     c.write(b"~")
     _wait_state(c, "Run", 5)
+    sim.config.time_scale = 20                          # the rest of the move need not take real time
     for _ in range(2):                                  # +10 % twice (one flag per pass, as the firmware's bits)
         c.write(bytes([0x91]))
         time.sleep(0.05)
@@ -213,6 +214,7 @@ def test_jog_and_jog_cancel(grbl_sim, connect):
     assert c.command("$J=G91 Y-100 F300") == ["ok"]
     _wait_state(c, "Jog")
     assert c.command("G0 X-1") == ["error:9"]              # G-code locked out during a jog
+    time.sleep(0.5)
     c.write(bytes([0x85]))
     r = _wait_state(c, "Idle", 10)
     y = _mpos(r)[1]

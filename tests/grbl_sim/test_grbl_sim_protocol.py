@@ -166,4 +166,5 @@ def test_client_can_close_and_reopen_the_port(grbl_sim, connect):
     assert c2.command("$G")[-1] == "ok"
     s = serial.Serial(sim.path, 115200, timeout=1)
     s.close()
-    assert c2.command("$I")[-1] == "ok"
+    assert c2.command("$G")[-1] == "ok"
+    assert c2.command("$I")[-1] in ("ok", "error:8")      # error:8 while the G0 still runs, as the firmware

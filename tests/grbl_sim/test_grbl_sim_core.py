@@ -1,0 +1,92 @@
+"""The simulator's pure parts, without a pty: settings, RX ring, status counters, homing, the controller."""
+
+from __future__ import annotations
+
+import pytest
+
+from simulators.grbl import GrblController, SimConfig
+from simulators.grbl.homing import homing_plan
+from simulators.grbl.report import StatusCounters, StatusInputs, status_report
+from simulators.grbl.rx import RxRing, classify
+from simulators.grbl.settings import DEFAULTS, GrblSettings
+
+
+def test_rx_ring_keeps_128_bytes_and_drops_the_rest():
+    ring = RxRing(128)
+    kept = [ring.put(b) for b in range(200)]
+    assert kept.count(True) == 128 and ring.dropped == 72
+    assert ring.available() == 0
+    assert [ring.get() for _ in range(3)] == [0, 1, 2]
+    assert ring.available() == 3
+
+
+def test_realtime_classification():
+    assert classify(ord("?")) == classify(0x18) == classify(0x85) == classify(0x9E) == "realtime"
+    assert classify(0xFF) == "discard" and classify(0x98) == "discard"   # 0x98 is not a command
+    assert classify(ord("G")) == classify(ord("\n")) == "buffer"
+
+
+def test_settings_store_rules():
+    s = GrblSettings()
+    assert s.values == DEFAULTS
+    assert s.store(26, 300) == 0 and s[26] == 300 % 256     # uint8_t int_value, as the firmware
+    assert s.store(4, 7) == 0 and s[4] == 1                 # booleans
+    assert s.store(132, 55.5) == 0 and s.max_travel()[2] == 55.5
+    assert not s.within_travel((0.0, 0.0, -60.0)) and s.within_travel((-200.0, -200.0, -55.5))
+    kin = s.kinematics()
+    assert kin.max_rate == (500.0, 500.0, 500.0) and kin.acceleration == (10.0, 10.0, 10.0)
+
+
+def test_status_counters_follow_firmware_refresh():
+    counters = StatusCounters()
+    inp = StatusInputs(state="Run", mpos=(0.0, 0.0, 0.0), wco=(1.0, 2.0, 3.0), busy=True,
+                       spindle="S", coolant="F", spindle_speed=1000.0)
+    reports = [status_report(inp, counters) for _ in range(42)]
+    assert [i for i, r in enumerate(reports) if "WCO:" in r] == [0, 30]     # REPORT_WCO_REFRESH_BUSY_COUNT
+    assert [i for i, r in enumerate(reports) if "Ov:" in r] == [1, 21, 41]  # REPORT_OVR_REFRESH_BUSY_COUNT
+    assert reports[1].endswith("|Ov:100,100,100|A:SF>")
+    wpos = status_report(StatusInputs(state="Idle", mpos=(1.0, 2.0, 3.0), wco=(1.0, 1.0, 1.0),
+                                      report_mpos=False, report_buffer=True), StatusCounters(wco=5, ovr=5))
+    assert wpos == "<Idle|WPos:0.000,1.000,2.000|Bf:15,128|FS:0,0>"
+
+
+def test_homing_plan_times_and_pulloff():
+    s = GrblSettings()
+    s.store(22, 1)
+    t, final = homing_plan(s, (-100.0, -50.0, -5.0))
+    assert final == (-1.0, -1.0, -1.0)
+    seek, feed = 500 / 60, 25 / 60
+    expected = (5 / seek + 1 / seek + 1 / feed + 1 / seek + 1.0) + (100 / seek + 1 / seek + 1 / feed + 1 / seek + 1.0)
+    assert t == pytest.approx(expected)
+
+
+def _run(ctl: GrblController, data: bytes, seconds: float = 0.05) -> str:
+    ctl.receive(data)
+    ctl.step(seconds)
+    return ctl.take_output().decode()
+
+
+def test_controller_without_a_port():
+    ctl = GrblController(SimConfig())
+    assert ctl.take_output() == b"\r\nGrbl 1.1h ['$' for help]\r\n"
+    assert _run(ctl, b"G1 X-1 F600\n") == "ok\r\n"
+    out = _run(ctl, b"?")
+    assert out.startswith("<Run|MPos:")
+    ctl.step(5.0)
+    assert _run(ctl, b"?").startswith("<Idle|MPos:-1.000,0.000,0.000|FS:0,0")
+    assert ctl.log.records[0]["end"] == [-1.0, 0.0, 0.0]
+    # real-time bytes are not buffered: a '?' in the middle of a line does not break it
+    assert _run(ctl, b"G0 X-2?Y-1\n", 5.0).splitlines()[-1] == "ok"
+    assert ctl.machine.position == pytest.approx((-2.0, -1.0, 0.0))
+
+
+def test_controller_planner_full_blocks_the_main_loop():
+    ctl = GrblController(SimConfig())
+    ctl.take_output()
+    out = "".join(_run(ctl, f"G1 X-{i + 1} F60\n".encode(), 0.0001) for i in range(20))
+    assert out.count("ok") == 15                         # 15 planned; the 16th waits for a free block
+    assert ctl.machine.free() == 0
+    assert len(ctl.ring) == 4 * len("G1 X-17 F60\n")   # lines 17-20 wait in the RX buffer
+    ctl.step(2.5)                                        # first move (1 mm at 1 mm/s plus ramps) done
+    assert ctl.take_output().decode().count("ok") >= 1
+    assert ctl.log.records[0]["end"] == [-1.0, 0.0, 0.0]
