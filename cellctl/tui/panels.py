@@ -1,0 +1,72 @@
+"""The terminal UI's panels: each renders one part of a :class:`MachineSnapshot`.
+
+Pure rendering: a panel gets a snapshot through :meth:`show` and never touches a link.
+Positions mm, feeds mm/min, times s.
+"""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.widgets import ProgressBar, Static
+
+from cellctl.machine import MachineSnapshot
+
+
+def _vec(v: tuple[float, float, float] | None) -> str:
+    return "—" if v is None else "  ".join(f"{a} {c:9.3f}" for a, c in zip("XYZ", v))
+
+
+def _clock(seconds: float | None) -> str:
+    if seconds is None:
+        return "—"
+    s = int(round(seconds))
+    return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class MachinePanel(Static):
+    """Controller state, link, positions, feed and overrides, last alarm."""
+
+    DEFAULT_CSS = """
+    MachinePanel { border: round $accent; padding: 0 1; height: auto; }
+    """
+
+    def show(self, snap: MachineSnapshot) -> None:
+        alarm = f"ALARM:{snap.last_alarm.code} {snap.last_alarm.text}" if snap.last_alarm else "none"
+        f, r, s = snap.overrides
+        lines = [
+            f"[b]{snap.state}[/b]   link: {snap.link}   firmware: {snap.version or '—'}",
+            f"MPos  {_vec(snap.mpos)}",
+            f"WPos  {_vec(snap.wpos)}",
+            f"feed {snap.feed if snap.feed is not None else '—'} mm/min   "
+            f"spindle {snap.spindle if snap.spindle is not None else '—'}   "
+            f"overrides feed {f}% rapid {r}% spindle {s}%",
+            f"planner free {snap.planner_free if snap.planner_free is not None else '—'}   "
+            f"RX free {snap.rx_free if snap.rx_free is not None else '—'}   in flight {snap.window_used} B",
+            f"last alarm: {alarm}",
+        ]
+        self.update("\n".join(lines))
+
+
+class JobPanel(Vertical):
+    """The job: progress bar, lines, elapsed time and ETA, errors."""
+
+    DEFAULT_CSS = """
+    JobPanel { border: round $secondary; padding: 0 1; height: auto; }
+    JobPanel ProgressBar { width: 100%; }
+    """
+
+    def compose(self) -> ComposeResult:
+        yield Static(id="job-title")
+        yield ProgressBar(total=100, show_eta=False, id="job-progress")
+        yield Static(id="job-lines")
+
+    def show(self, snap: MachineSnapshot, program: str) -> None:
+        self.query_one("#job-title", Static).update(f"job: [b]{program or '—'}[/b]   state: {snap.job}")
+        self.query_one("#job-progress", ProgressBar).update(progress=100.0 * snap.progress)
+        errors = "; ".join(f"line {e.line}: error:{e.code} {e.text}" for e in snap.errors[-3:]) or "none"
+        self.query_one("#job-lines", Static).update(
+            f"line {snap.line}   acked {snap.lines_acked}/{snap.lines_total}   sent {snap.lines_sent}   "
+            f"elapsed {_clock(snap.elapsed_s)}   ETA {_clock(snap.eta_s)}\n"
+            f"errors: {errors}\n{snap.message}"
+        )
