@@ -76,8 +76,11 @@ class _SegmentObserver:
             obs.on_sent(line)
 
     def on_ack(self, line: ProgramLine, ok: bool, code: int | None) -> None:
+        if line.source <= 0:
+            return
+        self.gate.program_acked += 1
         obs = self.gate.job_observer()
-        if obs is not None and line.source > 0:
+        if obs is not None:
             obs.on_ack(line, ok, code)
 
     def on_position(self, line: int, mpos: tuple[float, float, float], state: str) -> None:
@@ -101,7 +104,8 @@ class VfdGatedMachine(MachineBackend):
         self._waiting_since: float | None = None
         self._last_check = 0.0
         self._ended: tuple[str, str] | None = None
-        self._acked_before = 0
+        self.program_acked = 0      # program lines answered (the inserted sync lines not counted)
+        self.spindle_changes = 0
         self.spindle_events: list[tuple[str, float, float]] = []   # (what, rpm, monotonic time) for reports and tests
 
     def __getattr__(self, name: str):  # noqa: ANN204 - the inner backend's extras (read_info, link, settings ...)
@@ -136,7 +140,7 @@ class VfdGatedMachine(MachineBackend):
         self._job = job
         self._segs = SpindleSegments(job.lines)
         self._ended = None
-        self._acked_before = 0
+        self.program_acked = self.spindle_changes = 0
         self._waiting_since = None
         self._start_segment()
 
@@ -149,16 +153,18 @@ class VfdGatedMachine(MachineBackend):
 
     def segment_ended(self, job_state: str, message: str) -> None:
         """Called when a segment's inner job ends."""
-        self._acked_before += self.inner.snapshot().lines_acked
         if job_state == JOB_FINISHED and self._segs is not None and self._segs.pending is not None:
             rpm, direction = self._segs.pending
             self._segs.pending = None
             self.spindle.set(rpm, direction)
+            self.spindle_changes += 1
             self.spindle_events.append(("spindle", rpm * direction, time.monotonic()))
             self._waiting_since = time.monotonic()
             return
         if job_state != JOB_FINISHED and self.spindle.direction:
             self.spindle.set(0.0, 0)   # the job stopped: do not leave the spindle running
+        if job_state == JOB_FINISHED:
+            message = f"finished: {self.program_acked} lines, {self.spindle_changes} spindle changes"
         self._finish(job_state, message)
 
     def _finish(self, job_state: str, message: str) -> None:
@@ -192,10 +198,11 @@ class VfdGatedMachine(MachineBackend):
         snap = self.inner.snapshot()
         if self._job is None:
             return snap
-        fields: dict = {"lines_total": self._job.total,
-                        "lines_acked": self._acked_before + (0 if self._ended else snap.lines_acked)}
+        total = self._job.total
+        fields: dict = {"lines_total": total, "lines_acked": self.program_acked,
+                        "progress": min(1.0, self.program_acked / total) if total else 0.0}
         if self._waiting_since is not None:
-            fields.update(job=JOB_RUNNING, lines_acked=self._acked_before, message=f"waiting for the spindle to reach "
+            fields.update(job=JOB_RUNNING, message=f"waiting for the spindle to reach "
                                                    f"{self.spindle.target_rpm:.0f} rpm")
         elif self._ended is not None:
             fields.update(job=self._ended[0], message=self._ended[1])
