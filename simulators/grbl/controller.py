@@ -207,6 +207,8 @@ class GrblController:
             return
         self._realtime()
         self._motion_events()
+        if self.state in ("Hold", "Door", "Sleep"):
+            self.runner.suspend_time(dt)
         if self.homing_until is not None:
             if self.now >= self.homing_until:
                 self.runner.finish_homing()
@@ -250,7 +252,8 @@ class GrblController:
     def _cycle_start(self) -> None:
         if self.state == "Door":
             if self.hold_complete and self.door_restore_until is None:
-                delay = (4.0 if self.runner.spindle_on() else 0.0) or (1.0 if self.runner.coolant_on() else 0.0)
+                # SAFETY_DOOR_SPINDLE_DELAY / SAFETY_DOOR_COOLANT_DELAY while restoring (Door:3)
+                delay = (4.0 if self.runner.spindle != "M5" else 0.0) + (1.0 if self.runner.coolant != "M9" else 0.0)
                 self.door_restore_until = self.now + delay
             return
         if self.state == "Idle" or (self.state == "Hold" and self.hold_complete):

@@ -42,10 +42,15 @@ class LineRunner:
 
     # ------------------------------------------------------------------ spindle / coolant
     def spindle_on(self) -> bool:
-        return self.spindle != "M5" and not self.ctl.spindle_stop_ovr
+        """Is the spindle turning (M3/M4, not stopped by 0x9E or an open door)?"""
+        ctl = self.ctl
+        door_off = ctl.state == "Door" and ctl.hold_complete and ctl.door_restore_until is None
+        return self.spindle != "M5" and not ctl.spindle_stop_ovr and not door_off
 
     def coolant_on(self) -> bool:
-        return self.coolant != "M9"
+        ctl = self.ctl
+        door_off = ctl.state == "Door" and ctl.hold_complete and ctl.door_restore_until is None
+        return self.coolant != "M9" and not door_off
 
     def spindle_flag(self) -> str:
         if not self.spindle_on():
@@ -53,6 +58,8 @@ class LineRunner:
         return "S" if self.spindle == "M3" else "C"
 
     def coolant_flags(self) -> str:
+        if not self.coolant_on():
+            return ""
         return ("F" if "M8" in self.coolant else "") + ("M" if "M7" in self.coolant else "")
 
     def spindle_rpm(self) -> float:
@@ -81,6 +88,11 @@ class LineRunner:
         self.steps.clear()
         self.ctl._held_line = None
         self.spindle, self.speed, self.coolant = "M5", 0.0, "M9"
+
+    def suspend_time(self, dt: float) -> None:
+        """A dwell does not count down while the controller is suspended (hold, door, sleep)."""
+        if self.steps and self.steps[0][0] == "dwelling":
+            self.steps[0][2][0] += dt
 
     def main_loop(self) -> None:
         """Run pending steps, then take new lines while nothing waits; auto cycle start."""
@@ -283,10 +295,10 @@ class LineRunner:
                     self.steps.popleft()
                     continue
                 self.steps.popleft()
-                self.steps.appendleft(("dwelling", b, ctl.now + b.dwell))
+                self.steps.appendleft(("dwelling", b, [ctl.now + b.dwell]))
                 continue
             if kind == "dwelling":
-                if ctl.now < step[2] - 1e-12:
+                if ctl.now < step[2][0] - 1e-12:
                     return False
                 self.steps.popleft()
                 b = step[1]
@@ -311,6 +323,13 @@ class LineRunner:
                 if not check:
                     self.spindle, self.coolant = "M5", "M9"
                 continue
+            if kind == "sleep":
+                self.steps.popleft()
+                m.stop_dead()
+                self.spindle, self.coolant = "M5", "M9"
+                ctl.send(report.msg(report.MSG_SLEEP))
+                ctl.state = "Sleep"
+                return False
             if kind == "reset":
                 self.steps.popleft()
                 ctl.soft_reset()

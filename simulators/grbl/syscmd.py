@@ -85,11 +85,9 @@ def system_command(ctl: GrblController, line: str, count: int) -> int | None:  #
     if c1 == "S":
         if rest != "LP":
             return STATUS_INVALID_STATEMENT
-        ctl.machine.stop_dead()
-        ctl.runner.spindle, ctl.runner.coolant = "M5", "M9"
-        ctl.send(report.msg(report.MSG_SLEEP))
-        ctl.state = "Sleep"
-        return 0
+        ctl.runner.steps.append(("respond", "ok", count))   # ok first, then the sleep takes effect
+        ctl.runner.steps.append(("sleep",))
+        return None
     if c1 == "I":
         if not rest:
             for text in report.build_info(ctl.build_info):

@@ -275,3 +275,47 @@ def test_baud_pacing_is_not_faster_than_the_wire(grbl_sim, connect, stream):
     assert stream(c, lines) == ["ok"] * 40
     elapsed = time.monotonic() - t0
     assert elapsed >= 0.85 * 840 / 960
+
+
+def test_safety_door_stops_and_restores_with_delay(grbl_sim, connect):
+    sim = grbl_sim(time_scale=10)
+    c = connect(sim)
+    assert c.command("M3 S500") == ["ok"]
+    assert c.command("G1 X-50 F600") == ["ok"]
+    _wait_state(c, "Run")
+    c.write(bytes([0x84]))
+    assert c.readline() == "[MSG:Check Door]"
+    r = _wait_state(c, "Door:0", 10)                    # stopped, door (virtually) closed: ready
+    c.status()
+    assert "A:" not in c.status()                       # spindle off while the door is open
+    c.write(b"~")
+    _wait_state(c, "Door:3", 5)                        # restoring: 4 s spindle delay (simulated)
+    _wait_state(c, "Run", 10)
+    assert _mpos(c.status())[0] < _mpos(r)[0]
+    sim.config.time_scale = 50
+    _wait_state(c, "Idle", 20)
+    assert sim.executed[-1]["end"] == pytest.approx([-50, 0, 0]) and "partial" not in sim.executed[-1]
+
+
+def test_dwell_pauses_during_a_feed_hold(grbl_sim, connect):
+    sim = grbl_sim(time_scale=10)
+    c = connect(sim)
+    c.write(b"G4 P1\n")                                 # 0.1 s wall
+    time.sleep(0.03)
+    c.write(b"!")
+    _wait_state(c, "Hold:0", 5)
+    time.sleep(0.3)                                     # longer than the whole dwell
+    assert c.readline(timeout=0.01) is None             # the dwell waits for the resume
+    c.write(b"~")
+    assert c.readline(timeout=5) == "ok"
+
+
+def test_sleep_then_reset_gives_alarm(grbl_sim, connect):
+    c = connect(grbl_sim(time_scale=10))
+    c.write(b"$SLP\n")
+    assert c.readline() == "ok" and c.readline() == "[MSG:Sleeping]"
+    assert c.status().startswith("<Sleep|")
+    c.write(b"G0 X-1\n")
+    assert c.readline(timeout=0.2) is None              # nothing is processed while asleep
+    c.write(b"\x18")
+    assert c.wait_for(lambda s: s.startswith("[MSG:")) == ["Grbl 1.1h ['$' for help]", "[MSG:'$H'|'$X' to unlock]"]
