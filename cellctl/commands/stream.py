@@ -172,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
         # ------------------------------------------------------------ stream
         if plan is not None:
             ctl.reset().result(10)        # clears a line cut mid-bytes; Idle: no alarm, position kept
-            ctl.wait(lambda s: s.state.startswith("Idle") and s.job in JOB_ENDED, 15)
+            # wait for the banner: Grbl drops what arrives while it re-initialises
+            ctl.wait(lambda s: not machine.reset_pending and s.state.startswith("Idle"), 15)
             lines: Iterator[ProgramLine] = _prelude_then(plan.prelude, _from_line(str(prog), plan.start_line))
             count = len(plan.prelude) + pre.lines_total
         else:

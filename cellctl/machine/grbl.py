@@ -193,7 +193,8 @@ class GrblMachine(MachineBackend):
 
     def _send_lines(self) -> None:
         s, link = self._streamer, self.link
-        if s is None or link is None or self._job_state != JOB_RUNNING or self._flush_pending:
+        if (s is None or link is None or self._job_state != JOB_RUNNING or self._flush_pending
+                or self._expect_banner > 0):    # Grbl drops bytes that arrive while it re-initialises
             return
         obs = self._job.observer if self._job else None
         while True:
@@ -512,6 +513,11 @@ class GrblMachine(MachineBackend):
                 break
             prev_line, prev_t = mark_line, t
         return max(0.0, job.estimate_s - done_s)
+
+    @property
+    def reset_pending(self) -> bool:
+        """A soft reset was sent and its banner has not arrived yet (send nothing meanwhile)."""
+        return self._expect_banner > 0
 
     @property
     def events(self) -> list[str]:

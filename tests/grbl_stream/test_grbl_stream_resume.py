@@ -1,0 +1,108 @@
+"""Crash and resume: kill a real `cellctl stream` process mid-job (SIGKILL), resume from the journal,
+and check the executed log — every program line exactly once, apart from the documented re-entry moves."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+from cellctl.gcode import Interpreter
+
+from .conftest import ROOT, cellctl_stream, controller, zigzag
+
+
+def motion_pairs(lines: list[str]) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    it = Interpreter()
+    out = []
+    for n, text in enumerate(lines, 1):
+        for b in it.execute(text, n):
+            if b.is_motion:
+                out.append((tuple(round(v, 3) for v in b.start), tuple(round(v, 3) for v in b.end)))
+    return out
+
+
+def executed_pairs(records: list[dict]) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    return [(tuple(round(v, 3) for v in r["start"]), tuple(round(v, 3) for v in r["end"])) for r in records
+            if r["mode"] != "G4"]
+
+
+def journal_acks(journal: Path) -> int:
+    try:
+        return (journal / "journal.log").read_text().count("\nA ")
+    except OSError:
+        return 0
+
+
+def check_exactly_once(executed: list, expected: list, max_extra: int) -> list:
+    want = Counter(expected)
+    assert all(c == 1 for c in want.values()), "test program must have unique moves"
+    got = Counter(p for p in executed if p in want)
+    assert got == want, f"missing {sorted(set(want) - set(got))[:3]} twice {[p for p, c in got.items() if c > 1][:3]}"
+    # program order is kept
+    order = [p for p in executed if p in want]
+    assert order == expected
+    extra = [p for p in executed if p not in want]
+    assert len(extra) <= max_extra, extra
+    return extra
+
+
+def test_sigkill_the_streaming_process_then_resume_runs_each_line_once(sim_factory, tmp_path: Path) -> None:
+    sim = sim_factory(time_scale=12.0)
+    prog = zigzag(3000, feed=3000.0, step=1.0)
+    f = tmp_path / "job.nc"
+    f.write_text("\n".join(prog) + "\n")
+    journal = tmp_path / "journal"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "cellctl.commands.stream", str(f), "--port", sim.path,
+                             "--journal", str(journal), "--quiet"], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while journal_acks(journal) < 1000 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+            time.sleep(0.05)
+        assert journal_acks(journal) >= 1000
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert len(sim.executed) < len(motion_pairs(prog)) - 200        # really killed mid-job
+    rep = tmp_path / "resume.json"
+    r = cellctl_stream(str(f), "--port", sim.path, "--journal", str(journal), "--resume", "--report", str(rep))
+    assert r.returncode == 0, r.stderr
+    data = json.loads(rep.read_text())
+    assert data["job_state"] == "finished" and data["resumed_from"] > 1000
+    assert "resuming at line" in r.stderr
+    check_exactly_once(executed_pairs(sim.executed), motion_pairs(prog), max_extra=0)
+    # a second resume has nothing left to do
+    r2 = cellctl_stream(str(f), "--port", sim.path, "--journal", str(journal), "--resume")
+    assert r2.returncode != 0 and "already finished" in r2.stderr
+
+
+def test_controller_reset_mid_job_then_unlock_and_resume_with_reentry(sim_factory, tmp_path: Path) -> None:
+    sim = sim_factory(time_scale=12.0, faults={"reset_at_line": 900})
+    prog = zigzag(1500, feed=3000.0, step=1.0)
+    f = tmp_path / "job.nc"
+    f.write_text("\n".join(prog) + "\n")
+    journal = tmp_path / "journal"
+    r = cellctl_stream(str(f), "--port", sim.path, "--journal", str(journal), "--quiet")
+    assert r.returncode != 0 and "ALARM:3" in r.stderr
+    with controller(sim.path) as ctl:                      # the operator unlocks ($X)
+        ctl.unlock().result(5)
+        ctl.wait(lambda s: s.state == "Idle", 20)
+    rep = tmp_path / "resume.json"
+    r = cellctl_stream(str(f), "--port", sim.path, "--journal", str(journal), "--resume", "--report", str(rep))
+    assert r.returncode == 0, r.stderr
+    data = json.loads(rep.read_text())
+    assert data["job_state"] == "finished" and "re-running" in data["resume_reason"]
+    assert any(p.startswith("G53G0Z") for p in data["prelude"])       # up to safe Z before moving across
+    extra = check_exactly_once(executed_pairs(sim.executed), motion_pairs(prog), max_extra=4)
+    # the extras: the line cut short by the reset, and the re-entry moves (up, across, down)
+    assert 2 <= len(extra) <= 4
