@@ -118,15 +118,28 @@ def _peel_boundary(f: np.ndarray, uv: np.ndarray, max_edge_factor: float) -> np.
 
 
 def smooth_mesh(vertices: np.ndarray, faces: np.ndarray, method: str = "taubin", iterations: int = 10,
-                lamb: float = 0.5, nu: float = 0.53) -> np.ndarray:
-    """Smoothed vertex positions (n, 3) mm; ``method`` 'taubin', 'laplacian' or 'none'."""
+                lamb: float = 0.5, nu: float = 0.53, keep_outline: bool = True) -> np.ndarray:
+    """Smoothed vertex positions (n, 3) mm; ``method`` 'taubin', 'laplacian' or 'none'.
+
+    With ``keep_outline`` the boundary vertices move only along their surface normal, so the
+    outline (the cut line later) does not shrink in the surface's plane.
+    """
     if method == "none" or iterations <= 0:
         return np.asarray(vertices, dtype=float).copy()
-    mesh = trimesh.Trimesh(vertices=np.asarray(vertices, dtype=float), faces=faces, process=False)
+    original = np.asarray(vertices, dtype=float)
+    mesh = trimesh.Trimesh(vertices=original.copy(), faces=faces, process=False)
+    normals = np.asarray(mesh.vertex_normals, dtype=float)
     if method == "taubin":
         trimesh.smoothing.filter_taubin(mesh, lamb=lamb, nu=nu, iterations=iterations)
     elif method == "laplacian":
         trimesh.smoothing.filter_laplacian(mesh, lamb=lamb, iterations=iterations)
     else:
         raise GeometryError(f"unknown smoothing method {method!r} (use taubin, laplacian or none)")
-    return np.asarray(mesh.vertices, dtype=float)
+    out = np.asarray(mesh.vertices, dtype=float).copy()
+    if keep_outline:
+        from cellctl.flatten.topology import boundary_edges
+
+        b = np.unique(boundary_edges(np.asarray(faces)))
+        d = out[b] - original[b]
+        out[b] = original[b] + np.einsum("ij,ij->i", d, normals[b])[:, None] * normals[b]
+    return out

@@ -47,3 +47,15 @@ def cap_points() -> np.ndarray:
 @pytest.fixture
 def trimesh_module():
     return trimesh
+
+
+@pytest.fixture
+def write_ply():
+    """The :func:`write_points_ply` helper (tests cannot import conftest under importlib mode)."""
+    return write_points_ply
+
+
+@pytest.fixture
+def make_cap():
+    """The :func:`sphere_cap_points` helper."""
+    return sphere_cap_points

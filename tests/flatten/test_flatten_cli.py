@@ -1,0 +1,131 @@
+"""`cellctl flatten` / `cellctl model` end to end: files written, DXF read back, bad input refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import ezdxf
+import numpy as np
+import pytest
+import trimesh
+from PIL import Image
+
+from cellctl.cli import main
+from cellctl.flatten.meshio import write_mesh
+from cellctl.flatten.shapes import cone_patch
+from cellctl.flatten.topology import check_disk
+
+
+def _perimeter(p: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(np.vstack([p, p[:1]]), axis=0), axis=1).sum())
+
+
+def _cut_loops(doc) -> list[np.ndarray]:
+    loops = []
+    for e in doc.modelspace().query("LWPOLYLINE"):
+        if e.dxf.layer == "CUT":
+            assert e.closed
+            loops.append(np.array([(x, y) for x, y, *_ in e.get_points()]))
+    return loops
+
+
+def test_points_to_pattern_writes_everything(tmp_path: Path, capsys, write_ply, make_cap) -> None:
+    model = tmp_path / "MODEL"
+    model.mkdir()
+    write_ply(model / "points.ply", make_cap())
+    out = tmp_path / "out"
+    rc = main(["flatten", str(model), "-o", str(out / "p.dxf"), "--report", str(out / "r.json"),
+               "--map", str(out / "m.png"), "--flat-mesh", str(out / "f.obj"), "--grid", "24x20",
+               "--stretch-limit", "0.1%"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "initial" in printed and "stretch limit 0.1 % exceeded" in printed
+    doc = ezdxf.readfile(out / "p.dxf")
+    assert doc.header["$INSUNITS"] == 4
+    loops = _cut_loops(doc)
+    assert len(loops) == 1
+    marks = [e for e in doc.modelspace() if e.dxf.layer == "MARK"]
+    assert len(marks) >= 3                                      # iso lines + the grain arrow
+    rep = json.loads((out / "r.json").read_text())
+    assert rep["kind"] == "grid" and rep["grid"] == [24, 20]
+    assert set(rep["definitions"]) >= {"distance_deformation_pct", "angular_distortion_pct", "total_error"}
+    assert rep["iterations"][0]["iteration"] == 0 and rep["flipped_triangles"] == 0
+    assert rep["stretch"]["exceeded"] and rep["stretch"]["worst"][0]["at_3d_mm"]
+    # the flat mesh re-measures to the reported distortion
+    flat = trimesh.load(out / "f.obj", process=False)
+    assert len(flat.vertices) == 24 * 20 and np.all(flat.vertices[:, 2] == 0)
+    assert abs(_perimeter(loops[0]) - rep["outline_length_mm"]) < 0.05 * 4
+    img = Image.open(out / "m.png")
+    assert img.format == "PNG" and min(img.size) > 100
+
+
+def test_mesh_pattern_boundary_matches_flat_mesh(tmp_path: Path) -> None:
+    args = (np.radians(30), 200.0, 400.0, np.pi / 3, 30, 20)
+    g = cone_patch(*args)
+    write_mesh(tmp_path / "cone.ply", g.vertices, g.faces())
+    rc = main(["flatten", str(tmp_path / "cone.ply"), "-o", str(tmp_path / "c.dxf"),
+               "--flat-mesh", str(tmp_path / "c.obj"), "--report", str(tmp_path / "c.json")])
+    assert rc == 0
+    flat = trimesh.load(tmp_path / "c.obj", process=False)
+    assert len(flat.vertices) == len(g.vertices)                # same vertex order and count
+    v2 = np.asarray(flat.vertices)[:, :2]
+    v3 = np.asarray(trimesh.load(tmp_path / "cone.ply", process=False).vertices)   # as stored (float32)
+    e = np.sort(g.faces()[:, [0, 1]], 1)
+    assert np.allclose(np.linalg.norm(v2[e[:, 0]] - v2[e[:, 1]], axis=1),
+                       np.linalg.norm(v3[e[:, 0]] - v3[e[:, 1]], axis=1), rtol=1e-6)
+    b = check_disk(g.vertices, g.faces())
+    flat_perimeter = _perimeter(v2[b])
+    loops = _cut_loops(ezdxf.readfile(tmp_path / "c.dxf"))
+    assert len(loops) == 1
+    assert abs(_perimeter(loops[0]) - flat_perimeter) < 1e-3 * flat_perimeter
+    # analytic sector perimeter: two generators + the two developed arcs
+    psi = np.pi / 3 * np.sin(np.radians(30))
+    analytic = 2 * 200.0 + psi * (200.0 + 400.0)
+    assert abs(flat_perimeter - analytic) < 0.1                 # mm (chords vs arcs)
+    rep = json.loads((tmp_path / "c.json").read_text())
+    assert rep["final"]["dist_max"] < 1e-4                      # % -> 1e-6 relative
+
+
+@pytest.mark.parametrize("case", ["closed", "few_points", "missing", "two_pieces"])
+def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys, case: str, write_ply) -> None:
+    src = tmp_path / "in.ply"
+    if case == "closed":
+        s = trimesh.creation.icosphere(2, 100.0)
+        write_mesh(src, s.vertices, s.faces)
+    elif case == "few_points":
+        write_ply(src, np.random.default_rng(0).normal(size=(6, 3)))
+    elif case == "two_pieces":
+        g = cone_patch(0.5, 100.0, 200.0, 1.0, 6, 6)
+        v, f = g.vertices, g.faces()
+        write_mesh(src, np.vstack([v, v + 1000.0]), np.vstack([f, f + len(v)]))
+    out = tmp_path / "p.dxf"
+    out.write_text("previous pattern")                          # an existing result must survive
+    rc = main(["flatten", str(src), "-o", str(out), "--report", str(tmp_path / "r.json")])
+    err = capsys.readouterr().err.strip()
+    assert rc != 0
+    assert len(err.splitlines()) == 1 and "error" in err
+    assert {"closed": "closed surface", "few_points": "too few points", "missing": "no such file",
+            "two_pieces": "separate pieces"}[case] in err
+    assert out.read_text() == "previous pattern"
+    assert not (tmp_path / "r.json").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
+
+
+def test_bad_options_are_refused(tmp_path: Path, capsys, write_ply, make_cap) -> None:
+    write_ply(tmp_path / "pts.ply", make_cap(400))
+    assert main(["flatten", str(tmp_path / "pts.ply"), "-o", str(tmp_path / "p.dxf"), "--grid", "40by40"]) != 0
+    assert "--grid" in capsys.readouterr().err
+    assert main(["flatten", str(tmp_path / "pts.ply"), "-o", str(tmp_path / "p.svg")]) != 0
+    assert ".dxf" in capsys.readouterr().err
+
+
+def test_model_command_writes_mesh_and_grid(tmp_path: Path, write_ply, make_cap) -> None:
+    write_ply(tmp_path / "points.ply", make_cap(900))
+    rc = main(["model", str(tmp_path), "-o", str(tmp_path / "surf.stl"), "--grid", "12x10",
+               "--grid-out", str(tmp_path / "grid.obj")])
+    assert rc == 0
+    surf = trimesh.load(tmp_path / "surf.stl")
+    assert len(surf.faces) > 1000
+    grid = trimesh.load(tmp_path / "grid.obj", process=False)
+    assert len(grid.vertices) == 120 and len(grid.faces) == 2 * 11 * 9
