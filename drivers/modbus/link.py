@@ -116,6 +116,7 @@ class ModbusLink:
         """Run one request with retries and reconnection for up to ``retry_for`` s."""
         deadline = time.monotonic() + self.retry_for
         delay = self.backoff[0]
+        failures = 0
         while True:
             try:
                 return self._once(what, fn)
@@ -132,11 +133,13 @@ class ModbusLink:
                 self.counters.lost += 1
                 last = err
                 self.close()
+            failures += 1
             if time.monotonic() + delay > deadline:
                 raise last
-            log.debug("%s; retrying in %.3f s", last, delay)
-            time.sleep(delay)
-            delay = min(delay * 2, self.backoff[1])
+            if not (failures == 1 and isinstance(last, LinkLost)):   # a dropped link: reconnect at once
+                log.debug("%s; retrying in %.3f s", last, delay)
+                time.sleep(delay)
+                delay = min(delay * 2, self.backoff[1])
             if self._client is None:
                 try:
                     self.connect()
