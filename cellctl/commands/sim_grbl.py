@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--settings", metavar="FILE", help="$n=value lines applied over the factory defaults")
     p.add_argument("--startup", action="append", default=[], metavar="GCODE",
                    help="a $N startup block (at most two)")
+    p.add_argument("--line-time", type=float, default=0.0, metavar="SECONDS",
+                   help="simulated time the firmware spends parsing a line (0.0025 ~ an AVR's 400 lines/s)")
     g = p.add_argument_group("fault injection")
     g.add_argument("--close-after-lines", type=int, metavar="N", help="close the pty after answering line N")
     g.add_argument("--reset-at-line", type=int, metavar="K", help="soft reset when line K arrives")
@@ -64,7 +66,8 @@ def build_config(args: argparse.Namespace):  # -> SimConfig (import kept local: 
     startup = (list(args.startup) + ["", ""])[:2]
     settings = load_settings_file(args.settings) if args.settings else {}
     return SimConfig(time_scale=args.time_scale, baud=args.baud, executed_log=args.executed_log,
-                     settings=settings, startup_lines=(startup[0], startup[1]), link=args.link, faults=faults)
+                     settings=settings, startup_lines=(startup[0], startup[1]), link=args.link, faults=faults,
+                     line_time=args.line_time)
 
 
 def run(args: argparse.Namespace) -> int:

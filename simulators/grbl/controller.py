@@ -384,6 +384,12 @@ class GrblController:
             self._after_cr = False
             self._line.append(ch)
 
+    def time_critical(self) -> bool:
+        """True while simulated time matters (motion, dwell, homing, a reset or line waiting)."""
+        return (self.machine.moving() or bool(self.runner.steps) or self.reset_at is not None
+                or self.homing_until is not None or self.door_restore_until is not None
+                or self.now < self.busy_until or len(self.ring) > 0)
+
     def snapshot(self) -> dict[str, Any]:
         """A plain summary for tests and logs (called from the simulator thread)."""
         return {"state": self.status_state(), "mpos": self.machine.position, "wco": self.wco(),

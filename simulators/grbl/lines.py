@@ -322,6 +322,7 @@ class LineRunner:
                 ctl.send(report.msg(report.MSG_PROGRAM_END))
                 if not check:
                     self.spindle, self.coolant = "M5", "M9"
+                    ctl.counters.wco = 0   # system_flag_wco_change()
                 continue
             if kind == "sleep":
                 self.steps.popleft()

@@ -25,6 +25,8 @@ log = logging.getLogger(__name__)
 
 #: a wall-clock gap longer than this (s) is not turned into simulated time (host suspended, debugger)
 MAX_WALL_GAP = 0.25
+#: how long (wall s) an idle simulator sleeps when no byte arrives
+IDLE_WAIT = 0.02
 
 
 class GrblSimulator:
@@ -128,8 +130,8 @@ class GrblSimulator:
                 time.sleep(tick)
             elif stalled or link.pending_output:
                 time.sleep(tick / 2)
-            else:
-                link.wait_readable(tick)
+            else:  # input wakes us at once; an idle controller needs no fine time steps
+                link.wait_readable(tick if ctl.time_critical() else IDLE_WAIT)
             now = time.monotonic()
             wall = min(now - last, MAX_WALL_GAP)
             last = now
