@@ -295,7 +295,7 @@ class GrblController:
                     self.spindle_stop_ovr = not self.spindle_stop_ovr
                     self.counters.ovr = 0
             elif c in (rx.CMD_COOLANT_FLOOD_OVR_TOGGLE, rx.CMD_COOLANT_MIST_OVR_TOGGLE):
-                if self.state in ("Idle", "Run", "Hold"):
+                if self.state in ("Idle", "Run", "Hold", "Jog"):
                     self.runner.toggle_coolant("M8" if c == rx.CMD_COOLANT_FLOOD_OVR_TOGGLE else "M7")
                     self.counters.ovr = 0
         f = max(10, min(200, f))

@@ -90,3 +90,25 @@ def test_controller_planner_full_blocks_the_main_loop():
     ctl.step(2.5)                                        # first move (1 mm at 1 mm/s plus ramps) done
     assert ctl.take_output().decode().count("ok") >= 1
     assert ctl.log.records[0]["end"] == [-1.0, 0.0, 0.0]
+
+
+from hypothesis import HealthCheck, given, settings as hsettings, strategies as st  # noqa: E402
+
+_ALPHABET = list(b"GXYZFIJKRNPMS$=.-0123456789 \n\r?!~()%;") + [0x18, 0x85, 0x84, 0x91, 0x9E, 0xA0, 0xFF]
+
+
+@hsettings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(chunks=st.lists(st.tuples(st.lists(st.sampled_from(_ALPHABET), max_size=60), st.floats(0.0, 2.0)),
+                       max_size=12),
+       homing=st.booleans())
+def test_controller_survives_any_byte_stream(chunks, homing):
+    """Garbage on the wire never crashes the controller; every answer is a well-formed Grbl line."""
+    ctl = GrblController(SimConfig(settings={22: 1, 20: 1} if homing else {}))
+    for data, dt in chunks:
+        ctl.receive(bytes(data))
+        ctl.step(dt)
+    ctl.step(5.0)
+    text = ctl.take_output().decode("ascii")
+    for line in text.split("\r\n"):
+        assert (line == "" or line in ("ok",) or line.startswith(("error:", "ALARM:", "<", "[", ">", "$", "Grbl 1.1h"))), line
+    assert ctl.settings.within_travel(ctl.machine.position) or not homing   # soft limits hold the envelope
