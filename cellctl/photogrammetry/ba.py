@@ -368,11 +368,17 @@ def point_precision(prob: BAProblem, result: BAResult) -> np.ndarray:
 
     The marginal covariance of each point (the inverse of the normal matrix restricted to it,
     through the Schur complement) scaled by the variance factor ``sum r^2 / (n_res - n_par)``.
-    Fixed points get 0. Needs a datum (control points or fixed cameras).
+    Fixed points get 0, points the observations do not determine (one ray) inf. Needs a datum
+    (control points or fixed cameras).
     """
     order = np.argsort(prob.obs_pt, kind="stable")
     sp, order = replace(prob, cams=result.cams, points=result.points, intrinsics=result.intrinsics).sorted_by_point()
     solver = _Solver(sp, BAOptions(loss="none"))
+    # points whose block is singular (fewer than two rays, or rays in one line) have no precision
+    v_blocks = solver.linearise(sp.cams, sp.points, sp.intrinsics).v
+    undetermined = ~solver.frozen_pt & (np.linalg.eigvalsh(v_blocks)[:, 0] <= 1e-12 * np.maximum(
+        np.abs(v_blocks).max(axis=(1, 2)), 1e-300))
+    solver.frozen_pt = solver.frozen_pt | undetermined
     with threadpool_limits(1, user_api="blas"):
         lin = solver.linearise(sp.cams, sp.points, sp.intrinsics)
         s, _, ell, z, _, _ = solver.reduce(lin, 0.0)
@@ -391,4 +397,5 @@ def point_precision(prob: BAProblem, result: BAResult) -> np.ndarray:
     sigma2 = float(np.sum(r * r)) / max(n_res - n_par, 1)
     sd = np.sqrt(np.clip(cov[:, [0, 1, 2], [0, 1, 2]], 0.0, None) * sigma2)
     sd[frozen] = 0.0
+    sd[undetermined] = np.inf
     return sd

@@ -204,6 +204,8 @@ def _adjust(poses, tracks, dot_uv, cv, cp, cuv, ctrl_xyz, cam, s: ReconSettings,
         keep_dot[idx_d[bad_d]] = False
         keep_ctrl[idx_c[bad_c]] = False
         rejected += int(bad_d.sum() + bad_c.sum())
+    # a point left with one observation is not determined: drop it from the final adjustment
+    keep_dot &= np.bincount(tracks.obs_point[keep_dot], minlength=n)[tracks.obs_point] >= 2
     # final, plain least squares on the kept observations with the estimated precisions
     prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view[keep_dot], cv[keep_ctrl]],
                      np.r_[tracks.obs_point[keep_dot], n + cp[keep_ctrl]], np.vstack([dot_uv[keep_dot], cuv[keep_ctrl]]),

@@ -100,3 +100,14 @@ def test_no_observations_is_a_geometry_error(scene):
                      np.zeros((0, 2)), intrinsics=scene.intrinsics)
     with pytest.raises(GeometryError):
         solve(prob)
+
+
+def test_precision_of_an_undetermined_point_is_infinite(scene):
+    prob = control_problem(scene, np.random.default_rng(9))
+    lone = len(prob.points) - 1
+    keep = (prob.obs_pt != lone) | (prob.obs_cam == 0)  # the last point keeps a single ray
+    prob.obs_cam, prob.obs_pt, prob.uv = prob.obs_cam[keep], prob.obs_pt[keep], prob.uv[keep]
+    res = solve(prob)
+    sd = point_precision(prob, res)
+    assert np.all(np.isinf(sd[lone]))
+    assert np.all(np.isfinite(sd[:lone])) and np.all(sd[~prob.fixed_points][:-1] > 0)
