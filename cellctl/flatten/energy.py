@@ -3,7 +3,9 @@
 Residuals (all dimensionless, relative):
 
 * distance, one per node pair (mesh edge) ``e = (a, b)`` with 3D length ``L_e`` (mm):
-  ``r_e = w_d * (|x_a - x_b| - L_e) / L_e``;
+  ``r_e = w_d * (|x_a - x_b| - L_e) / L_e`` or, with ``log_strain``, ``w_d * log(|x_a - x_b| / L_e)``
+  (the same to first order; symmetric in stretch and compression, so a strongly curved mesh cannot
+  lower its energy by collapsing triangles - used for general meshes);
 * angle, one per angle triple ``(o, a, b)`` with 3D angle ``T`` (rad) between the segments
   ``o->a`` and ``o->b``: ``r = w_a * (theta - T) / T`` where ``theta`` is the *signed*
   counter-clockwise planar angle from ``x_a - x_o`` to ``x_b - x_o`` (so a folded corner is a
@@ -65,10 +67,11 @@ class Energy:
     faces: np.ndarray
     w_dist: float = 1.0
     w_angle: float = 0.1
+    log_strain: bool = False
 
     @classmethod
     def build(cls, vertices: np.ndarray, faces: np.ndarray, triples: np.ndarray | None = None,
-              w_dist: float = 1.0, w_angle: float = 0.1) -> "Energy":
+              w_dist: float = 1.0, w_angle: float = 0.1, log_strain: bool = False) -> "Energy":
         """Targets from 3D ``vertices`` (n, 3) mm: all triangle edges, and ``triples`` (default:
         every triangle corner) for the angular term."""
         v = np.asarray(vertices, dtype=float)
@@ -84,7 +87,8 @@ class Energy:
         if np.any(angles <= 0):
             k = int(np.argmin(angles))
             raise GeometryError(f"mesh: degenerate (zero) angle at vertex {triples[k, 0]}")
-        return cls(len(v), edges, lengths, np.asarray(triples, dtype=np.int64), angles, f, w_dist, w_angle)
+        return cls(len(v), edges, lengths, np.asarray(triples, dtype=np.int64), angles, f, w_dist, w_angle,
+                   log_strain)
 
     @property
     def n_residuals(self) -> int:
@@ -101,7 +105,13 @@ class Energy:
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
         """Residual vector (E + A,) for the layout ``x`` (n, 2) mm."""
-        return np.concatenate([self.w_dist * self.distance_strain(x), self.w_angle * self.angle_error(x)])
+        if self.log_strain:
+            d = x[self.edges[:, 0]] - x[self.edges[:, 1]]
+            with np.errstate(divide="ignore"):
+                dist = np.log(np.linalg.norm(d, axis=1) / self.lengths)
+        else:
+            dist = self.distance_strain(x)
+        return np.concatenate([self.w_dist * dist, self.w_angle * self.angle_error(x)])
 
     def cost(self, x: np.ndarray) -> float:
         r = self.residuals(x)
@@ -114,7 +124,8 @@ class Energy:
         d = x[e[:, 0]] - x[e[:, 1]]
         ln = np.linalg.norm(d, axis=1)
         ln = np.where(ln > 0, ln, 1e-300)
-        g = (self.w_dist / self.lengths / ln)[:, None] * d            # d r / d x_a ; d r / d x_b = -g
+        scale = 1.0 / (ln * ln) if self.log_strain else 1.0 / (self.lengths * ln)
+        g = (self.w_dist * scale)[:, None] * d                          # d r / d x_a ; d r / d x_b = -g
         rows_d = np.repeat(np.arange(ne), 4)
         cols_d = np.stack([2 * e[:, 0], 2 * e[:, 0] + 1, 2 * e[:, 1], 2 * e[:, 1] + 1], 1).ravel()
         vals_d = np.stack([g[:, 0], g[:, 1], -g[:, 0], -g[:, 1]], 1).ravel()

@@ -103,11 +103,13 @@ def tutte(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.n
     return _area_scale(v, f, x)
 
 
-def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: int = 30) -> np.ndarray:
+def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: int = 30,
+         stop_before_fold: bool = False) -> np.ndarray:
     """As-rigid-as-possible layout (n, 2) mm (Liu et al. 2008 local/global) from ``x0`` (n, 2) mm.
 
     Local step: each triangle's best rotation (2x2 SVD) from its own plane to the layout; global step:
-    the cotangent-Laplacian system (factored once, vertex 0 pinned). Not guaranteed fold-free.
+    the cotangent-Laplacian system (factored once, vertex 0 pinned). Not guaranteed fold-free; with
+    ``stop_before_fold`` the last iterate without a folded triangle is returned (``x0`` if the first folds).
     """
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
@@ -139,21 +141,25 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
         for k in range(3):
             np.add.at(rhs, f[:, (k + 2) % 3], re[:, k])
             np.add.at(rhs, f[:, (k + 1) % 3], -re[:, k])
-        x[free] = solver.solve(rhs[free] - lap[free][:, [0]] @ x[[0]])
+        xn = x.copy()
+        xn[free] = solver.solve(rhs[free] - lap[free][:, [0]] @ x[[0]])
+        if stop_before_fold and np.any(signed_areas(xn, f) <= 0):
+            break
+        x = xn
     return x
 
 
 def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray,
                         score=None) -> tuple[np.ndarray, str]:
-    """A fold-free start, returns (x, method name): LSCM, then ARAP from it if that stays fold-free
-    and ``score(x)`` (lower is better; default: none, ARAP preferred) says it is better; the Tutte
-    layout if LSCM folds."""
+    """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then ARAP
+    iterations from it up to the last fold-free one, kept if ``score(x)`` (lower is better; default
+    none: ARAP preferred) says it is better."""
     f = np.asarray(faces)
     x = lscm(vertices, faces, boundary)
     name = "lscm"
     if not np.all(signed_areas(x, f) > 0):
         x, name = tutte(vertices, faces, boundary), "tutte"
-    xa = arap(vertices, faces, x)
+    xa = arap(vertices, faces, x, stop_before_fold=True)
     if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
         return xa, f"arap (from {name})"
     return x, name

@@ -106,13 +106,14 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
 
 
 def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
-                 options: SolveOptions = SolveOptions(), name: str = "mesh") -> Flattening:
-    """Flatten any disk-topology triangle mesh (vertices (n, 3) mm): free-boundary start + energy."""
+                 options: SolveOptions = SolveOptions(), name: str = "mesh", log_strain: bool = True) -> Flattening:
+    """Flatten any disk-topology triangle mesh (vertices (n, 3) mm): free-boundary start + energy
+    (by default with the log-strain distance term, see :class:`~cellctl.flatten.energy.Energy`)."""
     t0 = time.perf_counter()
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
-    energy = Energy.build(v, f, w_angle=angle_weight)
+    energy = Energy.build(v, f, w_angle=angle_weight, log_strain=log_strain)
     x0, start = free_boundary_start(v, f, boundary, energy.cost)
     res = minimise(energy, x0, options)
     x = res.x

@@ -1,6 +1,7 @@
 """Energy minimisation: damped Gauss-Newton (Levenberg-Marquardt) on scipy.sparse.
 
-Each step solves ``(J^T J + mu * D) dx = -J^T r`` with the analytic sparse Jacobian of
+Each step solves ``(J^T J + mu * D) dx = -J^T r`` (sparse LU, then CG preconditioned by that LU for
+the following steps) with the analytic sparse Jacobian of
 :class:`~cellctl.flatten.energy.Energy`; ``D`` is the diagonal of ``J^T J`` (plus a floor, which also
 fixes the free rigid motion). The step is first cut to 90 % of the largest fold-free length (the
 first root of any triangle's signed-area quadratic along it), then halved until the energy drops (up
@@ -42,13 +43,32 @@ class SolveResult:
     rows: list[DistortionRow] = field(default_factory=list)
     rejected_steps: int = 0
     fold_rejections: int = 0
+    factorisations: int = 0
 
 
-def _solve_spd(a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
-    try:
-        return spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(b)
-    except RuntimeError as err:  # exactly singular despite damping
-        raise GeometryError(f"flattening: normal equations singular ({err})") from err
+class _LaggedSolver:
+    """Solves the damped normal equations: a sparse LU factorisation, reused as the preconditioner
+    of conjugate gradients for later systems (the Jacobian changes little from step to step) and
+    refreshed only when CG does not converge in ``max_cg`` iterations."""
+
+    def __init__(self, rtol: float = 1e-6, max_cg: int = 8) -> None:
+        self.lu: spla.SuperLU | None = None
+        self.rtol = rtol
+        self.max_cg = max_cg
+        self.factorisations = 0
+
+    def solve(self, a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
+        if self.lu is not None:
+            pre = spla.LinearOperator(a.shape, matvec=self.lu.solve, dtype=float)
+            x, info = spla.cg(a, b, x0=self.lu.solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
+            if info == 0 and np.all(np.isfinite(x)):
+                return x
+        try:
+            self.lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+        except RuntimeError as err:  # exactly singular despite damping
+            raise GeometryError(f"flattening: normal equations singular ({err})") from err
+        self.factorisations += 1
+        return self.lu.solve(b)
 
 
 def max_fold_free_step(faces: np.ndarray, x: np.ndarray, dx: np.ndarray) -> float:
@@ -93,6 +113,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
     r = energy.residuals(x)
     cost = 0.5 * float(r @ r)
     mu = options.mu0
+    linear = _LaggedSolver()
     rejects = 0
     it = 0
     while it < options.max_iter and cost > options.cost_floor:
@@ -104,7 +125,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         floor = 1e-9 * max(float(diag.mean()), 1e-300)
         damp = sp.diags(np.maximum(diag, floor))
         while True:
-            dx = _solve_spd((a + mu * damp).tocsc(), -g).reshape(-1, 2)
+            dx = linear.solve((a + mu * damp).tocsc(), -g).reshape(-1, 2)
             accepted = False
             alpha = min(1.0, 0.9 * max_fold_free_step(energy.faces, x, dx))
             for _ in range(options.backtracks + 1):       # shorten the step until the energy drops
@@ -126,6 +147,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
             mu *= 10.0
             if rejects > options.max_rejects:
                 out.x = x
+                out.factorisations = linear.factorisations
                 return out
         rejects = 0
         it += 1
@@ -136,4 +158,5 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         if decrease < options.ftol:
             break
     out.x = x
+    out.factorisations = linear.factorisations
     return out

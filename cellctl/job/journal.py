@@ -1,9 +1,10 @@
 """The job journal: an append-only record on disk of what was streamed, for crash-safe resume.
 
-One text file per job folder, ``DIR/journal.log``; each record is one line, written with a
-single ``os.write`` (so a killed sender loses nothing it wrote) and ``fsync``'d in batches
-(every ``fsync_every_s`` s or ``fsync_every_n`` records, so a host power loss loses at most one
-batch). Records (line numbers are source lines of the program file):
+One text file per job folder, ``DIR/journal.log``; each record is one line. Records are handed
+to the OS with one ``os.write`` per burst, and the ``S`` (sent) records of a burst always before
+its bytes go to the port, so a killed sender loses nothing that reached the wire; they are
+``fsync``'d in batches (every ``fsync_every_s`` s or ``fsync_every_n`` records), so a host power
+loss loses at most one batch. Records (line numbers are source lines of the program file):
 
     H {json}              header: program path, sha256, lines_total, work offsets, start time
     S n                   line n is about to be written to the port (write-ahead)
@@ -50,6 +51,7 @@ class JobJournal:
             raise JournalError(f"{self.path}: cannot write the job journal: {err.strerror}") from err
         self._every_s, self._every_n = fsync_every_s, fsync_every_n
         self._pending = 0
+        self._buf = bytearray()
         self._last_sync = time.monotonic()
         self._interp = interpreter
         self._modal: ModalState | None = interpreter.state if interpreter else None
@@ -59,18 +61,31 @@ class JobJournal:
 
     # ---------------------------------------------------------------- writing
     def _write(self, record: str) -> None:
-        data = (record + "\n").encode("utf-8")
-        try:
-            os.write(self._fd, data)
-        except OSError as err:
-            raise JournalError(f"{self.path}: cannot write the job journal: {err.strerror}") from err
+        self._buf += (record + "\n").encode("utf-8")
         self._pending += 1
-        now = time.monotonic()
-        if self._pending >= self._every_n or now - self._last_sync >= self._every_s:
+        if len(self._buf) > 1 << 16:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand buffered records to the OS with one ``write`` (they then survive a killed process);
+        ``fsync`` every ``fsync_every_s`` s or ``fsync_every_n`` records."""
+        if self._buf:
+            try:
+                os.write(self._fd, self._buf)
+            except OSError as err:
+                raise JournalError(f"{self.path}: cannot write the job journal: {err.strerror}") from err
+            self._buf.clear()
+        if self._pending >= self._every_n or time.monotonic() - self._last_sync >= self._every_s:
             self.sync()
 
     def sync(self) -> None:
         """fsync what was written."""
+        if self._buf:
+            try:
+                os.write(self._fd, self._buf)
+            except OSError as err:
+                raise JournalError(f"{self.path}: cannot write the job journal: {err.strerror}") from err
+            self._buf.clear()
         try:
             os.fsync(self._fd)
         except OSError as err:

@@ -47,10 +47,11 @@ class GrblMachine(MachineBackend):
 
     def __init__(self, url: str, baud: int = 115200, rx_size: int = 128, poll_hz: float = 5.0,
                  status_timeout: float = 3.0, lost_ok_s: float = 2.0, banner_wait: float = 0.3,
-                 link_factory: Callable[[], GrblLink] | None = None) -> None:
+                 link_factory: Callable[[], GrblLink] | None = None, send_response: bool = False) -> None:
         if not 0 < poll_hz <= 5.0:
             raise ConfigError(f"status polling must be 0 < Hz <= 5, got {poll_hz}")
         self.url, self.baud, self.rx_size = url, baud, rx_size
+        self.send_response = send_response
         self.poll_interval = 1.0 / poll_hz
         self.status_timeout = status_timeout
         self.lost_ok_s = lost_ok_s
@@ -150,7 +151,8 @@ class GrblMachine(MachineBackend):
         if self.status is not None and self.status.state == "Alarm":
             raise DeviceError(f"{self.url}: controller is in Alarm; unlock ($X) or home ($H) first")
         self._job = job
-        self._streamer = Streamer(job.lines, rx_size=self.rx_size, stop_on_error=not job.check)
+        self._streamer = Streamer(job.lines, rx_size=self.rx_size, stop_on_error=not job.check,
+                                  send_response=self.send_response)
         self._job_state = JOB_RUNNING
         self._job_t0 = time.monotonic()
         self._job_t1 = None
@@ -190,6 +192,8 @@ class GrblMachine(MachineBackend):
         self._send_command()
         self._poll(now)
         self._check_progress(now)
+        if self._job is not None and self._job.observer is not None:
+            self._job.observer.flush()
 
     def _send_lines(self) -> None:
         s, link = self._streamer, self.link
@@ -197,14 +201,19 @@ class GrblMachine(MachineBackend):
                 or self._expect_banner > 0):    # Grbl drops bytes that arrive while it re-initialises
             return
         obs = self._job.observer if self._job else None
+        burst: list[str] = []
         while True:
             line = s.next_line()
             if line is None:
-                return
+                break
             if obs is not None:
                 obs.on_sent(line)
-            link.send_line(line.text)
+            burst.append(line.text)
             s.mark_sent(line)
+        if burst:
+            if obs is not None:
+                obs.flush()             # write-ahead: the journal has the S records before the wire has the bytes
+            link.send_lines(burst)      # one write: fewer syscalls; never more than the RX window
 
     def _send_command(self) -> None:
         if self._command_out is not None or not self._commands or self.link is None:

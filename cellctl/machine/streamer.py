@@ -28,11 +28,13 @@ class Ack:
 class Streamer:
     """Character-counting (and send-response where required) scheduling of program lines."""
 
-    def __init__(self, lines: Iterable[ProgramLine], rx_size: int = 128, stop_on_error: bool = True) -> None:
+    def __init__(self, lines: Iterable[ProgramLine], rx_size: int = 128, stop_on_error: bool = True,
+                 send_response: bool = False) -> None:
         self._lines: Iterator[ProgramLine] = iter(lines)
         self._peek: ProgramLine | None = None
         self.window: CharWindow[ProgramLine] = CharWindow(rx_size)
         self.stop_on_error = stop_on_error
+        self.send_response = send_response   # every line waits for its own ok (slow; for comparison)
         self.sent = 0
         self.acked = 0
         self.bytes_sent = 0
@@ -63,7 +65,7 @@ class Streamer:
         if line is None:
             return None
         self.window.check_size(line.size, where=f"line {line.source}")
-        if needs_sync(line.text) and not self.window.is_empty():
+        if (self.send_response or needs_sync(line.text)) and not self.window.is_empty():
             return None
         if not self.window.fits(line.size):
             return None

@@ -112,22 +112,25 @@ class DotParams:
 
     min_area, max_area: blob area px^2 at the segmentation threshold; max_elongation: ratio of the
     principal axes; min_fill: area / area of the moment-equivalent ellipse (1 for an ellipse, ~0.5 for
-    rings and crosses); min_contrast: peak above the local background, grey levels; threshold:
+    rings and crosses, 0.83 for triangles), relaxed by 0.5/sqrt(area) for small spots; min_contrast: peak above the local background, grey levels; threshold:
     segmentation level on the top-hat, grey levels (None: half of min_contrast); background_px: width
     of the top-hat structuring element, px (must exceed the largest dot diameter); min_surround: least
     ratio of the local background to the spot's peak level — a projected dot adds light to a lit
     surface (ratio = ambient / (ambient + projector), about 0.6 in the cell), whereas the white bits of a
-    printed target sit in black ink (ratio about 0.1).
+    printed target sit in black ink (ratio about 0.1); size_spread: a dot whose half-maximum area is
+    more than this factor from the frame's median dot area is rejected.  Shape figures (area px^2,
+    elongation, fill) are measured on the half-maximum region of the background-subtracted spot.
     """
 
     min_area: float = 6.0
     max_area: float = 2500.0
-    max_elongation: float = 3.5
+    max_elongation: float = 5.0
     min_fill: float = 0.88
     min_contrast: float = 20.0
     threshold: float | None = None
     background_px: int = 31
     min_surround: float = 0.3
+    size_spread: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -194,57 +197,99 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
     blobs: list[Blob] = []
     for i in range(1, n):
         x0, y0, bw, bh, area = (int(v) for v in stats[i])
-        if area < params.min_area or area > params.max_area:
+        if area < params.min_area or area > 20 * params.max_area:
             continue
-        pad = 8
+        pad = 10
         xa, ya, xb, yb = x0 - pad, y0 - pad, x0 + bw + pad, y0 + bh + pad
         if xa < 0 or ya < 0 or xb > w or yb > h:
             continue  # cut by the image border: its centroid would be biased
         comp = labels[ya:yb, xa:xb] == i
         if allowed is not None and not allowed[ya:yb, xa:xb][comp].all():
             continue
-        patch = img[ya:yb, xa:xb].astype(np.float64)
-        core = cv2.dilate(comp.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
-        outer = cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (11, 11))).astype(bool)
-        ring = outer & ~cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))).astype(bool)
-        others = (labels[ya:yb, xa:xb] > 0) & ~comp
-        ring &= ~cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-        if ring.sum() < 12:
-            continue
-        sig = patch - _plane_background(patch, ring, noise)
-        peak = float(sig[comp].max()) if comp.any() else 0.0
-        # the weighting support comes from the background-subtracted spot itself (symmetric for a
-        # symmetric spot), not from the top-hat, which can reach towards a nearby darker surface
-        spot = cv2.dilate((core & (sig > 0.12 * peak)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        wgt = np.where(spot & core, np.clip(sig, 0.0, None), 0.0)
-        total = wgt.sum()
-        if total <= 0:
-            continue
-        yy, xx = np.mgrid[ya:yb, xa:xb]
-        cx = float((wgt * xx).sum() / total)
-        cy = float((wgt * yy).sum() / total)
-        # shape from the binary component's second moments
-        ys, xs = np.nonzero(comp)
-        cov = np.cov(np.stack([xs, ys]).astype(float)) + np.eye(2) / 12.0
-        ev = np.linalg.eigvalsh(cov)
-        elong = float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
-        fill = float(area / (4.0 * np.pi * np.sqrt(max(ev[0] * ev[1], 1e-12))))
-        contrast = float(sig[comp].max())
-        level = float(patch[comp].max())
-        surround = float(np.median((patch - sig)[comp])) / max(level, 1e-9)
-        reason = ""
-        if contrast < params.min_contrast:
-            reason = "low contrast"
-        elif surround < params.min_surround:
-            reason = "dark surround (printed, not projected)"
-        elif contrast < params.min_contrast:
-            reason = "low contrast"
-        elif elong > params.max_elongation:
-            reason = "elongated"
-        elif fill < params.min_fill:
-            reason = "not a filled ellipse"
-        blobs.append(Blob(cx, cy, float(area), contrast, elong, fill, reason == "", reason))
-    return blobs
+        blob = _measure(img[ya:yb, xa:xb].astype(np.float64), comp, labels[ya:yb, xa:xb], noise, params,
+                        opened[ya:yb, xa:xb])
+        if blob is not None:
+            blobs.append(Blob(blob.x + xa, blob.y + ya, blob.area, blob.contrast, blob.elongation, blob.fill,
+                              blob.accepted, blob.reason))
+    return _reject_odd_sizes(blobs, params)
+
+
+def _reject_odd_sizes(blobs: list[Blob], params: DotParams) -> list[Blob]:
+    """Mark accepted blobs whose area is far from the frame's typical dot area (needs 5 dots to judge)."""
+    areas = np.array([b.area for b in blobs if b.accepted])
+    if len(areas) < 5:
+        return blobs
+    med = float(np.median(areas))
+    out = []
+    for b in blobs:
+        if b.accepted and not (med / params.size_spread <= b.area <= med * params.size_spread):
+            b = Blob(b.x, b.y, b.area, b.contrast, b.elongation, b.fill, False, "size unlike the other dots")
+        out.append(b)
+    return out
+
+
+def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: float, params: DotParams,
+             rough_bg: np.ndarray | None = None) -> Blob | None:
+    """Centroid and shape of the blob ``comp`` in ``patch`` (coordinates relative to the patch).
+
+    The spot is the half-maximum region around the brightest pixel of ``comp`` (above the rough
+    top-hat background ``rough_bg``); its local background is fitted on a thin ring just outside the
+    spot's full extent, so another surface nearby (a wall, a plate strip) rarely enters it.
+    """
+    inside = np.where(comp, patch, -np.inf)
+    py, px = np.unravel_index(int(np.argmax(inside)), patch.shape)
+    base = float(rough_bg[py, px]) if rough_bg is not None else float(np.median(patch[~comp])) if (~comp).any() else 0.0
+    level = float(patch[py, px])
+    if level <= base:
+        return None
+    n0, lab0 = cv2.connectedComponents((comp & (patch > base + 0.5 * (level - base))).astype(np.uint8), connectivity=8)
+    spot0 = lab0 == lab0[py, px]
+    r_half = float(np.sqrt(spot0.sum() / np.pi))
+    grow = int(np.ceil(0.6 * r_half + 2.5))
+    core = cv2.dilate(spot0.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1,) * 2)).astype(bool)
+    outer = cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))).astype(bool)
+    ring = outer & ~cv2.dilate(core.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    others = (labels > 0) & ~comp
+    ring &= ~cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    if ring.sum() < 12:
+        return None
+    bg = _plane_background(patch, ring, noise)
+    sig = patch - bg
+    peak = float(sig[py, px])
+    if peak <= 0:
+        return None
+    # the weighting support comes from the background-subtracted spot itself (symmetric for a
+    # symmetric spot), not from the top-hat, which can reach towards a nearby darker surface
+    spot = cv2.dilate((core & (sig > 0.12 * peak)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    wgt = np.where(spot & core, np.clip(sig, 0.0, None), 0.0)
+    total = wgt.sum()
+    yy, xx = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
+    cx = float((wgt * xx).sum() / total)
+    cy = float((wgt * yy).sum() / total)
+    # shape from the half-maximum region around the peak
+    n_half, half_lab = cv2.connectedComponents((core & (sig > 0.5 * peak)).astype(np.uint8), connectivity=8)
+    half = half_lab == half_lab[py, px]
+    ys, xs = np.nonzero(half)
+    area = float(len(xs))
+    if len(xs) < 3:
+        return Blob(cx, cy, area, peak, 1.0, 0.0, False, "too small")
+    cov = np.cov(np.stack([xs, ys]).astype(float)) + np.eye(2) / 12.0
+    ev = np.linalg.eigvalsh(cov)
+    elong = float(np.sqrt(ev[1] / max(ev[0], 1e-9)))
+    fill = float(area / (4.0 * np.pi * np.sqrt(max(ev[0] * ev[1], 1e-12))))
+    surround = float(np.median(bg[half])) / max(float(patch[py, px]), 1e-9)
+    reason = ""
+    if peak < params.min_contrast:
+        reason = "low contrast"
+    elif surround < params.min_surround:
+        reason = "dark surround (printed, not projected)"
+    elif area < params.min_area / 2 or area > params.max_area:
+        reason = "size"
+    elif elong > params.max_elongation:
+        reason = "elongated"
+    elif fill < params.min_fill - 0.5 / np.sqrt(area):  # pixelisation spreads the fill of small spots
+        reason = "not a filled ellipse"
+    return Blob(cx, cy, area, peak, elong, fill, reason == "", reason)
 
 
 def detect_dots(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> np.ndarray:

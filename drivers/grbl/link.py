@@ -108,6 +108,15 @@ class GrblLink:
         self._write(data)
         return len(data)
 
+    def send_lines(self, texts: list[str]) -> int:
+        """Send several cleaned lines as one write (the caller keeps them within the RX window)."""
+        data = "".join(t + "\n" for t in texts).encode("ascii")
+        if log.isEnabledFor(logging.DEBUG):
+            for t in texts:
+                log.debug("> %s", t)
+        self._write(data)
+        return len(data)
+
     def send_realtime(self, byte: bytes) -> None:
         """Send a real-time command byte (``?``, ``!``, ``~``, 0x18, overrides...) immediately."""
         self._write(byte)

@@ -84,3 +84,10 @@ def test_lost_ack_recovery_and_reset_flush() -> None:
     assert [p.source for p in dropped] == [3] and s.window.is_empty()
     with pytest.raises(LookupError):
         s.on_response(True)
+
+
+def test_send_response_mode_keeps_one_line_in_flight() -> None:
+    s = Streamer(lines(["G1X1F100", "G1X2", "G1X3"]), rx_size=128, send_response=True)
+    assert [p.text for p in pump(s)] == ["G1X1F100"]
+    s.on_response(True)
+    assert [p.text for p in pump(s)] == ["G1X2"]
