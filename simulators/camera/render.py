@@ -42,7 +42,7 @@ class Lighting:
     ambient: float = 0.35
     key: float = 0.65
     key_dir: tuple[float, float, float] = (0.28, -0.38, 0.88)
-    projector: float = 0.45
+    projector: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,7 @@ def _walls(surface: Surface, verts: np.ndarray, nu: int, nv: int) -> tuple[np.nd
     return allv, np.asarray(tris, dtype=np.int64)
 
 
-def build_scene(name: str, plate: BasePlate, dot_pitch: float = 50.0, dot_radius: float = 3.0,
+def build_scene(name: str, plate: BasePlate, dot_pitch: float = 50.0, dot_radius: float = 2.5,
                 dot_edge: float = 0.35, mesh_step: float = 4.0, texture_res: float = 0.2) -> SceneModel:
     """The cell with the named object (``simulators.camera.scenes``) and its projected dot grid."""
     surface = make_scene(name)

@@ -31,7 +31,7 @@ def _seen(cam: CameraModel, pose: Pose, rendered: Rendered, pts: np.ndarray, tol
 
 
 def view_truth(scene: SceneModel, cam: CameraModel, pose: Pose, rendered: Rendered, tol: float = 1.5,
-               max_incidence_deg: float = 78.0) -> dict:
+               max_incidence_deg: float = 75.0) -> dict:
     """Truth record of one frame: dots (ids into ``truth['dots']``, uv px, full flags) and markers (id -> 4x2 px)."""
     pts = scene.dot_points
     uv, ok = _seen(cam, pose, rendered, pts, tol)
