@@ -23,6 +23,7 @@ from simulators.grbl.config import Faults, SimConfig
 from simulators.grbl.execlog import ExecutedLog
 from simulators.grbl.lines import LineRunner
 from simulators.grbl.machine import Machine
+from simulators.grbl.overrides import apply_overrides
 from simulators.grbl.settings import GrblSettings
 
 log = logging.getLogger(__name__)
@@ -270,36 +271,16 @@ class GrblController:
             self.state = "Idle"
 
     def _overrides(self, cmds: set[int]) -> None:
-        f, r, s = self.f_ovr, self.r_ovr, self.s_ovr
-        for c in sorted(cmds):
-            if c == rx.CMD_FEED_OVR_RESET:
-                f = 100
-            elif c in (rx.CMD_FEED_OVR_COARSE_PLUS, rx.CMD_FEED_OVR_COARSE_MINUS,
-                       rx.CMD_FEED_OVR_FINE_PLUS, rx.CMD_FEED_OVR_FINE_MINUS):
-                f += {rx.CMD_FEED_OVR_COARSE_PLUS: 10, rx.CMD_FEED_OVR_COARSE_MINUS: -10,
-                      rx.CMD_FEED_OVR_FINE_PLUS: 1, rx.CMD_FEED_OVR_FINE_MINUS: -1}[c]
-            elif c == rx.CMD_RAPID_OVR_RESET:
-                r = 100
-            elif c == rx.CMD_RAPID_OVR_MEDIUM:
-                r = 50
-            elif c == rx.CMD_RAPID_OVR_LOW:
-                r = 25
-            elif c == rx.CMD_SPINDLE_OVR_RESET:
-                s = 100
-            elif c in (rx.CMD_SPINDLE_OVR_COARSE_PLUS, rx.CMD_SPINDLE_OVR_COARSE_MINUS,
-                       rx.CMD_SPINDLE_OVR_FINE_PLUS, rx.CMD_SPINDLE_OVR_FINE_MINUS):
-                s += {rx.CMD_SPINDLE_OVR_COARSE_PLUS: 10, rx.CMD_SPINDLE_OVR_COARSE_MINUS: -10,
-                      rx.CMD_SPINDLE_OVR_FINE_PLUS: 1, rx.CMD_SPINDLE_OVR_FINE_MINUS: -1}[c]
-            elif c == rx.CMD_SPINDLE_OVR_STOP:
-                if self.state == "Hold" and self.runner.spindle_on():
-                    self.spindle_stop_ovr = not self.spindle_stop_ovr
-                    self.counters.ovr = 0
-            elif c in (rx.CMD_COOLANT_FLOOD_OVR_TOGGLE, rx.CMD_COOLANT_MIST_OVR_TOGGLE):
-                if self.state in ("Idle", "Run", "Hold", "Jog"):
-                    self.runner.toggle_coolant("M8" if c == rx.CMD_COOLANT_FLOOD_OVR_TOGGLE else "M7")
-                    self.counters.ovr = 0
-        f = max(10, min(200, f))
-        s = max(10, min(200, s))
+        f, r, s = apply_overrides(cmds, self.f_ovr, self.r_ovr, self.s_ovr)
+        if rx.CMD_SPINDLE_OVR_STOP in cmds and self.state == "Hold" and self.runner.spindle != "M5":
+            self.spindle_stop_ovr = not self.spindle_stop_ovr   # stop, or restore on the second press
+            self.counters.ovr = 0
+        if cmds & {rx.CMD_COOLANT_FLOOD_OVR_TOGGLE, rx.CMD_COOLANT_MIST_OVR_TOGGLE} \
+                and self.state in ("Idle", "Run", "Hold", "Jog"):
+            for c, word in ((rx.CMD_COOLANT_MIST_OVR_TOGGLE, "M7"), (rx.CMD_COOLANT_FLOOD_OVR_TOGGLE, "M8")):
+                if c in cmds:
+                    self.runner.toggle_coolant(word)
+            self.counters.ovr = 0
         if (f, r) != (self.f_ovr, self.r_ovr):
             self.f_ovr, self.r_ovr = f, r
             self.machine.set_overrides(f, r)

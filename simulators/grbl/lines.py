@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import replace
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from cellctl.errors import GcodeError
@@ -220,127 +221,151 @@ class LineRunner:
     def _run_steps(self) -> bool:
         """Run queued steps; True when the queue is empty (the line has finished)."""
         ctl = self.ctl
-        m = ctl.machine
-        check = ctl.state == "Check"
         while self.steps:
             if ctl.reset_at is not None or ctl.locked:
                 return False
             step = self.steps[0]
-            kind = step[0]
-            if kind == "respond":
-                self.steps.popleft()
-                _, text, count = step
-                f = ctl.faults
-                if f.swallow_ok_at_line is not None and f.swallow_ok_at_line == count and text == "ok":
-                    f.swallow_ok_at_line = None
-                    f.fired.append(f"swallow_ok_at_line:{count}")
-                else:
-                    ctl.send(text)
-                if f.close_after_lines is not None and count >= f.close_after_lines:
-                    f.close_after_lines = None
-                    f.fired.append(f"close_after_lines:{count}")
-                    ctl.close_requested = True
-                continue
-            if kind == "block":
-                _, b, n_word = step
-                moves = m.moves_for(b)
-                for mv in moves:
-                    if ctl.settings.soft_limits and not ctl.settings.within_travel(mv.end) and b.kind != "jog":
-                        self._soft_limit()
-                        return False
-                if check:
-                    self.steps.popleft()
-                    continue
-                self.steps.popleft()
-                self.steps.appendleft(("moves", b, deque(moves)))
-                m.start_block(b, n_word, len(moves))
-                if b.kind == "jog" and ctl.state == "Idle":
-                    ctl.state = "Jog"
-                continue
-            if kind == "moves":
-                pending: deque[Any] = step[2]
-                while pending and m.free() > 0:
-                    m.push(pending.popleft())
-                if pending:
-                    if ctl.state == "Idle":
-                        ctl._resume_motion()  # auto cycle start: the planner is full
-                    return False
-                self.steps.popleft()
-                continue
-            if kind == "sync":
-                if check:
-                    self.steps.popleft()
-                    continue
-                if m.moving() or ctl.state in ("Run", "Hold", "Door"):
-                    if ctl.state == "Idle":
-                        ctl._resume_motion()
-                    return False
-                self.steps.popleft()
-                continue
-            if kind == "spindle":
-                self.steps.popleft()
-                if not check:
-                    self.spindle, self.speed = step[1], step[2]
-                    ctl.counters.ovr = 0
-                continue
-            if kind == "coolant":
-                self.steps.popleft()
-                if not check:
-                    self.coolant = step[1]
-                    ctl.counters.ovr = 0
-                continue
-            if kind == "dwell":
-                b = step[1]
-                if check:
-                    self.steps.popleft()
-                    continue
-                self.steps.popleft()
-                self.steps.appendleft(("dwelling", b, [ctl.now + b.dwell]))
-                continue
-            if kind == "dwelling":
-                if ctl.now < step[2][0] - 1e-12:
-                    return False
-                self.steps.popleft()
-                b = step[1]
-                pos = m.position
-                ctl.log.append(make_record(b.line, pos, pos, "G4", 0.0, b.wco, dwell=b.dwell))
-                continue
-            if kind == "pause":
-                self.steps.popleft()
-                if not check:
-                    ctl.state = "Hold"
-                    ctl.hold_complete = True
-                    self.steps.appendleft(("paused",))
-                continue
-            if kind == "paused":
-                if ctl.state in ("Hold", "Door"):
-                    return False
-                self.steps.popleft()
-                continue
-            if kind == "end":
-                self.steps.popleft()
-                ctl.send(report.msg(report.MSG_PROGRAM_END))
-                if not check:
-                    self.spindle, self.coolant = "M5", "M9"
-                    ctl.counters.wco = 0   # system_flag_wco_change()
-                continue
-            if kind == "sleep":
-                self.steps.popleft()
-                m.stop_dead()
-                self.spindle, self.coolant = "M5", "M9"
-                ctl.send(report.msg(report.MSG_SLEEP))
-                ctl.state = "Sleep"
+            if not self._handlers[step[0]](self, step, ctl.state == "Check"):
                 return False
-            if kind == "reset":
-                self.steps.popleft()
-                ctl.soft_reset()
-                return False
-            if kind == "homing":
-                self.steps.popleft()
-                self._start_homing()
-                return False
-            raise AssertionError(f"unknown step {kind}")
         return True
+
+    # Each handler gets the head step and whether the controller is in check mode; it returns
+    # True when the step is done (and removed, or replaced by its continuation), False to wait.
+    def _respond(self, step: tuple[Any, ...], check: bool) -> bool:
+        ctl, f = self.ctl, self.ctl.faults
+        self.steps.popleft()
+        _, text, count = step
+        if f.swallow_ok_at_line is not None and f.swallow_ok_at_line == count and text == "ok":
+            f.swallow_ok_at_line = None
+            f.fired.append(f"swallow_ok_at_line:{count}")
+        else:
+            ctl.send(text)
+        if f.close_after_lines is not None and count >= f.close_after_lines:
+            f.close_after_lines = None
+            f.fired.append(f"close_after_lines:{count}")
+            ctl.close_requested = True
+        return True
+
+    def _block(self, step: tuple[Any, ...], check: bool) -> bool:
+        """``mc_line`` / ``mc_arc``: soft-limit check of every chord, then queue the moves."""
+        ctl, m = self.ctl, self.ctl.machine
+        _, b, n_word = step
+        moves = m.moves_for(b)
+        if ctl.settings.soft_limits and b.kind != "jog":
+            if any(not ctl.settings.within_travel(mv.end) for mv in moves):
+                self._soft_limit()
+                return False
+        self.steps.popleft()
+        if check:
+            return True
+        self.steps.appendleft(("moves", b, deque(moves)))
+        m.start_block(b, n_word, len(moves))
+        if b.kind == "jog" and ctl.state == "Idle":
+            ctl.state = "Jog"
+        return True
+
+    def _moves(self, step: tuple[Any, ...], check: bool) -> bool:
+        """Push moves while the planner has room; a full planner stops the main loop."""
+        ctl, m = self.ctl, self.ctl.machine
+        pending: deque[Any] = step[2]
+        while pending and m.free() > 0:
+            m.push(pending.popleft())
+        if pending:
+            if ctl.state == "Idle":
+                ctl._resume_motion()  # auto cycle start: the planner is full
+            return False
+        self.steps.popleft()
+        return True
+
+    def _sync(self, step: tuple[Any, ...], check: bool) -> bool:
+        """``protocol_buffer_synchronize``: wait until every queued move has run."""
+        ctl = self.ctl
+        if not check and (ctl.machine.moving() or ctl.state in ("Run", "Hold", "Door")):
+            if ctl.state == "Idle":
+                ctl._resume_motion()
+            return False
+        self.steps.popleft()
+        return True
+
+    def _spindle(self, step: tuple[Any, ...], check: bool) -> bool:
+        self.steps.popleft()
+        if not check:
+            self.spindle, self.speed = step[1], step[2]
+            self.ctl.counters.ovr = 0
+        return True
+
+    def _coolant(self, step: tuple[Any, ...], check: bool) -> bool:
+        self.steps.popleft()
+        if not check:
+            self.coolant = step[1]
+            self.ctl.counters.ovr = 0
+        return True
+
+    def _dwell(self, step: tuple[Any, ...], check: bool) -> bool:
+        self.steps.popleft()
+        if not check:
+            b = step[1]
+            self.steps.appendleft(("dwelling", b, [self.ctl.now + b.dwell]))
+        return True
+
+    def _dwelling(self, step: tuple[Any, ...], check: bool) -> bool:
+        ctl = self.ctl
+        if ctl.now < step[2][0] - 1e-12:
+            return False
+        self.steps.popleft()
+        b = step[1]
+        pos = ctl.machine.position
+        ctl.log.append(make_record(b.line, pos, pos, "G4", 0.0, b.wco, dwell=b.dwell))
+        return True
+
+    def _pause(self, step: tuple[Any, ...], check: bool) -> bool:
+        """M0: a feed hold from Idle (Hold:0); the line's ok waits for cycle start."""
+        self.steps.popleft()
+        if not check:
+            self.ctl.state = "Hold"
+            self.ctl.hold_complete = True
+            self.steps.appendleft(("paused",))
+        return True
+
+    def _paused(self, step: tuple[Any, ...], check: bool) -> bool:
+        if self.ctl.state in ("Hold", "Door"):
+            return False
+        self.steps.popleft()
+        return True
+
+    def _end(self, step: tuple[Any, ...], check: bool) -> bool:
+        """M2/M30 after the sync: spindle and coolant off, WCO refresh, ``[MSG:Pgm End]``."""
+        self.steps.popleft()
+        if not check:
+            self.spindle, self.coolant = "M5", "M9"
+            self.ctl.counters.wco = 0   # system_flag_wco_change()
+        self.ctl.send(report.msg(report.MSG_PROGRAM_END))
+        return True
+
+    def _sleep(self, step: tuple[Any, ...], check: bool) -> bool:
+        ctl = self.ctl
+        self.steps.popleft()
+        ctl.machine.stop_dead()
+        self.spindle, self.coolant = "M5", "M9"
+        ctl.send(report.msg(report.MSG_SLEEP))
+        ctl.state = "Sleep"
+        return False
+
+    def _reset(self, step: tuple[Any, ...], check: bool) -> bool:
+        self.steps.popleft()
+        self.ctl.soft_reset()
+        return False
+
+    def _homing(self, step: tuple[Any, ...], check: bool) -> bool:
+        self.steps.popleft()
+        self._start_homing()
+        return False
+
+    _handlers: dict[str, Callable[[LineRunner, tuple[Any, ...], bool], bool]] = {
+        "respond": _respond, "block": _block, "moves": _moves, "sync": _sync, "spindle": _spindle,
+        "coolant": _coolant, "dwell": _dwell, "dwelling": _dwelling, "pause": _pause, "paused": _paused,
+        "end": _end, "sleep": _sleep, "reset": _reset, "homing": _homing,
+    }
 
     def _soft_limit(self) -> None:
         """``limits_soft_check``: controlled stop if moving, then ALARM:2 and the critical lock.

@@ -112,3 +112,31 @@ def test_controller_survives_any_byte_stream(chunks, homing):
     for line in text.split("\r\n"):
         assert (line == "" or line in ("ok",) or line.startswith(("error:", "ALARM:", "<", "[", ">", "$", "Grbl 1.1h"))), line
     assert ctl.settings.within_travel(ctl.machine.position) or not homing   # soft limits hold the envelope
+
+
+def test_override_arithmetic():
+    from simulators.grbl.overrides import apply_overrides
+
+    assert apply_overrides({0x91}, 100, 100, 100) == (110, 100, 100)
+    assert apply_overrides({0x91, 0x93}, 195, 100, 100) == (200, 100, 100)      # clamped at 200 %
+    assert apply_overrides({0x90, 0x92}, 150, 100, 100) == (90, 100, 100)       # reset first, then -10
+    assert apply_overrides({0x95, 0x96, 0x97}, 100, 100, 100) == (100, 25, 100)  # lowest rapid wins
+    assert apply_overrides({0x9B, 0x9D}, 100, 100, 15) == (100, 100, 10)        # spindle floor 10 %
+    assert apply_overrides(set(), 120, 50, 80) == (120, 50, 80)
+
+
+def test_spindle_stop_override_toggles_in_hold_only():
+    ctl = GrblController(SimConfig())
+    _run(ctl, b"M3 S800\n", 0.1)
+    assert ctl.runner.spindle_flag() == "S" and ctl.runner.spindle_rpm() == 800
+    _run(ctl, bytes([0x9E]))
+    assert ctl.runner.spindle_flag() == "S"             # ignored outside Hold
+    _run(ctl, b"!")
+    _run(ctl, bytes([0x9E]))
+    assert ctl.runner.spindle_flag() == "" and ctl.runner.spindle_rpm() == 0.0
+    _run(ctl, bytes([0x9E]))
+    assert ctl.runner.spindle_flag() == "S"             # second press restores
+    _run(ctl, bytes([0x9A]))                             # +10 % spindle, clamped by $30 = 1000 rpm
+    assert ctl.runner.spindle_rpm() == 880
+    _run(ctl, bytes([0xA0]))
+    assert ctl.interp.state.coolant == "M8" and ctl.runner.coolant_flags() == "F"
