@@ -60,6 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: report where exceeded")
     p.add_argument("--angle-weight", type=float, default=DEFAULT_ANGLE_WEIGHT,
                    help=f"weight of the angular term against the distance term (default {DEFAULT_ANGLE_WEIGHT})")
+    p.add_argument("--distance-term", choices=("relative", "log"),
+                   help="distance residual: (l-L)/L or log(l/L) (default: relative for grids, log for meshes)")
     p.add_argument("--max-iter", type=int, default=30, help="energy minimisation iterations (default 30)")
     p.add_argument("--tolerance", type=float, default=0.01, help="outline simplification tolerance, mm (0.01)")
     p.add_argument("--smooth", choices=("taubin", "laplacian", "none"), default="taubin",
@@ -87,9 +89,11 @@ def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
     name = str(loaded.path)
     if loaded.is_points or args.grid:
         shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
-        fl = flatten_surface(loaded.vertices, loaded.faces, shape, args.angle_weight, opts, args.smooth, name=name)
+        fl = flatten_surface(loaded.vertices, loaded.faces, shape, args.angle_weight, opts, args.smooth, name=name,
+                             log_strain=args.distance_term == "log")
     else:
-        fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name)
+        fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
+                          log_strain=(args.distance_term or "log") == "log")
     report = {
         "input": name,
         "kind": fl.kind,
@@ -98,6 +102,7 @@ def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
         "vertices": int(len(fl.vertices)), "faces": int(len(fl.faces)),
         "edges": int(len(fl.energy.edges)), "angles": int(len(fl.energy.triples)),
         "angle_weight": args.angle_weight,
+        "distance_term": "log(l/L)" if fl.energy.log_strain else "(l-L)/L",
         "definitions": DEFINITIONS,
         "iterations": [r.as_dict() for r in fl.solve.rows],
         "final": fl.solve.rows[-1].as_dict(),

@@ -3,6 +3,7 @@
 * :func:`lscm` - least-squares conformal map (Levy et al. 2002): per triangle, the Cauchy-Riemann
   residual ``sqrt(A) * (grad v - rot90(grad u))`` in the triangle's own plane, two boundary vertices
   pinned, solved on scipy.sparse; then scaled so the flat area equals the 3D area.
+* :func:`arap` - as-rigid-as-possible local/global iterations, optionally with a fold-free step;
 * :func:`tutte` - boundary on a circle (by arc length), interior vertices at the average of their
   neighbours: provably fold-free (Tutte/Floater), used when LSCM folds.
 Lengths mm.
@@ -15,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from cellctl.flatten.energy import signed_areas
+from cellctl.flatten.solve import max_fold_free_step
 
 
 def _local_frames(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -104,12 +106,13 @@ def tutte(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.n
 
 
 def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: int = 30,
-         stop_before_fold: bool = False) -> np.ndarray:
+         fold_free: bool = False) -> np.ndarray:
     """As-rigid-as-possible layout (n, 2) mm (Liu et al. 2008 local/global) from ``x0`` (n, 2) mm.
 
     Local step: each triangle's best rotation (2x2 SVD) from its own plane to the layout; global step:
-    the cotangent-Laplacian system (factored once, vertex 0 pinned). Not guaranteed fold-free; with
-    ``stop_before_fold`` the last iterate without a folded triangle is returned (``x0`` if the first folds).
+    the cotangent-Laplacian system (factored once, vertex 0 pinned). Plain ARAP may fold; with
+    ``fold_free`` (and a fold-free ``x0``) each global step is taken only as far as no triangle folds
+    (90 % of the first signed-area root along it), so the result stays fold-free.
     """
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
@@ -143,23 +146,33 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
             np.add.at(rhs, f[:, (k + 1) % 3], -re[:, k])
         xn = x.copy()
         xn[free] = solver.solve(rhs[free] - lap[free][:, [0]] @ x[[0]])
-        if stop_before_fold and np.any(signed_areas(xn, f) <= 0):
-            break
+        if fold_free:
+            step = xn - x
+            t = min(1.0, 0.9 * max_fold_free_step(f, x, step))
+            xn = x + t * step
         x = xn
     return x
 
 
 def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray,
                         score=None) -> tuple[np.ndarray, str]:
-    """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then ARAP
-    iterations from it up to the last fold-free one, kept if ``score(x)`` (lower is better; default
+    """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then
+    fold-free ARAP iterations from it, kept if ``score(x)`` (lower is better; default
     none: ARAP preferred) says it is better."""
     f = np.asarray(faces)
     x = lscm(vertices, faces, boundary)
     name = "lscm"
     if not np.all(signed_areas(x, f) > 0):
         x, name = tutte(vertices, faces, boundary), "tutte"
-    xa = arap(vertices, faces, x, stop_before_fold=True)
-    if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
-        return xa, f"arap (from {name})"
-    return x, name
+    best, best_name = x, name
+    best_score = score(x) if score is not None else np.inf
+    for fold_free in (False, True):
+        xa = arap(vertices, faces, x, fold_free=fold_free)
+        if not np.all(signed_areas(xa, f) > 0):
+            continue
+        sc = score(xa) if score is not None else -np.inf
+        if sc < best_score:
+            label = "fold-free arap" if fold_free else "arap"
+            best, best_name, best_score = xa, f"{label} (from {name})", sc
+        break
+    return best, best_name

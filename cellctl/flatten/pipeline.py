@@ -84,11 +84,11 @@ def grid_boundary(shape: tuple[int, int]) -> np.ndarray:
 
 
 def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
-                 options: SolveOptions = SolveOptions(), n_marks: int = 8) -> Flattening:
+                 options: SolveOptions = SolveOptions(), n_marks: int = 8, log_strain: bool = False) -> Flattening:
     """Develop an isoparametric grid strip by strip, then minimise the energy."""
     t0 = time.perf_counter()
     faces = grid.faces()
-    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight)
+    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain)
     x0 = develop_grid(grid)
     res = minimise(energy, x0, options)
     nu, nv = grid.shape
@@ -144,7 +144,8 @@ def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.n
 
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
                     angle_weight: float = DEFAULT_ANGLE_WEIGHT, options: SolveOptions = SolveOptions(),
-                    smoothing: str = "taubin", smooth_iterations: int = 10, name: str = "points") -> Flattening:
+                    smoothing: str = "taubin", smooth_iterations: int = 10, name: str = "points",
+                    log_strain: bool = False) -> Flattening:
     """Points (faces None: Delaunay + smoothing first) or a mesh -> B-spline surface -> N x M grid ->
     :func:`flatten_grid`; the outline is the data's boundary loop mapped into the developed grid."""
     p = np.asarray(points, dtype=float)
@@ -156,7 +157,7 @@ def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[i
     boundary = check_disk(v, f, name)
     surf = fit_bspline(v)
     grid, u, w = surf.sample_grid(*shape)
-    fl = flatten_grid(grid, angle_weight, options)
+    fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain)
     # redo the outline: the true boundary, mapped through the developed grid (before _orient's frame
     # change, the grid layout and fl.flat share one frame, so map with fl.flat directly)
     uv = surf.frame.to_plane(v[boundary])[:, :2]

@@ -8,6 +8,7 @@ from pathlib import Path
 import ezdxf
 import numpy as np
 import pytest
+import shapely
 import trimesh
 from PIL import Image
 
@@ -79,6 +80,10 @@ def test_mesh_pattern_boundary_matches_flat_mesh(tmp_path: Path) -> None:
     loops = _cut_loops(ezdxf.readfile(tmp_path / "c.dxf"))
     assert len(loops) == 1
     assert abs(_perimeter(loops[0]) - flat_perimeter) < 1e-3 * flat_perimeter
+    # the simplified CUT loop stays within the 0.01 mm tolerance of every flat boundary vertex
+    ring = shapely.LinearRing(loops[0])
+    assert max(ring.distance(shapely.Point(p)) for p in v2[b]) <= 0.01 + 1e-9
+    assert len(loops[0]) < len(b)                               # collinear generator points dropped
     # analytic sector perimeter: two generators + the two developed arcs
     psi = np.pi / 3 * np.sin(np.radians(30))
     analytic = 2 * 200.0 + psi * (200.0 + 400.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_angle_2d
@@ -32,9 +33,10 @@ def test_grid_jacobian_matches_finite_differences() -> None:
     assert np.abs(j).max() > 1e-4          # not trivially zero
 
 
-def test_triangle_corner_jacobian_matches_finite_differences() -> None:
+@pytest.mark.parametrize("log_strain", [False, True])
+def test_triangle_corner_jacobian_matches_finite_differences(log_strain: bool) -> None:
     g = saddle_patch(400.0, 1000.0, 5, 5)
-    e = Energy.build(g.vertices, g.faces())                       # general-mesh form: triangle corners
+    e = Energy.build(g.vertices, g.faces(), log_strain=log_strain)   # general-mesh form: triangle corners
     assert len(e.triples) == 3 * len(g.faces())
     rng = np.random.default_rng(1)
     x = develop_grid(g) + rng.normal(0, 1.0, (25, 2))
@@ -54,3 +56,14 @@ def test_residuals_are_relative_length_and_angle_errors() -> None:
     ang = signed_angle_2d(mirrored, e.triples)
     assert np.all(ang < 0)                                         # folds give large, not small, residuals
     assert np.all(np.abs(e.angle_error(mirrored)) > 1.0)
+
+
+def test_log_strain_is_relative_strain_to_first_order() -> None:
+    v = np.array([[0, 0, 0], [100, 0, 0], [0, 100, 0]], float)
+    f = np.array([[0, 1, 2]])
+    rel = Energy.build(v, f, w_angle=0.0)
+    log = Energy.build(v, f, w_angle=0.0, log_strain=True)
+    x = np.array([[0, 0], [100.01, 0], [0, 100]], float)
+    assert np.allclose(log.residuals(x), rel.residuals(x), atol=1e-8)
+    squashed = np.array([[0, 0], [1.0, 0], [0, 100]], float)    # edge 0-1 collapsed to 1 %
+    assert log.residuals(squashed)[0] ** 2 > 20 * rel.residuals(squashed)[0] ** 2

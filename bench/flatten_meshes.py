@@ -1,0 +1,80 @@
+"""Benchmark: the real disk meshes of /work/shared/data/meshes (boundary-first-flattening inputs).
+
+For each mesh: wall time, start layout, Table-2 figures initial -> final, flipped triangles, the
+share of edges beyond a 2 % stretch limit; with libigl installed, its ARAP (100 iterations, harmonic
+start, libigl tutorial 503) side by side. Writes bench/results/flatten_meshes.json.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cellctl.flatten.meshio import load_geometry  # noqa: E402
+from cellctl.flatten.pipeline import flatten_mesh, stretch_report  # noqa: E402
+
+try:
+    import igl  # type: ignore[import-not-found]
+except ImportError:
+    igl = None
+
+DATA = Path("/work/shared/data/meshes")
+if not DATA.is_dir():
+    DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "meshes"
+
+
+def igl_arap(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, float]:
+    t = time.perf_counter()
+    area = float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+    scale = np.sqrt(area)
+    vs = np.ascontiguousarray(v / scale)
+    fi = np.ascontiguousarray(f, dtype=np.int64)
+    bnd = igl.boundary_loop(fi)
+    start = igl.harmonic(vs, fi, bnd, igl.map_vertices_to_circle(vs, bnd) / np.sqrt(np.pi), 1)
+    data = igl.ARAPData()
+    data.max_iter = 100
+    data.with_dynamics = True
+    igl.arap_precomputation(vs, fi, 2, np.zeros(0, dtype=np.int32), data)
+    uv = igl.arap_solve(np.zeros((0, 2)), data, start) * scale
+    return uv, time.perf_counter() - t
+
+
+def main() -> int:
+    rows = []
+    for path in sorted(DATA.glob("*.obj")):
+        m = load_geometry(path)
+        fl = flatten_mesh(m.vertices, m.faces, name=path.name)
+        first, last = fl.solve.rows[0], fl.solve.rows[-1]
+        st = stretch_report(fl, 0.02)
+        row = {"mesh": path.name, "vertices": len(m.vertices), "faces": len(m.faces), "start": fl.start,
+               "seconds": fl.seconds, "iterations": last.iteration, "initial": first.as_dict(),
+               "final": last.as_dict(), "flipped": last.flipped,
+               "edges_over_2pct": st["edges_over"], "edges": st["edges_total"]}
+        line = (f"{path.name:20s} {len(m.vertices):6d} v  {fl.seconds:6.2f} s  start {fl.start:18s} "
+                f"dist mean {first.dist_mean:7.3f} -> {last.dist_mean:7.3f} %  max {first.dist_max:8.3f} -> "
+                f"{last.dist_max:8.3f} %  flips {last.flipped}  >2%: {st['edges_over']}/{st['edges_total']}")
+        if igl is not None:
+            uv, secs = igl_arap(m.vertices, m.faces)
+            d = np.abs(fl.energy.distance_strain(uv)) * 100
+            nflip = len(fl.energy.flipped(uv))
+            nflip = min(nflip, len(m.faces) - nflip)
+            row["igl_arap100"] = {"seconds": secs, "dist_mean": float(d.mean()), "dist_max": float(d.max()),
+                                  "flipped": nflip}
+            line += f"\n{'':20s} igl ARAP100 {secs:6.2f} s  dist mean {d.mean():7.3f} %  max {d.max():8.3f} %  flips {nflip}"
+        rows.append(row)
+        print(line, flush=True)
+    out = Path(__file__).resolve().parent / "results" / "flatten_meshes.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"libigl": igl is not None, "results": rows}, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
