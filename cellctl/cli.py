@@ -32,21 +32,39 @@ def command_modules(prefix: str = "") -> list[str]:
     return sorted(n for n in names if not n.startswith("sim_"))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def requested_command(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (skipping the global options), or None."""
+    args = iter(argv)
+    for arg in args:
+        if arg == "--log-file":
+            next(args, None)
+        elif not arg.startswith("-"):
+            return arg
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser; with ``only`` naming a known command, just that one is imported.
+
+    Importing one command instead of all keeps start-up fast: the stages behind the other
+    commands pull in OpenCV, SciPy, trimesh and ezdxf.
+    """
     parser = argparse.ArgumentParser(prog="cellctl", description="Capture-to-cut cell controller.")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv for debug)")
     parser.add_argument("--log-file", help="also write a debug log to this file")
     parser.add_argument("--traceback", action="store_true", help="show Python tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in command_modules():
+    names = command_modules()
+    for name in [only] if only in names else names:
         module = importlib.import_module(f"cellctl.commands.{name}")
         module.register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(requested_command(argv))
     args = parser.parse_args(argv)
     setup_logging(args.verbose, args.log_file)
     try:

@@ -77,3 +77,17 @@ def test_cli_error_is_one_line_and_nonzero(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "not valid TOML" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_cli_lists_every_command_and_imports_only_the_one_asked_for() -> None:
+    from cellctl.cli import build_parser, command_modules, requested_command
+
+    assert requested_command(["-v", "--log-file", "x.log", "profile", "--machine", "m"]) == "profile"
+    assert requested_command(["--help"]) is None
+    assert {"profile", "sim"} <= set(command_modules())
+    probe = ("import sys, cellctl.cli as c; c.build_parser('profile'); "
+             "print(any(m in sys.modules for m in ('cv2', 'scipy', 'ezdxf', 'trimesh')))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+    help_text = build_parser().format_help()
+    assert all(name in help_text for name in command_modules())
