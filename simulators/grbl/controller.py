@@ -12,7 +12,6 @@ Everything the controller sends accumulates in :attr:`out` (``\\r\\n`` line endi
 from __future__ import annotations
 
 import logging
-from collections import deque
 from typing import Any
 
 from cellctl.errors import ConfigError
@@ -379,4 +378,4 @@ class GrblController:
                 "starvations": getattr(self.machine.planner, "starvations", 0), "time": self.now}
 
 
-__all__ = ["GrblController", "deque"]
+__all__ = ["GrblController"]

@@ -168,3 +168,22 @@ def test_client_can_close_and_reopen_the_port(grbl_sim, connect):
     s.close()
     assert c2.command("$G")[-1] == "ok"
     assert c2.command("$I")[-1] in ("ok", "error:8")      # error:8 while the G0 still runs, as the firmware
+
+
+def test_line_number_and_inch_reports(grbl_sim, connect):
+    sim = grbl_sim(time_scale=2)
+    c = connect(sim)
+    assert c.command("N42 G1 X-20 F600") == ["ok"]
+    deadline = time.monotonic() + 10
+    while "|Ln:42|" not in (r := c.status()):
+        assert time.monotonic() < deadline, r
+    assert c.command("$13=1") == ["error:8"]            # settings only when idle
+    sim.config.time_scale = 50
+    deadline = time.monotonic() + 10
+    while not (r := c.status()).startswith("<Idle"):
+        assert time.monotonic() < deadline, r
+    assert c.command("$13=1") == ["ok"]
+    r = c.status()
+    assert r.startswith("<Idle|MPos:-0.7874,0.0000,0.0000|FS:0.0,0")   # 20 mm in inches, 4 decimals
+    assert "|Ln:" not in r                                                # no block executing
+    assert sim.executed[0]["line"] == 42
