@@ -20,6 +20,8 @@ from drivers.grbl.program import clean_program
 from simulators.grbl.testing import running_simulator
 
 ROOT = Path(__file__).resolve().parents[2]
+#: the installed console script's code path (cellctl.cli:main), run with this interpreter
+CELLCTL = [sys.executable, "-m", "cellctl.cli"]
 
 #: fast machine: the simulator's motion runs in seconds at a high time scale
 FAST = {110: 20000.0, 111: 20000.0, 112: 20000.0, 120: 3000.0, 121: 3000.0, 122: 3000.0}
@@ -136,7 +138,6 @@ def run_job(ctl: MachineController, lines: list[str], check: bool = False, timeo
 
 
 def cellctl_stream(*args: str, timeout: float = 180.0, **kw: Any) -> subprocess.CompletedProcess:
-    """Run the real stream command in a subprocess (``python -m cellctl.commands.stream``)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "cellctl.commands.stream", *args], capture_output=True, text=True,
-                          timeout=timeout, env=env, cwd=ROOT, **kw)
+    """Run the real ``cellctl stream`` command in a subprocess."""
+    return subprocess.run(CELLCTL + ["stream", *args], capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)), cwd=ROOT, **kw)

@@ -108,16 +108,12 @@ def test_cli_line_rate_warning(sim_factory, tmp_path) -> None:
 
 def test_machine_command_jog_zero_status(sim_factory, tmp_path) -> None:
     import subprocess
-    import sys
 
-    from .conftest import ROOT
+    from .conftest import CELLCTL, ROOT
     sim = sim_factory(time_scale=50.0)
 
     def machine(*args: str) -> subprocess.CompletedProcess:
-        code = ("import sys, argparse; from cellctl.commands import machine as m; p = argparse.ArgumentParser(); "
-                "s = p.add_subparsers(); m.register(s); a = p.parse_args(sys.argv[1:]); sys.exit(a.func(a))")
-        return subprocess.run([sys.executable, "-c", code, "machine", *args], capture_output=True, text=True,
-                              cwd=ROOT, timeout=60)
+        return subprocess.run(CELLCTL + ["machine", *args], capture_output=True, text=True, cwd=ROOT, timeout=60)
     r = machine("jog", "--port", sim.path, "-x", "-12.5", "-y", "-3", "--feed", "2000")
     assert r.returncode == 0, r.stderr
     assert sim.snapshot()["mpos"] == pytest.approx((-12.5, -3.0, 0.0), abs=1e-3)
@@ -126,4 +122,4 @@ def test_machine_command_jog_zero_status(sim_factory, tmp_path) -> None:
     r = machine("status", "--port", sim.path)
     assert r.returncode == 0 and "MPos -12.500,-3.000,0.000" in r.stdout and "WPos 0.000,0.000,0.000" in r.stdout
     r = machine("jog", "--port", sim.path, "-x", "5", "--feed", "0")
-    assert r.returncode != 0 and "feed" in r.stderr
+    assert r.returncode == 2 and "feed" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -7,14 +7,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections import Counter
 from pathlib import Path
 
 from cellctl.gcode import Interpreter
 
-from .conftest import ROOT, cellctl_stream, controller, zigzag
+from .conftest import CELLCTL, ROOT, cellctl_stream, controller, zigzag
 
 
 def motion_pairs(lines: list[str]) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
@@ -59,8 +58,8 @@ def test_sigkill_the_streaming_process_then_resume_runs_each_line_once(sim_facto
     f.write_text("\n".join(prog) + "\n")
     journal = tmp_path / "journal"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "cellctl.commands.stream", str(f), "--port", sim.path,
-                             "--journal", str(journal), "--quiet"], cwd=ROOT, env=env,
+    proc = subprocess.Popen(CELLCTL + ["stream", str(f), "--port", sim.path,
+                                       "--journal", str(journal), "--quiet"], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
