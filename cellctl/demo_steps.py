@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import json
+import signal
+import subprocess
+import time
+from importlib import resources
 from pathlib import Path
 
-from cellctl.demo import Step, cellctl
+from cellctl.demo import PY, Step, cellctl
+
+PROFILES = resources.files("cellctl.profiles")
+TABLE = str(PROFILES.joinpath("knife-table.toml"))          # the demo's 1300 x 900 knife table
+TABLE_SETTINGS = str(PROFILES.joinpath("knife-table.grbl"))  # the same table as Grbl $ settings
 
 
 def _capture(out: Path) -> list[str]:
@@ -13,7 +22,7 @@ def _capture(out: Path) -> list[str]:
 
 
 def _calibrate(out: Path) -> list[str]:
-    cellctl("calibrate", str(out / "frames" / "calibration"), "-o", str(out / "camera.json"))
+    cellctl("calibrate", str(out / "frames" / "calibration"), "-o", str(out / "camera.json"), "--pattern", "charuco")
     return []
 
 
@@ -29,8 +38,56 @@ def _flatten(out: Path) -> list[str]:
 
 
 def _cam(out: Path) -> list[str]:
-    cellctl("cam", str(out / "pattern.dxf"), "-o", str(out / "pattern.nc"), "--preview", str(out / "pattern.svg"),
-            "--report", str(out / "cam.json"))
+    cellctl("cam", str(out / "pattern.dxf"), "-o", str(out / "pattern.nc"), "--machine", TABLE, "--layers", "CUT",
+            "--preview", str(out / "pattern.svg"), "--report", str(out / "cam.json"))
+    return []
+
+
+def _expected_ends(program: Path, wco: tuple[float, float, float]) -> list[tuple[float, ...]]:
+    """Machine-coordinate end points of the program's motion blocks (the ground truth to compare)."""
+    from cellctl.gcode import Interpreter, clean_line
+
+    interp = Interpreter(position=wco, wcs={"G54": wco})  # the job starts at the work zero
+    ends = []
+    for number, raw in enumerate(program.read_text().splitlines(), 1):
+        line = clean_line(raw)
+        if line:
+            ends += [tuple(round(c, 3) for c in b.end) for b in interp.execute(line, number)
+                     if b.kind in ("rapid", "line", "arc")]
+    return ends
+
+
+def _cut_grbl(out: Path) -> list[str]:
+    """Run the GRBL simulator on a pty as a separate process and stream the job to it, as on a real table."""
+    tty, log = out / "grbl.tty", out / "grbl-executed.jsonl"
+    sim = subprocess.Popen([PY, "-m", "cellctl.cli", "sim", "grbl", "--link", str(tty), "--time-scale", "20",
+                            "--settings", TABLE_SETTINGS, "--executed-log", str(log)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    print(f"  GRBL simulator (pid {sim.pid}) on {tty}, 20x real time, settings {Path(TABLE_SETTINGS).name}")
+    try:
+        for _ in range(200):
+            if tty.exists() or sim.poll() is not None:
+                break
+            time.sleep(0.05)
+        if not tty.exists():
+            raise SystemExit(f"demo: the GRBL simulator did not start: {sim.stderr.read() if sim.stderr else ''}")
+        origin = (-1290.0, -890.0, -70.0)  # where the operator puts the sheet's corner (the profile's work.origin)
+        cellctl("machine", "jog", "--port", str(tty), "--machine", TABLE, "-x", str(origin[0]), "-y", str(origin[1]),
+                "-z", str(origin[2]), "--feed", "12000")
+        cellctl("machine", "zero", "--port", str(tty), "--machine", TABLE)
+        cellctl("stream", str(out / "pattern.nc"), "--port", str(tty), "--machine", TABLE, "--quiet",
+                "--journal", str(out / "journal"), "--report", str(out / "stream.json"))
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=10)
+    executed = [json.loads(x) for x in log.read_text().splitlines() if x.strip()]
+    moves = [tuple(round(c, 3) for c in r["end"]) for r in executed if r["mode"] in ("G0", "G1", "G2", "G3")]
+    expected = _expected_ends(out / "pattern.nc", origin)
+    same = moves[-len(expected):] == expected
+    print(f"  simulator executed {len(executed)} blocks (1 jog + the job); the job's {len(expected)} motion blocks "
+          f"{'match the program exactly' if same else 'DIFFER from the program'}")
+    if not same:
+        raise SystemExit(1)
     return []
 
 
@@ -40,5 +97,7 @@ STEPS = [
     Step("calibrate the camera", ("calibrate",), _calibrate, lambda o: [o / "camera.json"]),
     Step("reconstruct", ("reconstruct",), _reconstruct, lambda o: [o / "model" / "points.ply", o / "model" / "report.json"]),
     Step("flatten to a pattern", ("flatten",), _flatten, lambda o: [o / "pattern.dxf", o / "flatten.json"]),
-    Step("CAM: pattern to G-code", ("cam",), _cam, lambda o: [o / "pattern.nc", o / "cam.json"]),
+    Step("CAM: pattern to G-code", ("cam",), _cam, lambda o: [o / "pattern.nc", o / "pattern.svg", o / "cam.json"]),
+    Step("cut: stream to the GRBL simulator", ("sim_grbl", "machine", "stream"), _cut_grbl,
+         lambda o: [o / "stream.json", o / "grbl-executed.jsonl"]),
 ]
