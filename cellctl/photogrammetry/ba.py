@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 from cellctl.errors import GeometryError
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, ProjectionModel
 from cellctl.photogrammetry.robust import loss_terms
-from cellctl.photogrammetry.schur import (SchurStructure, camera_pair_blocks, per_camera_gram, point_covariances,
+from cellctl.photogrammetry.schur import (SchurStructure, camera_pair_blocks, point_covariances,
                                           scatter_blocks, subtract_pairs, sum_by_runs)
 
 _DIAG_MIN, _DIAG_MAX = 1e-6, 1e32
@@ -234,11 +234,12 @@ class _Solver:
         ell = _inverse_cholesky_factors(vd)  # V^-1 = L L^T
         ell[self.frozen_pt] = 0.0
         jx, a = lin.jx, lin.a
-        z = np.swapaxes(jx @ ell[st.obs_pt], 1, 2) @ a  # Z_o = L^T J_o^T A_o
+        b = jx @ ell[st.obs_pt]                  # B_o = J_o L (2, 3)
+        z = np.swapaxes(b, 1, 2) @ a             # Z_o = B_o^T A_o = L^T J_o^T A_o
         s = lin.u.copy()
         s[np.diag_indices_from(s)] += lam * du
         seen_cols = st.cam_cols[np.asarray(st.cam_ids, dtype=np.intp)]
-        scatter_blocks(s, seen_cols, seen_cols, -per_camera_gram(st, z))
+        scatter_blocks(s, seen_cols, seen_cols, -self._diagonal_terms(lin, b))
         subtract_pairs(s, st, camera_pair_blocks(st, z))
         # rhs = -g + W V^-1 gp, with W V^-1 gp = sum_o A_o^T J_o (V^-1 gp)_p
         zp = _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), lin.gp))
@@ -258,6 +259,21 @@ class _Solver:
             s[fc, fc] = 1.0
             rhs[fc] = 0.0
         return s, rhs, ell, z, du, dv
+
+    def _diagonal_terms(self, lin: "_Lin", b: np.ndarray) -> np.ndarray:
+        """Per camera ``sum_o Z_o^T Z_o = sum_o A_o^T (B_o B_o^T) A_o`` (ncams_seen, m, m).
+
+        Uses the camera-ordered rows of A already at hand and only gathers the 2x2 ``B B^T``.
+        """
+        st = self.st
+        m2 = (b @ np.swapaxes(b, 1, 2))[st.cam_order]
+        m = lin.ac.shape[1]
+        ma = (m2 @ lin.ac.reshape(-1, 2, m)).reshape(-1, m)
+        bnd = st.cam_bounds
+        out = np.empty((len(st.cam_ids), m, m))
+        for i in range(len(out)):
+            np.matmul(lin.ac[2 * bnd[i]:2 * bnd[i + 1]].T, ma[2 * bnd[i]:2 * bnd[i + 1]], out=out[i])
+        return out
 
     def back_substitute(self, lin: "_Lin", ell: np.ndarray, dc: np.ndarray) -> np.ndarray:
         """Point steps ``dp = V^-1 (-gp - W^T dc)`` (npt, 3)."""
