@@ -99,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--resume needs --journal DIR")
     if args.resume_from and not args.resume:
         raise ConfigError("--resume-from needs --resume")
+    if args.check and (args.journal or args.resume):
+        raise ConfigError("--check moves nothing: it cannot be journalled or resumed (drop --journal/--resume)")
     profile = load_profile(args.machine)
     port = args.port or profile.port
     baud = args.baud or profile.baud
@@ -144,10 +146,6 @@ def run(args: argparse.Namespace) -> int:
             report["prelude"] = list(plan.prelude)
         # ------------------------------------------------------------ pre-flight
         pre_interp = plan.interpreter.copy() if plan else None
-        if plan is not None:
-            assert pre_interp is not None
-            first = next((pl for pl in read_program(prog) if pl.source >= plan.start_line), None)
-            del first
         pre = preflight(_from_line(str(prog), plan.start_line) if plan else read_program(prog), prof.envelope,
                         prof.kinematics, wcs=wcs, g92=g92, start=mpos, estimate=not args.no_estimate,
                         interpreter=pre_interp)

@@ -17,7 +17,6 @@ import logging
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import replace
 
 from cellctl.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
 from cellctl.gcode import GRBL_ALARMS, GRBL_ERRORS
@@ -27,7 +26,6 @@ from cellctl.machine.snapshot import (JOB_ALARM, JOB_ENDED, JOB_ERROR, JOB_FINIS
                                       MachineSnapshot)
 from cellctl.machine.streamer import Streamer
 from drivers.grbl.link import GrblLink
-from drivers.grbl.program import ProgramLine
 from drivers.grbl.responses import RT, Kind, Response, override_bytes
 from drivers.grbl.status import StatusReport, parse_status
 
