@@ -1,0 +1,108 @@
+"""Journal round trip and the resume planner (pure: no port)."""
+
+from __future__ import annotations
+
+import pytest
+
+from cellctl.errors import JournalError
+from cellctl.gcode import Interpreter
+from cellctl.job.journal import JobJournal, read_journal
+from cellctl.job.resume import plan_resume
+from drivers.grbl.program import ProgramLine, clean_program
+
+PROG = ["G21G90G94", "G10L2P1X-100Y-100Z-10", "G0Z5", "G0X0Y0", "M3S1000", "G1Z-1F200", "F600",
+        "G1X10Y0", "G1X10Y10", "G1X0Y10", "G1X0Y0", "G0Z5", "M5"]
+
+
+def lines() -> list[ProgramLine]:
+    return list(clean_program(PROG))
+
+
+def ends() -> dict[int, tuple[float, float, float]]:
+    it = Interpreter()
+    out = {}
+    for n, t in enumerate(PROG, 1):
+        it.execute(t, n)
+        out[n] = it.position
+    return out
+
+
+def journal(tmp_path, sent: int, acked: int, pos_line: int | None = None, ended: str | None = None):
+    j = JobJournal(tmp_path, header={"sha256": "x", "lines_total": len(PROG), "wcs": {}, "g92": [0, 0, 0]},
+                   interpreter=Interpreter())
+    for pl in lines():
+        if pl.source <= sent:
+            j.on_sent(pl)
+        if pl.source <= acked:
+            j.on_ack(pl, True, None)
+    if pos_line is not None:
+        j.on_position(pos_line, ends()[pos_line], "Run")
+    if ended:
+        j.on_end(ended, "done")
+    j.close()
+    return read_journal(tmp_path)
+
+
+def plan(summary, mpos, **kw):
+    return plan_resume(lines(), summary, mpos, wcs={}, safe_z=5.0, z_max=0.0, plunge_feed=200.0, **kw)
+
+
+def test_journal_round_trip_keeps_latest_values_and_modal_state(tmp_path) -> None:
+    s = journal(tmp_path, sent=10, acked=9, pos_line=8)
+    assert (s.last_sent, s.last_acked, s.acked_count) == (10, 9, 9)
+    assert s.modal is not None and s.modal.spindle == "M3" and s.modal.feed == 600.0 and s.modal.motion == "G1"
+    assert s.last_position is not None and s.last_position[0] == 8 and s.ended is None
+
+
+def test_torn_last_record_is_ignored_and_corruption_is_named(tmp_path) -> None:
+    journal(tmp_path, sent=5, acked=5)
+    p = tmp_path / "journal.log"
+    p.write_text(p.read_text() + "A 6")            # no newline: a crash mid-write
+    assert read_journal(tmp_path).last_acked == 5
+    p.write_text(p.read_text() + "\nQ what\n")
+    with pytest.raises(JournalError, match="journal.log:"):
+        read_journal(tmp_path)
+    with pytest.raises(JournalError):
+        read_journal(tmp_path / "nowhere")
+
+
+def test_sender_died_machine_at_end_of_last_sent_line(tmp_path) -> None:
+    s = journal(tmp_path, sent=9, acked=8, pos_line=8)
+    p = plan(s, ends()[9])
+    assert p.start_line == 10 and not p.reentry
+    assert p.prelude[0].startswith("G21") and any("M3" in x for x in p.prelude)   # spindle restored
+
+
+def test_sender_died_last_line_cut_machine_at_its_start(tmp_path) -> None:
+    s = journal(tmp_path, sent=9, acked=8, pos_line=8)
+    p = plan(s, ends()[8])
+    assert p.start_line == 9 and not p.reentry
+
+
+def test_controller_reset_inside_a_line_re_runs_it_with_reentry(tmp_path) -> None:
+    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
+    e = ends()
+    mid = ((e[8][0] + e[9][0]) / 2, (e[8][1] + e[9][1]) / 2, e[9][2])     # stopped halfway along line 9
+    p = plan(s, mid)
+    assert p.start_line == 9 and p.reentry
+    pre = list(p.prelude)
+    assert pre[0] == "G53G0Z-5"                      # up to safe Z (work 5 = machine -5) first
+    assert pre[1] == f"G53G0X{e[8][0]:g}Y{e[8][1]:g}"   # across to the start of line 9
+    down = [x for x in pre if x.startswith("G53G1Z")]
+    assert down == ["G53G1Z-11F200"]                 # down at the plunge feed
+    assert pre.index(down[0]) > pre.index(next(x for x in pre if "M3" in x))   # spindle on before plunging
+    assert pre[-1].startswith(("S", "M", "G", "F"))
+
+
+def test_position_off_the_path_is_refused_and_operator_may_choose(tmp_path) -> None:
+    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
+    with pytest.raises(JournalError, match="not on the program path"):
+        plan(s, (-50.0, -50.0, -11.0))
+    p = plan(s, (-50.0, -50.0, -11.0), resume_from=10)
+    assert p.start_line == 10 and p.reentry
+
+
+def test_finished_job_has_nothing_to_resume(tmp_path) -> None:
+    s = journal(tmp_path, sent=13, acked=13, ended="finished")
+    with pytest.raises(JournalError, match="already finished"):
+        plan(s, ends()[13])
