@@ -11,7 +11,7 @@ import json
 import logging
 from pathlib import Path
 
-from cellctl.errors import ConfigError
+from cellctl.errors import ConfigError, GeometryError
 from cellctl.flatten.distortion_map import render_png
 from cellctl.flatten.meshio import load_geometry, write_flat_obj
 from cellctl.flatten.metrics import DEFINITIONS, format_table
@@ -19,6 +19,7 @@ from cellctl.flatten.pattern import Pattern, dxf_text
 from cellctl.flatten.pipeline import (DEFAULT_ANGLE_WEIGHT, Flattening, flatten_mesh, flatten_surface,
                                       stretch_report, summary)
 from cellctl.flatten.solve import SolveOptions
+from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
 from cellctl.fsio import atomic_write_bytes, atomic_write_text
 
 log = logging.getLogger("cellctl.flatten")
@@ -64,8 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="distance residual: (l-L)/L or log(l/L) (default: relative for grids, log for meshes)")
     p.add_argument("--max-iter", type=int, default=30, help="energy minimisation iterations (default 30)")
     p.add_argument("--tolerance", type=float, default=0.01, help="outline simplification tolerance, mm (0.01)")
-    p.add_argument("--smooth", choices=("taubin", "laplacian", "none"), default="taubin",
-                   help="smoothing of the Delaunay mesh built from points (default taubin)")
+    p.add_argument("--min-height", type=float, default=0.5, metavar="MM",
+                   help="point clouds: drop points below this z (base-plate frame, mm) as plate dots (0.5)")
+    p.add_argument("--keep-plate", action="store_true", help="point clouds: keep the points on the plate")
     p.set_defaults(func=run)
 
 
@@ -87,9 +89,19 @@ def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
     loaded = load_geometry(args.input)
     opts = SolveOptions(max_iter=args.max_iter)
     name = str(loaded.path)
+    points, dropped = loaded.vertices, 0
+    if loaded.is_points and not args.keep_plate:
+        points, dropped = drop_plate_points(loaded.vertices, args.min_height)
+        if dropped and len(points) < MIN_POINTS:
+            raise GeometryError(f"{name}: only {len(points)} of {len(loaded.vertices)} points lie above "
+                                f"z = {args.min_height:g} mm; the rest are taken as base-plate dots "
+                                "(--keep-plate or --min-height to change that)")
+        if dropped:
+            log.info("%s: %d of %d points below z = %g mm taken as base-plate dots", name, dropped,
+                     len(loaded.vertices), args.min_height)
     if loaded.is_points or args.grid:
         shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
-        fl = flatten_surface(loaded.vertices, loaded.faces, shape, args.angle_weight, opts, args.smooth, name=name,
+        fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
                              log_strain=args.distance_term == "log")
     else:
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
@@ -103,6 +115,7 @@ def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
         "edges": int(len(fl.energy.edges)), "angles": int(len(fl.energy.triples)),
         "angle_weight": args.angle_weight,
         "distance_term": "log(l/L)" if fl.energy.log_strain else "(l-L)/L",
+        "plate_points_dropped": dropped,
         "definitions": DEFINITIONS,
         "iterations": [r.as_dict() for r in fl.solve.rows],
         "final": fl.solve.rows[-1].as_dict(),

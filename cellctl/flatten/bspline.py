@@ -96,7 +96,7 @@ class BSplineSurface:
 
 
 def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tuple[int, int] | None = None,
-                smoothing: float = 1e-3) -> BSplineSurface:
+                smoothing: float = 1e-5) -> BSplineSurface:
     """Fit a cubic B-spline height field to ``points`` (n, 3) mm over their PCA plane (or ``frame``),
     axes aligned with the footprint's minimum-area rectangle.
 

@@ -22,7 +22,7 @@ from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
 from cellctl.flatten.grid import IsoGrid
 from cellctl.flatten.solve import SolveOptions, SolveResult, minimise
-from cellctl.flatten.surface import delaunay_mesh, smooth_mesh
+from cellctl.flatten.surface import delaunay_mesh
 from cellctl.flatten.topology import check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
@@ -144,22 +144,23 @@ def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.n
 
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
                     angle_weight: float = DEFAULT_ANGLE_WEIGHT, options: SolveOptions = SolveOptions(),
-                    smoothing: str = "taubin", smooth_iterations: int = 10, name: str = "points",
-                    log_strain: bool = False) -> Flattening:
-    """Points (faces None: Delaunay + smoothing first) or a mesh -> B-spline surface -> N x M grid ->
-    :func:`flatten_grid`; the outline is the data's boundary loop mapped into the developed grid."""
+                    name: str = "points", log_strain: bool = False) -> Flattening:
+    """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.
+
+    The B-spline is fitted to the points (or mesh vertices) themselves - its least squares is the
+    smoothing; the outline is the data's boundary (points: the Delaunay outline of the outer points)
+    mapped into the developed grid.
+    """
     p = np.asarray(points, dtype=float)
     if faces is None:
         v, f, _ = delaunay_mesh(p)
-        v = smooth_mesh(v, f, smoothing, smooth_iterations)
     else:
         v, f = p, np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
     surf = fit_bspline(v)
     grid, u, w = surf.sample_grid(*shape)
     fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain)
-    # redo the outline: the true boundary, mapped through the developed grid (before _orient's frame
-    # change, the grid layout and fl.flat share one frame, so map with fl.flat directly)
+    # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly
     uv = surf.frame.to_plane(v[boundary])[:, :2]
     fl.outline = _map_uv(uv, u, w, fl.flat.reshape(shape[0], shape[1], 2))
     fl.fit = {"rms_mm": surf.rms, "max_residual_mm": surf.max_residual, "n_coef": list(surf.coef.shape),

@@ -28,7 +28,7 @@ class SolveOptions:
     falls below ``ftol`` or the energy below ``cost_floor`` (exact development); ``max_rejects`` consecutive rejected steps end the run."""
 
     max_iter: int = 30
-    ftol: float = 1e-6
+    ftol: float = 1e-4
     cost_floor: float = 1e-24
     mu0: float = 1e-6
     max_rejects: int = 8

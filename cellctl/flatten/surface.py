@@ -37,6 +37,15 @@ class PlaneFrame:
         return np.asarray(uvh, dtype=float) @ self.axes + self.origin
 
 
+def drop_plate_points(points: np.ndarray, min_height: float) -> tuple[np.ndarray, int]:
+    """Points (n, 3) mm in the base-plate frame (z = 0 on the plate, z up) without those lying on the
+    plate (``z < min_height`` mm): the reconstruction measures the plate's dots too. Returns
+    (kept points, number dropped)."""
+    p = np.asarray(points, dtype=float)
+    keep = p[:, 2] >= min_height
+    return p[keep], int((~keep).sum())
+
+
 def pca_frame(points: np.ndarray) -> PlaneFrame:
     """Principal plane of ``points`` (n, 3) mm; right-handed axes."""
     p = np.asarray(points, dtype=float)

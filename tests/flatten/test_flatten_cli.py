@@ -34,7 +34,11 @@ def _cut_loops(doc) -> list[np.ndarray]:
 def test_points_to_pattern_writes_everything(tmp_path: Path, capsys, write_ply, make_cap) -> None:
     model = tmp_path / "MODEL"
     model.mkdir()
-    write_ply(model / "points.ply", make_cap())
+    # base-plate frame: the part's surface stands 100 mm above the plate, whose dots (z = 0) are
+    # measured too and must be left out
+    cap = make_cap() + [0.0, 0.0, 100.0]
+    ring = np.array([[300 * np.cos(t), 300 * np.sin(t), 0.01 * np.sin(5 * t)] for t in np.linspace(0, 6.2, 40)])
+    write_ply(model / "points.ply", np.vstack([cap, ring]))
     out = tmp_path / "out"
     rc = main(["flatten", str(model), "-o", str(out / "p.dxf"), "--report", str(out / "r.json"),
                "--map", str(out / "m.png"), "--flat-mesh", str(out / "f.obj"), "--grid", "24x20",
@@ -50,6 +54,8 @@ def test_points_to_pattern_writes_everything(tmp_path: Path, capsys, write_ply, 
     assert len(marks) >= 3                                      # iso lines + the grain arrow
     rep = json.loads((out / "r.json").read_text())
     assert rep["kind"] == "grid" and rep["grid"] == [24, 20]
+    assert rep["plate_points_dropped"] == 40
+    assert rep["surface_fit"]["rms_mm"] < 0.05 and rep["surface_fit"]["data_vertices"] == len(cap)
     assert set(rep["definitions"]) >= {"distance_deformation_pct", "angular_distortion_pct", "total_error"}
     assert rep["iterations"][0]["iteration"] == 0 and rep["flipped_triangles"] == 0
     assert rep["stretch"]["exceeded"] and rep["stretch"]["worst"][0]["at_3d_mm"]
@@ -92,7 +98,7 @@ def test_mesh_pattern_boundary_matches_flat_mesh(tmp_path: Path) -> None:
     assert rep["final"]["dist_max"] < 1e-4                      # % -> 1e-6 relative
 
 
-@pytest.mark.parametrize("case", ["closed", "few_points", "missing", "two_pieces"])
+@pytest.mark.parametrize("case", ["closed", "few_points", "missing", "two_pieces", "plate_only"])
 def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys, case: str, write_ply) -> None:
     src = tmp_path / "in.ply"
     if case == "closed":
@@ -100,6 +106,9 @@ def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys,
         write_mesh(src, s.vertices, s.faces)
     elif case == "few_points":
         write_ply(src, np.random.default_rng(0).normal(size=(6, 3)))
+    elif case == "plate_only":
+        pts = np.random.default_rng(0).uniform(-300, 300, (200, 3)) * [1, 1, 0]
+        write_ply(src, pts)
     elif case == "two_pieces":
         g = cone_patch(0.5, 100.0, 200.0, 1.0, 6, 6)
         v, f = g.vertices, g.faces()
@@ -111,14 +120,14 @@ def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys,
     assert rc != 0
     assert len(err.splitlines()) == 1 and "error" in err
     assert {"closed": "closed surface", "few_points": "too few points", "missing": "no such file",
-            "two_pieces": "separate pieces"}[case] in err
+            "two_pieces": "separate pieces", "plate_only": "base-plate dots"}[case] in err
     assert out.read_text() == "previous pattern"
     assert not (tmp_path / "r.json").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
 
 
 def test_bad_options_are_refused(tmp_path: Path, capsys, write_ply, make_cap) -> None:
-    write_ply(tmp_path / "pts.ply", make_cap(400))
+    write_ply(tmp_path / "pts.ply", make_cap(400) + [0, 0, 50.0])
     assert main(["flatten", str(tmp_path / "pts.ply"), "-o", str(tmp_path / "p.dxf"), "--grid", "40by40"]) != 0
     assert "--grid" in capsys.readouterr().err
     assert main(["flatten", str(tmp_path / "pts.ply"), "-o", str(tmp_path / "p.svg")]) != 0
