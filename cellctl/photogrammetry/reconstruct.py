@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl.errors import CaptureError, GeometryError
-from cellctl.photogrammetry.ba import BAOptions, BAProblem, BAResult, point_precision, solve
+from cellctl.photogrammetry.ba import BAOptions, BAProblem, solve
+from cellctl.photogrammetry.precision import point_precision
 from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.matching import MatchSettings, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from cellctl.errors import GeometryError
-from cellctl.photogrammetry.ba import BAOptions, BAProblem, point_precision, solve
+from cellctl.photogrammetry.ba import BAOptions, BAProblem, solve
+from cellctl.photogrammetry.precision import point_precision
 from cellctl.photogrammetry.projection import BrownModel
 
 
