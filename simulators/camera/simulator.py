@@ -82,10 +82,33 @@ def default_board(pattern: str) -> BoardSpec:
     if pattern == "charuco":
         return BoardSpec("charuco", rows=9, cols=12, square_mm=40.0, marker_mm=30.0, dictionary="DICT_5X5_100")
     if pattern == "chessboard":
-        return BoardSpec("chessboard", rows=8, cols=11, square_mm=40.0)
+        return BoardSpec("chessboard", rows=8, cols=11, square_mm=30.0)
     if pattern == "circles":
         return BoardSpec("circles", rows=7, cols=10, square_mm=40.0, marker_mm=20.0)
     return BoardSpec("acircles", rows=11, cols=4, square_mm=35.0, marker_mm=25.0)
+
+
+def _board_poses_in_view(camera: CameraModel, spec: BoardSpec, n: int, rng: np.random.Generator) -> list[Pose]:
+    """Board poses; for patterns that must be seen whole (all but ChArUco) the printed area is kept
+    inside the frame with a margin, and the distances are scaled so the board fills a good part of it."""
+    w, h = spec.extent_mm()
+    if spec.pattern == "charuco":
+        return board_poses(n, rng, (w, h))
+    margin = spec.square_mm
+    outline = np.array([[-margin, -margin, 0], [w + margin, -margin, 0], [w + margin, h + margin, 0],
+                        [-margin, h + margin, 0]], float)
+    iw, ih = camera.image_size
+    fit = max((w + 2 * margin) / (0.75 * iw / camera.fx), (h + 2 * margin) / (0.75 * ih / camera.fy))
+    out: list[Pose] = []
+    for _ in range(200 * n):
+        pose = board_poses(1, rng, (w, h), distance=(0.9 * fit, 1.3 * fit))[0]
+        uv = camera.project(outline, pose.rvec, pose.t)
+        if (uv[:, 0] > 0.02 * iw).all() and (uv[:, 0] < 0.98 * iw).all() and (uv[:, 1] > 0.02 * ih).all() \
+                and (uv[:, 1] < 0.98 * ih).all():
+            out.append(pose)
+            if len(out) == n:
+                break
+    return out
 
 
 def simulate_calibration(out_dir: Path, camera: CameraModel, rays: RayMap, n: int, pattern: str,
@@ -93,7 +116,7 @@ def simulate_calibration(out_dir: Path, camera: CameraModel, rays: RayMap, n: in
     """Write ``n`` board frames and ``board.json`` into ``out_dir``; returns their truth."""
     spec = default_board(pattern)
     tex = board_texture(spec)
-    poses = board_poses(n, rng, spec.extent_mm())
+    poses = _board_poses_in_view(camera, spec, n, rng)
     out_dir.mkdir(parents=True, exist_ok=True)
     names = []
     for i, pose in enumerate(poses):

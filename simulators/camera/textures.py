@@ -92,12 +92,10 @@ def board_texture(spec: BoardSpec, res: float = 0.1) -> Texture:
                 if (i + j) % 2 == 0:
                     img[m + int(round(i * s)):m + int(round((i + 1) * s)), m + int(round(j * s)):m + int(round((j + 1) * s))] = INK_BLACK
     else:  # circles, acircles: dark discs of diameter marker_mm centred on the object points
-        big = np.full((h * 4, w * 4), PAPER_WHITE, np.uint8)
-        r = spec.marker_mm / 2 / res * 4
+        r = spec.marker_mm / 2 / res
         for x, y, _ in spec.object_points():
-            cx, cy = (x + margin) / res * 4 - 0.5, (y + margin) / res * 4 - 0.5
-            cv2.circle(big, (int(round(cx * 16)), int(round(cy * 16))), int(round(r * 16)), INK_BLACK, -1,
+            cx, cy = (x + margin) / res - 0.5, (y + margin) / res - 0.5
+            cv2.circle(img, (int(round(cx * 16)), int(round(cy * 16))), int(round(r * 16)), INK_BLACK, -1,
                        cv2.LINE_AA, shift=4)
-        img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
     img = cv2.GaussianBlur(img, (0, 0), 0.7)
     return Texture(img, A, 90.0)
