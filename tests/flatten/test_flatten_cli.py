@@ -105,7 +105,7 @@ def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys,
         s = trimesh.creation.icosphere(2, 100.0)
         write_mesh(src, s.vertices, s.faces)
     elif case == "few_points":
-        write_ply(src, np.random.default_rng(0).normal(size=(6, 3)))
+        write_ply(src, np.random.default_rng(0).normal(size=(6, 3)) + [0, 0, 100.0])
     elif case == "plate_only":
         pts = np.random.default_rng(0).uniform(-300, 300, (200, 3)) * [1, 1, 0]
         write_ply(src, pts)
