@@ -70,6 +70,8 @@ class CutterModel:
         self.ring: deque[tuple[int, MotionBlock]] = deque()
         self.inflight: deque[_InFlight] = deque()
         self.counters = CutterCounters()
+        self.busy_time = 0.0   # simulated s spent executing (moving or dwelling), for run-time checks
+        self._step = 0.02      # simulated s per planner advance, adapted to the moves' durations
         self.executed_records: list[dict] = []
         self._tail = tuple(self.planner.position)   # end of the last block handed to the planner, mm
 
@@ -162,7 +164,8 @@ class CutterModel:
     # --- controller side ----------------------------------------------------------------------
 
     def tick(self, dt: float, quantum: float = 0.02) -> None:
-        """Advance the controller by ``dt`` s of simulated time, in steps of at most ``max(quantum, dt/20)``."""
+        """Advance the controller by ``dt`` s of simulated time, refilling the planner between steps of
+        at most ``max(quantum, dt/20)`` s (shorter while the moves are short)."""
         self.heartbeat = (self.heartbeat + 1) & 0xFFFF
         if self.state in ("idle", "alarm"):
             return
@@ -178,15 +181,25 @@ class CutterModel:
                     used = min(remaining, head.dwell_left)
                     head.dwell_left -= used
                     remaining -= used
+                    self.busy_time += used
                     continue
                 self._complete(self.inflight.popleft())
                 continue
             if remaining <= 1e-12 or self.planner.is_empty():
                 break
-            step = min(remaining, step_max)
-            for _ in self.planner.advance(step):
+            step = min(remaining, self._step, step_max)
+            done = self.planner.advance(step)
+            for _ in done:
                 self._move_done()
             remaining -= step
+            self.busy_time += step
+            # refill after every completed move, as Grbl's main loop does: a step that completed
+            # several moves ran them with less look-ahead than Grbl would have had, so halve it; a step
+            # that completed none may grow
+            if len(done) > 1:
+                self._step = max(self._step / 2.0, 1e-5)
+            elif not done:
+                self._step = min(self._step * 2.0, step_max)
         if self.state == "hold" and (self.planner.held or self.planner.is_empty()):
             self.state = "held"
 
