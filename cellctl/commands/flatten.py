@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     fl, report = compute(args)
     pattern = Pattern(fl.outline, [], fl.marks, fl.grain)
     dxf = dxf_text(pattern, args.tolerance)
-    png = render_png(fl.energy, fl.flat) if args.map else None
+    png = render_png(fl.vertices, fl.faces, fl.flat) if args.map else None
     atomic_write_text(args.output, dxf)
     if args.report:
         atomic_write_text(args.report, json.dumps(report, indent=2) + "\n")

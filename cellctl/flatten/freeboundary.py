@@ -19,7 +19,7 @@ from cellctl.flatten.energy import signed_areas
 from cellctl.flatten.solve import max_fold_free_step
 
 
-def _local_frames(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def local_frames(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per triangle, 2D coordinates (F, 3, 2) of its corners in its own plane, and areas (F,)."""
     p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     e1 = p1 - p0
@@ -49,7 +49,7 @@ def lscm(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray) -> np.nd
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
     n, nf = len(v), len(f)
-    loc, area = _local_frames(v, f)
+    loc, area = local_frames(v, f)
     grads = np.empty((nf, 3, 2))
     for j in range(3):
         e = loc[:, (j + 2) % 3] - loc[:, (j + 1) % 3]
@@ -117,7 +117,7 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
     n = len(v)
-    loc, _ = _local_frames(v, f)
+    loc, _ = local_frames(v, f)
     cot = np.empty((len(f), 3))
     for k in range(3):                       # weight of the edge opposite corner k
         a = loc[:, (k + 1) % 3] - loc[:, k]

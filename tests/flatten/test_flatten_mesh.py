@@ -112,3 +112,18 @@ def test_inconsistent_orientation_rejected() -> None:
     f[3] = f[3][[0, 2, 1]]
     with pytest.raises(GeometryError, match="oriented"):
         check_disk(v, f)
+
+
+def test_principal_strain_of_the_distortion_map() -> None:
+    from cellctl.flatten.distortion_map import principal_strain, render_png
+
+    g = cylinder_patch(300.0, 1.5, 400.0, 12, 10)
+    fl = flatten_mesh(g.vertices, g.faces())
+    assert np.abs(principal_strain(fl.vertices, fl.faces, fl.flat)).max() < 1e-6
+    stretched = fl.flat * [1.02, 1.0]                          # 2 % stretch along x only
+    s = principal_strain(fl.vertices, fl.faces, stretched)
+    assert np.allclose(s, 0.02, atol=1e-9)
+    squeezed = fl.flat * [1.0, 0.97]
+    assert np.allclose(principal_strain(fl.vertices, fl.faces, squeezed), -0.03, atol=1e-9)
+    png = render_png(fl.vertices, fl.faces, stretched, size_px=300)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
