@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a $N startup block (at most two)")
     p.add_argument("--line-time", type=float, default=0.0, metavar="SECONDS",
                    help="simulated time the firmware spends parsing a line (0.0025 ~ an AVR's 400 lines/s)")
+    p.add_argument("--eeprom-byte-time", type=float, default=0.0, metavar="SECONDS",
+                   help="time per EEPROM byte ($n=, G10 L2, ...); bytes arriving meanwhile are lost "
+                        "(0.0034 ~ an ATmega328p; default 0: off)")
     g = p.add_argument_group("fault injection")
     g.add_argument("--close-after-lines", type=int, metavar="N", help="close the pty after answering line N")
     g.add_argument("--reset-at-line", type=int, metavar="K", help="soft reset when line K arrives")
@@ -67,7 +70,7 @@ def build_config(args: argparse.Namespace):  # -> SimConfig (import kept local: 
     settings = load_settings_file(args.settings) if args.settings else {}
     return SimConfig(time_scale=args.time_scale, baud=args.baud, executed_log=args.executed_log,
                      settings=settings, startup_lines=(startup[0], startup[1]), link=args.link, faults=faults,
-                     line_time=args.line_time)
+                     line_time=args.line_time, eeprom_byte_time=args.eeprom_byte_time)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -70,6 +70,10 @@ class SimConfig:
     ``power_on_position``: where the machine physically stands at power-up, in the machine
     coordinates homing establishes (mm); MPos reads 0 until ``$H``.
     ``line_time``: simulated seconds the firmware spends parsing one line (0 = instantaneous).
+    ``eeprom_byte_time``: simulated seconds per EEPROM byte written by ``$n=``, ``$N``, ``$I=``,
+    ``$RST``, G10 L2/L20, G28.1, G30.1 (0 = off; 0.0034 models an ATmega328p). While it writes,
+    interrupts are off: the line's ``ok`` waits, and received bytes beyond the UART's 2-byte FIFO
+    are lost, which is why senders must use send-response for those commands.
     """
 
     time_scale: float = 1.0
@@ -82,6 +86,7 @@ class SimConfig:
     planner_blocks: int = 15
     power_on_position: tuple[float, float, float] = (-100.0, -100.0, -5.0)
     line_time: float = 0.0
+    eeprom_byte_time: float = 0.0
     tick: float = 0.002
     faults: Faults = field(default_factory=Faults)
 
@@ -92,8 +97,8 @@ class SimConfig:
             raise ConfigError(f"baud must be > 0, got {self.baud}")
         if self.rx_buffer < 1 or self.planner_blocks < 1:
             raise ConfigError("rx_buffer and planner_blocks must be >= 1")
-        if self.line_time < 0 or self.tick <= 0:
-            raise ConfigError("line_time must be >= 0 and tick > 0")
+        if self.line_time < 0 or self.tick <= 0 or self.eeprom_byte_time < 0:
+            raise ConfigError("line_time and eeprom_byte_time must be >= 0 and tick > 0")
         self.faults.validate()
 
 

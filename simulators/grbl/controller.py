@@ -33,6 +33,8 @@ ALARM_HOMING_FAIL_RESET = 6
 ALARM_DELAY = 0.5
 #: simulated-time slice for one pass of the main loop, s
 MAX_SLICE = 0.01
+#: bytes the ATmega328p UART holds while interrupts are off
+UART_FIFO = 2
 
 
 class GrblController:
@@ -79,6 +81,10 @@ class GrblController:
         self.lines_received = 0
         self.bytes_received = 0
         self.busy_until = 0.0            # line_time: parser busy
+        self.deaf_until = 0.0            # EEPROM write in progress: interrupts off
+        self.deaf_kept = 0               # bytes the UART FIFO kept during the write
+        self.eeprom_lost = 0             # bytes lost to EEPROM writes (for tests)
+        self.tx_full = False             # set by the I/O edge: serial_write() would block
         # requests to the I/O edge
         self.close_requested = False
         self.stall_request: float | None = None
@@ -165,6 +171,11 @@ class GrblController:
         for b in data:
             offset = self.bytes_received
             self.bytes_received += 1
+            if self.now < self.deaf_until:   # interrupts off (EEPROM write): the UART keeps 2 bytes
+                if self.deaf_kept >= UART_FIFO:
+                    self.eeprom_lost += 1
+                    continue
+                self.deaf_kept += 1
             if f.drop_byte_at is not None and offset == f.drop_byte_at:
                 f.drop_byte_at = None
                 f.fired.append(f"drop_byte_at:{offset}")
@@ -374,7 +385,7 @@ class GrblController:
         """A plain summary for tests and logs (called from the simulator thread)."""
         return {"state": self.status_state(), "mpos": self.machine.position, "wco": self.wco(),
                 "lines_received": self.lines_received, "bytes_received": self.bytes_received,
-                "rx_dropped": self.ring.dropped, "planner_free": self.machine.free(),
+                "rx_dropped": self.ring.dropped, "eeprom_lost": self.eeprom_lost, "planner_free": self.machine.free(),
                 "starvations": getattr(self.machine.planner, "starvations", 0), "time": self.now}
 
 

@@ -106,7 +106,7 @@ class LineRunner:
             if ctl.reset_at is not None or ctl.locked or ctl.close_requested or ctl.stalled \
                     or ctl.stall_request is not None:
                 break
-            if ctl.now < ctl.busy_until:
+            if ctl.now < ctl.busy_until or ctl.tx_full:
                 break
             if ctl._held_line is not None:
                 text, count = ctl._held_line
@@ -172,6 +172,7 @@ class LineRunner:
         ctl = self.ctl
         before = ctl.interp.state
         wco_before = ctl.interp.wco()
+        stored_before = (dict(ctl.interp.wcs), ctl.interp.g28, ctl.interp.g30)
         try:
             blocks = ctl.interp.execute(text, count)
         except GcodeError as err:
@@ -190,8 +191,16 @@ class LineRunner:
             self.steps.append(("coolant", after.coolant))
         for b in blocks:
             self._queue_block(b, n_word)
+        if (dict(ctl.interp.wcs), ctl.interp.g28, ctl.interp.g30) != stored_before:
+            self.eeprom_write(13)   # G10 L2/L20, G28.1, G30.1: three floats and a checksum
         self.steps.append(("respond", "ok", count))
         return None
+
+    def eeprom_write(self, nbytes: int) -> None:
+        """Queue an EEPROM write of ``nbytes`` (no-op unless ``eeprom_byte_time`` is set)."""
+        t = self.ctl.config.eeprom_byte_time
+        if t > 0 and nbytes > 0:
+            self.steps.append(("eeprom", nbytes * t))
 
     @staticmethod
     def _n_word(text: str) -> int:
@@ -342,6 +351,21 @@ class LineRunner:
         self.ctl.send(report.msg(report.MSG_PROGRAM_END))
         return True
 
+    def _eeprom(self, step: tuple[Any, ...], check: bool) -> bool:
+        """An EEPROM write: the main loop waits and the receive interrupt is off meanwhile."""
+        ctl = self.ctl
+        self.steps.popleft()
+        ctl.deaf_until = ctl.now + step[1]
+        ctl.deaf_kept = 0
+        self.steps.appendleft(("eeprom_wait",))
+        return True
+
+    def _eeprom_wait(self, step: tuple[Any, ...], check: bool) -> bool:
+        if self.ctl.now < self.ctl.deaf_until:
+            return False
+        self.steps.popleft()
+        return True
+
     def _sleep(self, step: tuple[Any, ...], check: bool) -> bool:
         ctl = self.ctl
         self.steps.popleft()
@@ -364,7 +388,8 @@ class LineRunner:
     _handlers: dict[str, Callable[[LineRunner, tuple[Any, ...], bool], bool]] = {
         "respond": _respond, "block": _block, "moves": _moves, "sync": _sync, "spindle": _spindle,
         "coolant": _coolant, "dwell": _dwell, "dwelling": _dwelling, "pause": _pause, "paused": _paused,
-        "end": _end, "sleep": _sleep, "reset": _reset, "homing": _homing,
+        "end": _end, "sleep": _sleep, "reset": _reset, "homing": _homing, "eeprom": _eeprom,
+        "eeprom_wait": _eeprom_wait,
     }
 
     def _soft_limit(self) -> None:

@@ -24,6 +24,12 @@ from pathlib import Path
 
 from cellctl.errors import ConfigError, DeviceError
 
+#: seconds of wire time a paced direction may bank while bytes wait (rides over loop hiccups)
+BANK = 0.02
+#: bytes an idle direction may send at once: a short reply (``ok``) need not wait for the next
+#: loop pass, but an idle line banks nothing more
+IDLE_BYTES = 8.0
+
 
 class PtyLink:
     """One pseudo-terminal; ``read()`` / ``write()`` never block."""
@@ -65,13 +71,27 @@ class PtyLink:
 
     # -- pacing -------------------------------------------------------------------------------
     def tick(self, dt: float) -> None:
-        """Let ``dt`` simulated seconds of wire time pass (adds byte credit when paced)."""
+        """Let ``dt`` simulated seconds of wire time pass (adds byte credit when paced).
+
+        An idle line banks no time: credit only builds up while bytes are waiting in that
+        direction (up to BANK seconds' worth, so a briefly delayed loop does not lose wire time).
+        """
         if self.baud is None:
             return
         rate = self.baud / 10.0
-        cap = max(64.0, rate * 0.02)  # a UART does not bank unused time
-        self._rx_credit = min(self._rx_credit + rate * dt, cap)
-        self._tx_credit = min(self._tx_credit + rate * dt, cap)
+        busy_cap = max(IDLE_BYTES, rate * BANK)
+        rx_cap = busy_cap if self._fionread(self.master) > 0 else IDLE_BYTES
+        tx_cap = busy_cap if self._tx else IDLE_BYTES
+        self._rx_credit = min(self._rx_credit + rate * dt, rx_cap)
+        self._tx_credit = min(self._tx_credit + rate * dt, tx_cap)
+
+    @staticmethod
+    def _fionread(fd: int) -> int:
+        try:
+            raw = fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0")
+        except OSError:
+            return 0
+        return int(struct.unpack("i", raw)[0])
 
     def wait_readable(self, timeout: float) -> bool:
         """Block up to ``timeout`` wall seconds for input (or a pending write); True if input."""
@@ -105,10 +125,15 @@ class PtyLink:
         self.bytes_in += len(data)
         return data
 
-    def write(self, data: bytes) -> None:
-        """Queue bytes for the client; ``flush()`` sends what the wire allows."""
+    def write(self, data: bytes, unpaced: bool = False) -> None:
+        """Queue bytes for the client; ``flush()`` sends what the wire allows.
+
+        ``unpaced`` sends at once (the power-up banner, written before any client can listen).
+        """
         if not self.closed:
             self._tx += data
+            if unpaced:
+                self._tx_credit += len(data)
             self.flush()
 
     def flush(self) -> None:
@@ -141,11 +166,7 @@ class PtyLink:
         """Bytes written to the pty that the client has not read yet (FIONREAD on the slave)."""
         if self.closed:
             return 0
-        try:
-            raw = fcntl.ioctl(self._slave, termios.FIONREAD, b"\0\0\0\0")
-        except OSError:
-            return 0
-        return int(struct.unpack("i", raw)[0])
+        return self._fionread(self._slave)
 
     def close(self) -> None:
         """Close master and slave: the client sees EIO, the pts node and the symlink go away."""

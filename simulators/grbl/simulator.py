@@ -25,6 +25,8 @@ log = logging.getLogger(__name__)
 
 #: a wall-clock gap longer than this (s) is not turned into simulated time (host suspended, debugger)
 MAX_WALL_GAP = 0.25
+#: the firmware's serial TX buffer, bytes (serial.h TX_BUFFER_SIZE)
+TX_BUFFER_SIZE = 104
 #: how long (wall s) an idle simulator sleeps when no byte arrives
 IDLE_WAIT = 0.02
 
@@ -71,8 +73,7 @@ class GrblSimulator:
         if self._thread is not None:
             raise DeviceError("simulator already started")
         self.link = PtyLink(self.config.baud, self.config.link)
-        self.link.tick(1.0)
-        self.link.write(self.controller.take_output())  # power-up banner, before anyone can open the port
+        self.link.write(self.controller.take_output(), unpaced=True)  # power-up banner, before anyone can open the port
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="grbl-sim", daemon=True)
         self._thread.start()
@@ -144,6 +145,8 @@ class GrblSimulator:
                 data = link.read()
                 if data:
                     ctl.receive(data)
+            # serial_write() blocks the firmware's main loop while its 104-byte TX buffer is full
+            ctl.tx_full = link.baud is not None and link.pending_output >= TX_BUFFER_SIZE
             ctl.step(dt)
             if ctl.stall_request is not None:
                 stall_until = now + ctl.stall_request

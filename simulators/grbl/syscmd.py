@@ -96,6 +96,7 @@ def system_command(ctl: GrblController, line: str, count: int) -> int | None:  #
         if not rest.startswith("="):
             return STATUS_INVALID_STATEMENT
         ctl.build_info = rest[1:]
+        ctl.runner.eeprom_write(len(rest) + 1)
         return 0
     if c1 == "R":
         if len(rest) != 4 or not rest.startswith("ST=") or rest[3] not in "$#*":
@@ -112,6 +113,7 @@ def system_command(ctl: GrblController, line: str, count: int) -> int | None:  #
             ctl.settings.startup_lines = ["", ""]
             ctl.build_info = ""
         ctl.send(report.msg(report.MSG_RESTORE_DEFAULTS))
+        ctl.runner.eeprom_write({"$": 100, "#": 104, "*": 1024}[what])
         ctl.runner.steps.append(("respond", "ok", count))
         ctl.runner.steps.append(("reset",))
         return None
@@ -139,9 +141,11 @@ def _store_setting(ctl: GrblController, line: str) -> int:
     value, j = got
     if j != len(line) or param > 255:
         return STATUS_INVALID_STATEMENT
+    old = ctl.settings.values.get(int(param))
     code = ctl.settings.store(int(param), value)
     if code == 0:
         n = int(param)
+        ctl.runner.eeprom_write(5 if ctl.settings.values.get(n) != old else 1)
         if n in (11, 12) or 110 <= n <= 122:
             ctl.runner.kin_dirty = True
         if n in (10, 13):
@@ -167,6 +171,7 @@ def _store_startup(ctl: GrblController, rest: str) -> int:
     except GcodeError as err:
         return err.code or 1
     ctl.settings.startup_lines[n] = block
+    ctl.runner.eeprom_write(len(block) + 2)
     return 0
 
 

@@ -85,7 +85,8 @@ def test_close_after_lines_drops_the_port(grbl_sim, connect):
 def test_drop_byte_corrupts_one_line(grbl_sim, connect):
     sim = grbl_sim(time_scale=50)
     c = connect(sim)
-    base = sim.snapshot()["bytes_received"]           # the client's reset byte came first
+    assert sim.wait(lambda s: s["bytes_received"] == 1)   # the client's reset byte came first
+    base = 1
     sim.faults.drop_byte_at = base + len("G1 X-1 F600\n") + 4     # the '-' of "G1 X-2"
     assert c.command("G1 X-1 F600") == ["ok"]
     assert c.command("G1 X-2") == ["ok"]                # became "G1 X2": still valid G-code
@@ -98,7 +99,8 @@ def test_drop_byte_corrupts_one_line(grbl_sim, connect):
 def test_garbled_newline_merges_two_lines(grbl_sim, connect):
     sim = grbl_sim(time_scale=50)
     c = connect(sim)
-    base = sim.snapshot()["bytes_received"]
+    assert sim.wait(lambda s: s["bytes_received"] == 1)
+    base = 1
     sim.faults.garble_byte_at = base + len("G1 X-1 F600")        # '\n' (0x0A) -> 0x0B: whitespace
     c.write(b"G1 X-1 F600\nG1 X-2\n")
     assert c.readline() == "error:24"                   # "G1X-1F600G1X-2": two motion commands
@@ -123,3 +125,23 @@ def test_stall_freezes_the_link_while_motion_goes_on(grbl_sim, connect):
     r = c.status()
     x = float(r.split("MPos:")[1].split(",")[0])
     assert x < -5                                      # motion went on during the stall
+
+
+def test_eeprom_writes_lose_bytes_unless_send_response(grbl_sim, connect):
+    sim = grbl_sim(time_scale=1, eeprom_byte_time=0.0034)   # ATmega328p: ~44 ms for a G10 L2
+    c = connect(sim)
+    # send-response: nothing is lost, the ok simply comes after the write
+    t0 = time.monotonic()
+    assert c.command("G10 L2 P1 X-10") == ["ok"]
+    assert time.monotonic() - t0 >= 0.04
+    assert c.command("$110=600") == ["ok"]
+    assert sim.snapshot()["eeprom_lost"] == 0
+    # streaming behind an EEPROM write: the bytes that arrive meanwhile are lost
+    c.write(b"G10 L2 P2 X-20\n")
+    time.sleep(0.01)                                    # the next lines follow without waiting for ok
+    c.write(b"G0 X-1\nG0 X-2\nG0 X-3\n")
+    replies = []
+    while (r := c.readline(timeout=0.5)) is not None:
+        replies.append(r)
+    assert replies[0] == "ok" and len(replies) < 4
+    assert sim.snapshot()["eeprom_lost"] > 0

@@ -274,6 +274,11 @@ def test_baud_pacing_is_not_faster_than_the_wire(grbl_sim, connect, stream):
     assert stream(c, lines) == ["ok"] * 40
     elapsed = time.monotonic() - t0
     assert elapsed >= 0.85 * 840 / 960
+    t0 = time.monotonic()
+    settings = c.command("$$")                          # the other direction: ~350 bytes out
+    elapsed = time.monotonic() - t0
+    nbytes = sum(len(s) + 2 for s in settings)
+    assert nbytes > 300 and elapsed >= 0.85 * nbytes / 960
 
 
 def test_safety_door_stops_and_restores_with_delay(grbl_sim, connect):
