@@ -11,18 +11,31 @@ from cellctl.flatten.develop import develop_curve, develop_grid
 from cellctl.flatten.energy import Energy
 from cellctl.flatten.grid import IsoGrid
 from cellctl.flatten.metrics import DEFINITIONS, DistortionRow, distortion_row, format_table
+from cellctl.flatten.pattern import Pattern, dxf_text, write_dxf
+from cellctl.flatten.pipeline import Flattening, flatten_grid, flatten_mesh, flatten_surface, stretch_report, summary
 from cellctl.flatten.solve import SolveOptions, SolveResult, minimise
+from cellctl.flatten.topology import check_disk
 
 __all__ = [
     "DEFINITIONS",
     "DistortionRow",
     "Energy",
+    "Flattening",
     "IsoGrid",
+    "Pattern",
     "SolveOptions",
     "SolveResult",
+    "check_disk",
     "develop_curve",
     "develop_grid",
     "distortion_row",
+    "dxf_text",
+    "flatten_grid",
+    "flatten_mesh",
+    "flatten_surface",
     "format_table",
     "minimise",
+    "stretch_report",
+    "summary",
+    "write_dxf",
 ]

@@ -45,7 +45,7 @@ def _row_kron(bu: sp.csr_matrix, bv: sp.csr_matrix, kv: int) -> sp.csr_matrix:
     count_v = np.bincount(rv, minlength=n)
     rep = count_v[ru]
     rows = np.repeat(ru, rep)
-    offs = np.concatenate([np.arange(c) for c in rep]) if len(rep) else np.zeros(0, np.int64)
+    offs = np.arange(int(rep.sum())) - np.repeat(np.cumsum(rep) - rep, rep)
     idx_v = np.repeat(start_v[ru], rep) + offs
     cols = np.repeat(cu, rep) * kv + cv[idx_v]
     vals = np.repeat(xu, rep) * xv[idx_v]

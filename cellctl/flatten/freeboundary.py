@@ -11,6 +11,8 @@ Lengths mm.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -155,7 +157,7 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
 
 
 def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray,
-                        score=None) -> tuple[np.ndarray, str]:
+                        score: Callable[[np.ndarray], float] | None = None) -> tuple[np.ndarray, str]:
     """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then
     fold-free ARAP iterations from it, kept if ``score(x)`` (lower is better; default
     none: ARAP preferred) says it is better."""
