@@ -68,6 +68,7 @@ class GrblController:
         self.hold_complete = False       # SUSPEND_HOLD_COMPLETE
         self.jog_cancel = False          # SUSPEND_JOG_CANCEL
         self.door_restore_until: float | None = None
+        self.door_ajar = False
         self.locked = False              # critical event: only reset gets through
         self.soft_limit = False
         self.pending_soft_limit = False  # soft limit hit while moving: stopping, then ALARM:2
@@ -141,7 +142,7 @@ class GrblController:
         self.ring.clear()
         self._line.clear()
         self.rt.clear()
-        self.hold_complete = self.jog_cancel = False
+        self.hold_complete = self.jog_cancel = self.door_ajar = False
         self.door_restore_until = None
         self.spindle_stop_ovr = False
         self.f_ovr, self.r_ovr, self.s_ovr = 100, 100, 100
@@ -249,6 +250,7 @@ class GrblController:
                 self.hold_complete = True
             if rx.CMD_SAFETY_DOOR in hold_cmds:
                 self.send(report.msg(report.MSG_CHECK_DOOR))
+                self.door_ajar = True    # SUSPEND_SAFETY_DOOR_AJAR: a jog being cancelled ends in Door
                 if not self.jog_cancel:
                     self.door_restore_until = None
                     self.state = "Door"
@@ -272,6 +274,7 @@ class GrblController:
 
     def _resume_motion(self) -> None:
         self.spindle_stop_ovr = False
+        self.door_ajar = False
         self.hold_complete = False
         self.door_restore_until = None
         if self.machine.moving():
@@ -316,10 +319,8 @@ class GrblController:
             m.stop_dead()
             self.interp.position = m.position
             self.jog_cancel = False
-            self.hold_complete = False
-            self.state = "Door" if self.state == "Door" else "Idle"
-            if self.state == "Door":
-                self.hold_complete = True
+            self.hold_complete = self.door_ajar
+            self.state = "Door" if self.door_ajar else "Idle"
             return
         if self.state in ("Run", "Jog") and not m.moving():
             self.state = "Idle"

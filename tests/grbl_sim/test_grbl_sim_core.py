@@ -140,3 +140,17 @@ def test_spindle_stop_override_toggles_in_hold_only():
     assert ctl.runner.spindle_rpm() == 880
     _run(ctl, bytes([0xA0]))
     assert ctl.interp.state.coolant == "M8" and ctl.runner.coolant_flags() == "F"
+
+
+def test_door_during_a_jog_cancels_it_and_ends_in_door():
+    ctl = GrblController(SimConfig())
+    ctl.take_output()
+    assert _run(ctl, b"$J=G91 X-50 F600\n", 0.5) == "ok\r\n"
+    assert ctl.state == "Jog"
+    out = _run(ctl, bytes([0x84]), 0.01)
+    assert out == "[MSG:Check Door]\r\n" and ctl.state == "Jog"      # stays Jog while decelerating
+    ctl.step(3.0)
+    assert ctl.status_state() == "Door:0"
+    assert ctl.log.records[-1]["partial"] is True and ctl.log.records[-1]["mode"] == "$J"
+    _run(ctl, b"~", 0.1)
+    assert ctl.status_state() == "Idle"                  # nothing left to resume, no spindle to restore
