@@ -201,7 +201,12 @@ def _add_entity(col: _Collector, ent: DXFGraphic, top: DXFGraphic | None, layer:
             a0 = ent.dxf.start_angle
             span = (ent.dxf.end_angle - a0) % 360.0 or 360.0
             angles = [a0, a0 + span / 2, a0 + span]
-        v = list(ent.vertices(angles))  # WCS, through the OCS
+        if turn > 0:  # OCS == WCS: the points directly
+            cx, cy, _ = ent.dxf.center
+            r = ent.dxf.radius
+            v = [(cx + r * np.cos(np.radians(a)), cy + r * np.sin(np.radians(a))) for a in angles]
+        else:
+            v = list(ent.vertices(angles))  # WCS, through the OCS
         half = float(np.tan(np.radians(angles[1] - angles[0]) / 4.0)) * turn
         col.add(v[0], v[1], half, src)
         col.add(v[1], v[2], half, src)

@@ -138,8 +138,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
             warnings.append(off.message)
         if off.status == "vanished":
             vanished.append(off.message)
-        for p in off.paths:
-            cuts.append(Cut(c.role, c.part, oriented(p, c.role), src=int(p.src[0])))
+        for p, reg in zip(off.paths, off.regions or [None] * len(off.paths)):
+            cuts.append(Cut(c.role, c.part, oriented(p, c.role), src=int(p.src[0]), region=reg))
             owner_contour.append(off.contour)
     if opt.cut_open:
         for c in open_chains:
@@ -161,8 +161,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
             items.append(Item(candidates(cut.path, vertices=with_vertices), True, after))
     start = np.zeros(2)
     if opt.optimise:
-        tour = plan_tour(items, (0.0, 0.0))
-        nn_fixed = nearest_neighbour(items, start, fixed_start=True)
+        tour = plan_tour(items, (0.0, 0.0), budget_s=min(2.0, 0.2 + 1e-4 * len(items)))
+        nn_fixed = nearest_neighbour(items, start, fixed_start=True) if len(items) <= 5000 else None
     else:
         tour = None
     file_order = travel_length(items, _file_order(items), [0] * len(items), start)
@@ -200,7 +200,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "vanished": vanished, "repairs": drw.repairs,
         "ignored_entities": dict(drw.ignored), "layers": drw.layers,
         "travel_file_order_mm": file_order,
-        "travel_nearest_fixed_mm": nn_fixed.travel if opt.optimise else None,
+        "travel_nearest_fixed_mm": nn_fixed.travel if opt.optimise and nn_fixed else None,
         "tolerances_mm": {"gap": tol.gap, "chord": tol.chord, "arc_fit": tol.arc_fit, "duplicate": tol.duplicate},
         "warnings": warnings,
     })

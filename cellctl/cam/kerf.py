@@ -27,6 +27,7 @@ class Offset:
     paths: list[Segments]
     status: str = "ok"          # ok | vanished | split
     message: str = ""
+    regions: list[shapely.Polygon] | None = None  # the area inside each path (for lead checks)
 
 
 def _quad_segs(radius: float, chord: float) -> int:
@@ -53,7 +54,7 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
                    sources: list[Source]) -> Offset:
     """Offset contour ``c`` outward (outer) or inward (hole) by ``radius`` mm."""
     if radius <= 0:
-        return Offset(index, [c.seg])
+        return Offset(index, [c.seg], regions=[c.polygon])
     src = int(c.seg.src[0])
     dist = radius if c.role == "outer" else -radius
     geom = c.polygon.buffer(dist, quad_segs=_quad_segs(radius, chord), join_style="round")
@@ -62,7 +63,7 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
     if not rings:
         return Offset(index, [], "vanished",
                       f"{c.role} {where} ({c.area:.3f} mm^2) vanishes under a {2 * radius:.3f} mm kerf: not cut")
-    paths = []
+    paths, regions = [], []
     for ring in rings:
         seg = fit_polyline(ring, arc_fit, src, mid_tol=arc_fit + chord)
         if len(seg) == 0:
@@ -70,10 +71,12 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
         if signed_area(seg) < 0:
             seg = seg.reversed()
         paths.append(seg)
+        regions.append(shapely.Polygon(ring))
     if len(paths) > 1:
         return Offset(index, paths, "split",
-                      f"{c.role} {where} splits into {len(paths)} pieces under a {2 * radius:.3f} mm kerf")
-    return Offset(index, paths)
+                      f"{c.role} {where} splits into {len(paths)} pieces under a {2 * radius:.3f} mm kerf",
+                      regions)
+    return Offset(index, paths, regions=regions)
 
 
 def compensate(contours: list[Contour], kerf: float, chord: float, arc_fit: float,

@@ -66,6 +66,7 @@ def nearest_neighbour(items: list[Item], start: np.ndarray, fixed_start: bool = 
     done = np.zeros(n, dtype=bool)
     alive = np.ones(len(pts), dtype=bool)
     tree, tree_idx = cKDTree(pts), np.arange(len(pts))
+    n_alive = len(pts)
     order, choice = [], [0] * n
     p = np.asarray(start, dtype=float)
     total = 0.0
@@ -91,11 +92,12 @@ def nearest_neighbour(items: list[Item], start: np.ndarray, fixed_start: bool = 
         choice[i] = c
         done[i] = True
         alive[offs[i]:offs[i + 1]] = False
+        n_alive -= int(offs[i + 1] - offs[i])
         if items[i].after >= 0:
             pending[items[i].after] -= 1
         total += float(np.hypot(*(pts[found] - p)))
         p = _exit(items, i, c)
-        if len(order) < n and alive.sum() < 0.5 * len(tree_idx):
+        if len(order) < n and n_alive < 0.5 * len(tree_idx):
             tree_idx = np.nonzero(alive)[0]
             tree = cKDTree(pts[tree_idx])
     return Tour(order, choice, total)

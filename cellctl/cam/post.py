@@ -31,8 +31,18 @@ def sanitize_comment(text: str, limit: int = 60) -> str:
 
 
 def _num(v: float) -> str:
-    s = f"{v:.4f}".rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
+    """A coordinate at 0.1 um resolution (mm), shortest form: ``12.5``, ``-3``, ``0.0001``."""
+    r = round(v, 4)
+    if r == int(r):
+        return str(int(r))
+    return repr(r)
+
+
+def _nums(values: np.ndarray) -> list[str]:
+    """:func:`_num` of a whole array (the hot loop of G-code output)."""
+    r = np.round(values, 4)
+    ints = r == np.trunc(r)
+    return [str(int(x)) if i else repr(x) for x, i in zip(r.tolist(), ints.tolist())]
 
 
 @dataclass
@@ -86,6 +96,7 @@ class Emitter:
         self.feed = -1.0
         self.order = 0
         self.pierces = 0
+        self.xy_checked = False  # set when every path was checked at once (see emit_program)
 
     # -- checks -------------------------------------------------------------------------------------------
     def _refuse(self, point: tuple[float, float, float], src: int | None, what: str) -> None:
@@ -96,6 +107,9 @@ class Emitter:
 
     def check_path(self, seg: Segments, z: float, what: str) -> None:
         if len(seg) == 0:
+            return
+        if self.xy_checked:
+            self._check((float(seg.start[0, 0]), float(seg.start[0, 1]), z), int(seg.src[0]), what)
             return
         x0, y0, x1, y1 = bounds(seg)
         (ex0, ex1), (ey0, ey1), (ez0, ez1) = self.env.limits()
@@ -145,17 +159,14 @@ class Emitter:
         sagitta = np.abs(seg.bulge) * 0.5 * np.hypot(*(seg.end - seg.start).T)
         arc = sagitta > 2e-4
         ij = c - seg.start
-        out = self.lines
-        first = True
-        fword = f" F{_num(feed)}" if feed != self.feed else ""
-        for k, (ex, ey) in enumerate(seg.end.tolist()):
-            tail = fword if first else ""
-            first = False
-            if arc[k]:
-                g = "G3" if seg.bulge[k] > 0 else "G2"
-                out.append(f"{g} X{_num(ex)} Y{_num(ey)} I{_num(ij[k, 0])} J{_num(ij[k, 1])}{tail}")
-            else:
-                out.append(f"G1 X{_num(ex)} Y{_num(ey)}{tail}")
+        xs, ys = _nums(seg.end[:, 0]), _nums(seg.end[:, 1])
+        ii, jj = _nums(ij[:, 0]), _nums(ij[:, 1])
+        bul = seg.bulge.tolist()
+        body = [f"{('G3' if bul[k] > 0 else 'G2')} X{xs[k]} Y{ys[k]} I{ii[k]} J{jj[k]}" if a else
+                f"G1 X{xs[k]} Y{ys[k]}" for k, a in enumerate(arc.tolist())]
+        if feed != self.feed:
+            body[0] += f" F{_num(feed)}"
+        self.lines.extend(body)
         self.feed = feed
         self.pieces.append(Piece(kind, seg, self.pos[2], self.order))
         self.pos[0], self.pos[1] = float(seg.end[-1, 0]), float(seg.end[-1, 1])
@@ -237,6 +248,11 @@ def emit_program(cuts: list[Cut], points: list[tuple[float, float, int]], prof: 
     em.rapid_z(st.safe_z if st.mode != "laser" else st.cut_z)
     if st.mode == "router":
         em.raw(f"M3 S{_num(st.power)}")
+    everything = Segments.concat([s for c in cuts for s in (c.lead_in, c.path, c.lead_out)])
+    if len(everything):
+        x0, y0, x1, y1 = bounds(everything)
+        env = em.env
+        em.xy_checked = env.contains((x0, y0, em.pos[2])) and env.contains((x1, y1, em.pos[2]))
     for x, y, src in points:  # pierce / drill marks first
         em.order += 1
         em.rapid_xy(x, y, src)
@@ -266,10 +282,11 @@ def emit_program(cuts: list[Cut], points: list[tuple[float, float, int]], prof: 
 
 def program_stats(prog: Program) -> dict[str, float]:
     """Cut, lead, tab and travel lengths (mm) from the recorded pieces."""
-    out = {"cut_length_mm": 0.0, "lead_length_mm": 0.0, "tab_length_mm": 0.0, "travel_length_mm": 0.0}
     key = {"cut": "cut_length_mm", "lead": "lead_length_mm", "tab": "tab_length_mm", "rapid": "travel_length_mm"}
-    for p in prog.pieces:
-        out[key[p.kind]] += float(lengths(p.seg).sum())
+    out = {}
+    for kind, name in key.items():
+        segs = Segments.concat([p.seg for p in prog.pieces if p.kind == kind])
+        out[name] = float(lengths(segs).sum()) if len(segs) else 0.0
     return out
 
 

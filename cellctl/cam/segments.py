@@ -108,6 +108,22 @@ def point_at(start: Array, end: Array, bulge: float, frac: float) -> Array:
     return c + np.array([v[0] * ca - v[1] * sa, v[0] * sa + v[1] * ca])
 
 
+def sample(start: Array, end: Array, bulge: float, n: int) -> Array:
+    """``n + 1`` evenly spaced points (mm) along one segment, both ends included."""
+    start = np.asarray(start, dtype=float)
+    end = np.asarray(end, dtype=float)
+    f = np.linspace(0.0, 1.0, n + 1)
+    if bulge == 0:
+        return start + (end - start) * f[:, None]
+    chord = end - start
+    k = (1.0 - bulge * bulge) / (4.0 * bulge)
+    c = 0.5 * (start + end) + np.array([-chord[1], chord[0]]) * k
+    ang = 4.0 * np.arctan(bulge) * f
+    v = start - c
+    ca, sa = np.cos(ang), np.sin(ang)
+    return c + np.stack([v[0] * ca - v[1] * sa, v[0] * sa + v[1] * ca], axis=1)
+
+
 def split_bulge(bulge: float, frac: float) -> tuple[float, float]:
     """Bulges of the two pieces of an arc split at ``frac`` of its sweep."""
     q = np.arctan(bulge)  # sweep / 4
@@ -242,6 +258,6 @@ def circle(centre: tuple[float, float], radius: float, src: int, ccw: bool = Tru
     return Segments(np.array([p0, p1]), np.array([p1, p0]), np.array([b, b]), np.array([src, src]))
 
 
-__all__ = ["Source", "Segments", "sweep", "arc_geometry", "lengths", "point_at", "split_bulge",
+__all__ = ["Source", "Segments", "sweep", "sample", "arc_geometry", "lengths", "point_at", "split_bulge",
            "tangent_at_start", "tangent_at_end", "flatten", "bounds", "signed_area", "distance_to_segments",
            "circle"]

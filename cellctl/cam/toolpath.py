@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from cellctl.cam.segments import (Segments, flatten, lengths, point_at, split_bulge, tangent_at_end,
+from cellctl.cam.segments import (Segments, flatten, lengths, point_at, sample, split_bulge, tangent_at_end,
                                   tangent_at_start)
 
 
@@ -29,6 +29,7 @@ class Cut:
     tabs: list[tuple[float, float]] = field(default_factory=list)  # (from, to) arc length along path, mm
     src: int = 0
     note: str = ""
+    region: shapely.Polygon | None = None  # the area inside the path (part for outer, hole for hole)
 
 
 def oriented(seg: Segments, role: str) -> Segments:
@@ -85,37 +86,42 @@ def _lead_geometry(p: np.ndarray, t: np.ndarray, kind: str, size: float) -> tupl
 
 
 def add_leads(cut: Cut, kind: str, size: float, chord: float) -> None:
-    """Lead-in/out on the waste side; shortened up to three times where it would touch the part."""
+    """Lead-in/out on the waste side; shortened up to three times where it would touch the part.
+
+    A lead is accepted when every sample of it (chords within ``chord`` mm, its end on the contour
+    excluded) lies in the waste: outside the outline of an outer contour, inside a hole.
+    """
     if kind == "none" or size <= 0 or cut.role == "open":
         return
     path = cut.path
     p = path.start[0]
     t = tangent_at_start(path.start[0], path.end[0], float(path.bulge[0]))
     te = tangent_at_end(path.start[-1], path.end[-1], float(path.bulge[-1]))
-    ring = flatten(path, chord)
-    if len(ring) < 4:
-        return
-    region = shapely.Polygon(ring)
-    if not region.is_valid:
-        region = region.buffer(0)
-    inner = region.buffer(-1e-4)
-    outer = region.buffer(1e-4)
+    region = cut.region
+    if region is None:
+        ring = flatten(path, chord)
+        if len(ring) < 4:
+            return
+        region = shapely.Polygon(ring)
+    shapely.prepare(region)
     for k in range(4):
         sz = size / (2**k)
         lin, _ = _lead_geometry(p, t, kind, sz)
         _, lout = _lead_geometry(p, te, kind, sz)
-        pts_in = shapely.LineString(flatten(lin, chord)[:-1].tolist() + [p.tolist()])
-        pts_out = shapely.LineString([p.tolist()] + flatten(lout, chord)[1:].tolist())
-        if cut.role == "outer":
-            ok = not inner.intersects(pts_in) and not inner.intersects(pts_out)
-        else:
-            ok = outer.contains(pts_in) and outer.contains(pts_out)
+        samples = np.vstack([_samples(lin, chord)[:-1], _samples(lout, chord)[1:]])
+        inside = shapely.contains_xy(region, samples[:, 0], samples[:, 1])
+        ok = not inside.any() if cut.role == "outer" else bool(inside.all())
         if ok:
             cut.lead_in, cut.lead_out = lin, lout
             if k:
                 cut.note = f"lead shortened to {sz:.3f} mm to stay in the waste"
             return
     cut.note = "no room for a lead on the waste side: pierced on the contour"
+
+
+def _samples(lead: Segments, chord: float) -> np.ndarray:
+    """17 points (mm) evenly along a one-segment lead, both ends included."""
+    return sample(lead.start[0], lead.end[0], float(lead.bulge[0]), 16)
 
 
 def add_tabs(cut: Cut, count: int, width: float) -> None:
