@@ -24,6 +24,7 @@ from cellctl.photogrammetry.matching import MatchSettings, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, BrownModel
+from cellctl.photogrammetry.rotation import rotation_matrices
 
 log = logging.getLogger(__name__)
 
@@ -146,11 +147,7 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     stats["adjust_s"] = time.perf_counter() - t2
     n = tracks.n_points
     counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
-    initial = np.bincount(tracks.obs_point, minlength=n)
-    # a dot whose observations mostly disagree (cut by an edge, partly hidden) has no single centre
-    unstable = counts < s.keep_fraction * initial
-    good = (counts >= 2) & ~unstable
-    stats["dropped_unstable_points"] = int((unstable & (counts >= 2)).sum())
+    good = counts >= 2
     sd = point_precision(prob, result)[:n]
     new_poses = [ViewPose(p.name, result.cams[i, :3].copy(), result.cams[i, 3:].copy(), p.rms_px, p.n_markers)
                  for i, p in enumerate(poses)]
@@ -169,7 +166,6 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
 
 
 def _rodrigues(rvec: np.ndarray) -> np.ndarray:
-    from cellctl.photogrammetry.rotation import rotation_matrices
     return rotation_matrices(np.asarray(rvec, float).reshape(1, 3))[0]
 
 
@@ -205,8 +201,12 @@ def _adjust(poses, tracks, dot_uv, cv, cp, cuv, ctrl_xyz, cam, s: ReconSettings,
         keep_dot[idx_d[bad_d]] = False
         keep_ctrl[idx_c[bad_c]] = False
         rejected += int(bad_d.sum() + bad_c.sum())
-    # a point left with one observation is not determined: drop it from the final adjustment
-    keep_dot &= np.bincount(tracks.obs_point[keep_dot], minlength=n)[tracks.obs_point] >= 2
+    # a dot whose observations mostly disagree (cut by an edge, partly hidden) has no single centre,
+    # and a point left with one observation is not determined: both leave the final adjustment
+    counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
+    unstable = (counts < s.keep_fraction * np.bincount(tracks.obs_point, minlength=n)) & (counts >= 2)
+    keep_dot &= (counts[tracks.obs_point] >= 2) & ~unstable[tracks.obs_point]
+    stats["dropped_unstable_points"] = int(unstable.sum())
     # final, plain least squares on the kept observations with the estimated precisions
     prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view[keep_dot], cv[keep_ctrl]],
                      np.r_[tracks.obs_point[keep_dot], n + cp[keep_ctrl]], np.vstack([dot_uv[keep_dot], cuv[keep_ctrl]]),
