@@ -76,6 +76,7 @@ class GrblController:
         self.homing_until: float | None = None
         self.homing_target: tuple[float, float, float] | None = None
         self.status_deferred = False
+        self._last_pins = ""
         # the line being assembled (protocol_main_loop's line[] and flags)
         self._line: list[str] = []
         self._after_cr = False
@@ -157,6 +158,34 @@ class GrblController:
             self.state = "Idle"
         self.power_up()
 
+    # ---------------------------------------------------------------- limit switches
+    def pins(self) -> str:
+        """Limit switches pressed (``Pn:`` letters): each axis has one at its homing end.
+
+        The switch of an axis triggers beyond 0 (homing towards +) or beyond -max_travel ($23 bit
+        set) in the physical frame, i.e. the machine frame homing establishes.
+        """
+        travel = self.settings.max_travel()
+        mask = int(self.settings[23])
+        out = ""
+        for a, (p, o) in enumerate(zip(self.machine.position, self.phys_offset)):
+            phys = p + o
+            if (phys < -travel[a] - 1e-6) if mask & (1 << a) else (phys > 1e-6):
+                out += "XYZ"[a]
+        return out
+
+    def _limit_switches(self) -> None:
+        """Hard limits ($21): a switch that closes during motion stops everything, ALARM:1, locked."""
+        pins = self.pins()
+        new = set(pins) - set(self._last_pins)
+        self._last_pins = pins
+        if not new or not self.settings[21] or self.state == "Home" or self.locked:
+            return
+        self.machine.stop_dead()
+        self.runner.abort()
+        self.pending_soft_limit = False
+        self.alarm(ALARM_HARD_LIMIT, critical=True)
+
     def alarm(self, code: int, critical: bool) -> None:
         """Raise ``ALARM:code``; a critical one (limits) locks until reset."""
         self.state = "Alarm"
@@ -208,6 +237,7 @@ class GrblController:
     def _slice(self, dt: float) -> None:
         self.now += dt
         self.machine.advance(dt)
+        self._limit_switches()
         if self.reset_at is not None:
             if self.now >= self.reset_at - 1e-12:
                 self._finish_reset()
@@ -350,6 +380,7 @@ class GrblController:
             feed_rate=m.speed, spindle_speed=self.runner.spindle_rpm(),
             overrides=(self.f_ovr, self.r_ovr, self.s_ovr),
             spindle=self.runner.spindle_flag(), coolant=self.runner.coolant_flags(), busy=busy,
+            pins=self.pins(),
         )
         return report.status_report(inputs, self.counters)
 

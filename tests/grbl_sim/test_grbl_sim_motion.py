@@ -323,3 +323,24 @@ def test_sleep_then_reset_gives_alarm(grbl_sim, connect):
     assert c.readline(timeout=0.2) is None              # nothing is processed while asleep
     c.write(b"\x18")
     assert c.wait_for(lambda s: s.startswith("[MSG:")) == ["Grbl 1.1h ['$' for help]", "[MSG:'$H'|'$X' to unlock]"]
+
+
+def test_hard_limit_switch_alarm_and_pin_state(grbl_sim, connect):
+    # unhomed machine standing 10 mm from the X switch: MPos X reads 0, the switch is at MPos +10
+    sim = grbl_sim(time_scale=20, settings={21: 1}, power_on_position=(-10.0, -100.0, -5.0))
+    c = connect(sim)
+    c.write("G1 X30 F600\n")
+    got = c.wait_for(lambda s: s.startswith("[MSG:"), timeout=20)
+    assert got == ["ok", "ALARM:1", "[MSG:Reset to continue]"]
+    c.write(b"?")
+    assert c.readline(timeout=0.3) is None             # locked like a soft limit
+    c.write(b"\x18")
+    assert c.wait_for(lambda s: s.startswith("[MSG:")) == ["Grbl 1.1h ['$' for help]", "[MSG:'$H'|'$X' to unlock]"]
+    r = c.status()
+    assert r.startswith("<Alarm|") and "|Pn:X" in r     # still on the switch
+    assert 10.0 <= _mpos(r)[0] < 10.2
+    assert sim.executed[-1]["partial"] is True
+    assert c.command("$X")[-1] == "ok"
+    assert c.command("G1 X5 F600") == ["ok"]            # moving off the switch is allowed
+    _wait_state(c, "Idle")
+    assert "Pn:" not in c.status()
