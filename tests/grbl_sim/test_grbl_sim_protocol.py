@@ -187,3 +187,21 @@ def test_line_number_and_inch_reports(grbl_sim, connect):
     assert r.startswith("<Idle|MPos:-0.7874,0.0000,0.0000|FS:0.0,0")   # 20 mm in inches, 4 decimals
     assert "|Ln:" not in r                                                # no block executing
     assert sim.executed[0]["line"] == 42
+
+
+def test_restore_commands_reset_the_controller(grbl_sim, connect):
+    c = connect(grbl_sim(time_scale=10, settings={110: 3000}))
+    assert c.command("G10 L2 P1 X-5") == ["ok"]
+    assert c.command("$N0=G91") == ["ok"]
+    c.write(b"$RST=#\n")
+    assert c.wait_for(lambda s: s.startswith("Grbl")) == ["[MSG:Restoring defaults]", "ok", "Grbl 1.1h ['$' for help]"]
+    assert c.readline() == ">G91:ok"                    # startup lines survive $RST=#
+    assert c.command("$#")[0] == "[G54:0.000,0.000,0.000]"
+    assert "$110=3000.000" in c.command("$$")
+    c.write(b"$RST=$\n")
+    c.wait_for(lambda s: s.startswith("Grbl"))
+    assert c.readline() == ">G91:ok"
+    assert "$110=500.000" in c.command("$$")
+    c.write(b"$RST=*\n")
+    c.wait_for(lambda s: s.startswith("Grbl"))
+    assert c.command("$N") == ["$N0=", "$N1=", "ok"]
