@@ -21,7 +21,7 @@ from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
 from cellctl.flatten.grid import IsoGrid
-from cellctl.flatten.solve import SolveOptions, SolveResult, minimise
+from cellctl.flatten.solve import SolveOptions, SolveResult, grid_nested_dissection, minimise
 from cellctl.flatten.surface import delaunay_mesh
 from cellctl.flatten.topology import check_disk
 
@@ -90,7 +90,7 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
     faces = grid.faces()
     energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain)
     x0 = develop_grid(grid)
-    res = minimise(energy, x0, options)
+    res = minimise(energy, x0, options, grid_nested_dissection(*grid.shape))
     nu, nv = grid.shape
     x = res.x
     xg = x.reshape(nu, nv, 2)

@@ -51,24 +51,69 @@ class _LaggedSolver:
     of conjugate gradients for later systems (the Jacobian changes little from step to step) and
     refreshed only when CG does not converge in ``max_cg`` iterations."""
 
-    def __init__(self, rtol: float = 1e-6, max_cg: int = 8) -> None:
+    def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8) -> None:
         self.lu: spla.SuperLU | None = None
+        self.perm = ordering
         self.rtol = rtol
         self.max_cg = max_cg
         self.factorisations = 0
 
+    def _lu_solve(self, b: np.ndarray) -> np.ndarray:
+        assert self.lu is not None
+        if self.perm is None:
+            return self.lu.solve(b)
+        out = np.empty_like(b)
+        out[self.perm] = self.lu.solve(b[self.perm])
+        return out
+
     def solve(self, a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
         if self.lu is not None:
-            pre = spla.LinearOperator(a.shape, matvec=self.lu.solve, dtype=float)
-            x, info = spla.cg(a, b, x0=self.lu.solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
+            pre = spla.LinearOperator(a.shape, matvec=self._lu_solve, dtype=float)
+            x, info = spla.cg(a, b, x0=self._lu_solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
             if info == 0 and np.all(np.isfinite(x)):
                 return x
         try:
-            self.lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            if self.perm is None:
+                self.lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            else:
+                self.lu = spla.splu(a[self.perm][:, self.perm].tocsc(), permc_spec="NATURAL",
+                                    options={"SymmetricMode": True})
         except RuntimeError as err:  # exactly singular despite damping
             raise GeometryError(f"flattening: normal equations singular ({err})") from err
         self.factorisations += 1
-        return self.lu.solve(b)
+        return self._lu_solve(b)
+
+
+def grid_nested_dissection(n_u: int, n_v: int, leaf: int = 8) -> np.ndarray:
+    """Nested-dissection elimination order of the 2 * n_u * n_v unknowns of a grid layout.
+
+    The grid is cut recursively across its longer side along one grid line (a separator: the energy
+    couples only nodes of one quad), the two halves ordered first and the separator last; both
+    coordinates of a node stay together. Less fill than minimum degree on large grids.
+    """
+    idx = np.arange(n_u * n_v).reshape(n_u, n_v)
+    parts: list[np.ndarray] = []
+    stack: list[tuple[int, int, int, int, bool]] = [(0, n_u, 0, n_v, False)]
+    while stack:                       # iterative post-order: halves first, then the separator
+        i0, i1, j0, j1, emit_sep = stack.pop()
+        if emit_sep:
+            if i1 - i0 >= j1 - j0:
+                parts.append(idx[(i0 + i1) // 2, j0:j1].ravel())
+            else:
+                parts.append(idx[i0:i1, (j0 + j1) // 2].ravel())
+            continue
+        if (i1 - i0) * (j1 - j0) <= leaf * leaf or min(i1 - i0, j1 - j0) < 3:
+            parts.append(idx[i0:i1, j0:j1].ravel())
+            continue
+        stack.append((i0, i1, j0, j1, True))
+        if i1 - i0 >= j1 - j0:
+            m = (i0 + i1) // 2
+            stack += [(m + 1, i1, j0, j1, False), (i0, m, j0, j1, False)]
+        else:
+            m = (j0 + j1) // 2
+            stack += [(i0, i1, m + 1, j1, False), (i0, i1, j0, m, False)]
+    nodes = np.concatenate(parts)
+    return np.stack([2 * nodes, 2 * nodes + 1], 1).ravel()
 
 
 def max_fold_free_step(faces: np.ndarray, x: np.ndarray, dx: np.ndarray) -> float:
@@ -102,8 +147,13 @@ def max_fold_free_step(faces: np.ndarray, x: np.ndarray, dx: np.ndarray) -> floa
     return float(t.min()) if len(t) else np.inf
 
 
-def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOptions()) -> SolveResult:
-    """Minimise ``energy`` from the fold-free layout ``x0`` (n, 2) mm; never accepts a fold."""
+def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOptions(),
+             ordering: np.ndarray | None = None) -> SolveResult:
+    """Minimise ``energy`` from the fold-free layout ``x0`` (n, 2) mm; never accepts a fold.
+
+    ``ordering``: an elimination order of the 2n unknowns for the sparse factorisation (e.g. the
+    grid's nested dissection, :func:`grid_nested_dissection`); default SuperLU's minimum degree.
+    """
     x = np.array(x0, dtype=float)
     flipped = energy.flipped(x)
     if len(flipped):
@@ -113,7 +163,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
     r = energy.residuals(x)
     cost = 0.5 * float(r @ r)
     mu = options.mu0
-    linear = _LaggedSolver()
+    linear = _LaggedSolver(ordering)
     rejects = 0
     it = 0
     while it < options.max_iter and cost > options.cost_floor:
