@@ -60,15 +60,16 @@ def rotate_to(seg: Segments, cand: int) -> Segments:
     """The closed path starting at candidate ``cand`` (vertex k, or midpoint of segment k - n)."""
     n = len(seg)
     if cand < n:
-        idx = np.r_[cand:n, 0:cand]
-        return seg.take(idx)
+        return seg.take((np.arange(n) + cand) % n)
     k = cand - n
-    m = point_at(seg.start[k], seg.end[k], float(seg.bulge[k]), 0.5)
+    m = _mid_vec(seg.take(np.array([k])))[0]
     b1, b2 = split_bulge(float(seg.bulge[k]), 0.5)
-    head = Segments(np.array([m]), seg.end[k:k + 1].copy(), np.array([b2]), seg.src[k:k + 1].copy())
-    tail = Segments(seg.start[k:k + 1].copy(), np.array([m]), np.array([b1]), seg.src[k:k + 1].copy())
-    rest = seg.take(np.r_[k + 1:n, 0:k])
-    return Segments.concat([head, rest, tail])
+    rest = (np.arange(1, n) + k) % n  # segments after k, wrapping round to the one before it
+    start = np.vstack([m[None], seg.start[rest], seg.start[k:k + 1]])
+    end = np.vstack([seg.end[k:k + 1], seg.end[rest], m[None]])
+    bulge = np.concatenate([[b2], seg.bulge[rest], [b1]])
+    src = np.concatenate([seg.src[k:k + 1], seg.src[rest], seg.src[k:k + 1]])
+    return Segments(start, end, bulge, src)
 
 
 def _lead_geometry(p: np.ndarray, t: np.ndarray, kind: str, size: float) -> tuple[Segments, Segments]:
@@ -110,7 +111,13 @@ def add_leads(cut: Cut, kind: str, size: float, chord: float) -> None:
         _, lout = _lead_geometry(p, te, kind, sz)
         samples = np.vstack([_samples(lin, chord)[:-1], _samples(lout, chord)[1:]])
         inside = shapely.contains_xy(region, samples[:, 0], samples[:, 1])
-        ok = not inside.any() if cut.role == "outer" else bool(inside.all())
+        wrong = inside if cut.role == "outer" else ~inside
+        if wrong.any():  # the region is a chord polygon: a sample within 2 chords of its edge is on the edge
+            pts = shapely.points(samples[wrong])
+            wrong_far = shapely.distance(region.exterior, pts) > 2 * chord
+            ok = not bool(np.any(wrong_far))
+        else:
+            ok = True
         if ok:
             cut.lead_in, cut.lead_out = lin, lout
             if k:

@@ -36,6 +36,21 @@ def error_text(code: int | None) -> str:
     return GRBL_ERRORS.get(code or -1, "unknown error") if code is not None else "unknown error"
 
 
+#: s from a hold/resume to the status query that confirms it
+STATUS_AFTER_INTENT_S = 0.01
+#: s between override bytes (Grbl merges identical requests that arrive before its main loop runs)
+OVR_SPACING_S = 0.03
+
+
+def _apply_override(kind: str, current: int, byte: int) -> int:
+    """The override value after one real-time byte (realtime_cmds.md), clamped to Grbl's limits."""
+    if kind == "rapid":
+        return {RT.RAPID_100[0]: 100, RT.RAPID_50[0]: 50, RT.RAPID_25[0]: 25}[byte]
+    base = RT.FEED_100[0] if kind == "feed" else RT.SPINDLE_100[0]
+    delta = {0: None, 1: 10, 2: -10, 3: 1, 4: -1}[byte - base]
+    return 100 if delta is None else max(10, min(200, current + delta))
+
+
 def alarm_text(code: int | None) -> str:
     return GRBL_ALARMS.get(code or -1, "unknown alarm") if code is not None else "unknown alarm"
 
@@ -82,6 +97,10 @@ class GrblMachine(MachineBackend):
         self._idle_reports = 0          # consecutive Idle reports since the last ack
         self._leaving_check = False
         self._finishing = False
+        self._ovr_target: dict[str, int] = {}
+        self._ovr_expect: list[int] = [100, 100, 100]
+        self._ovr_sent_t = 0.0
+        self._status_due: float | None = None
 
     # ------------------------------------------------------------ connection
     def connect(self) -> None:
@@ -188,6 +207,7 @@ class GrblMachine(MachineBackend):
             r = link.get(0.0)
         self._send_lines()
         self._send_command()
+        self._drive_overrides(now)
         self._poll(now)
         self._check_progress(now)
         if self._job is not None and self._job.observer is not None:
@@ -223,7 +243,9 @@ class GrblMachine(MachineBackend):
 
     def _poll(self, now: float) -> None:
         assert self.link is not None
-        if now - self._last_poll >= self.poll_interval:
+        due = self._status_due is not None and now >= self._status_due
+        if due or now - self._last_poll >= self.poll_interval:
+            self._status_due = None
             self.link.send_realtime(RT.STATUS)
             self._last_poll = now
             if self._poll_out_since is None:
@@ -262,6 +284,7 @@ class GrblMachine(MachineBackend):
             log.warning("%s", msg)
         self._poll_out_since = None
         self._last_status_t = now
+        self._sync_overrides(now)
         if self._job is not None and self._job.observer is not None and self.status.mpos is not None \
                 and self._job_state in (JOB_RUNNING, JOB_HOLD):
             line = self._streamer.last_acked.source if self._streamer and self._streamer.last_acked else 0
@@ -351,7 +374,7 @@ class GrblMachine(MachineBackend):
             self._streamer.halt(end_state)
         self.link.send_realtime(RT.HOLD)
         self._flush_pending = end_state
-        self._last_poll = 0.0   # ask for status now
+        self._ask_status_now()
 
     def _reset_and_flush(self, end_state: str) -> None:
         assert self.link is not None
@@ -407,13 +430,21 @@ class GrblMachine(MachineBackend):
             self._end_job(JOB_FINISHED, f"finished: {s.acked + len(s.lost_acks)} lines{lost}")
 
     # -------------------------------------------------------------- intents
+    def _ask_status_now(self) -> None:
+        """One status query shortly after an operator intent; the 5 Hz schedule restarts from there.
+
+        Grbl reports a pending ``?`` before it acts on a ``!`` taken in the same pass
+        (protocol_exec_rt_system), so the query goes ``STATUS_AFTER_INTENT_S`` later.
+        """
+        self._status_due = time.monotonic() + STATUS_AFTER_INTENT_S
+
     def hold(self) -> None:
         self._need_link().send_realtime(RT.HOLD)
-        self._last_poll = 0.0
+        self._ask_status_now()
 
     def resume(self) -> None:
         self._need_link().send_realtime(RT.RESUME)
-        self._last_poll = 0.0
+        self._ask_status_now()
 
     def stop(self) -> None:
         self._need_link()
@@ -454,18 +485,45 @@ class GrblMachine(MachineBackend):
         self._need_link().send_realtime(RT.JOG_CANCEL)
 
     def override(self, kind: str, percent: int) -> None:
-        link = self._need_link()
-        current = self.status.overrides if self.status and self.status.overrides else (100, 100, 100)
+        """Aim the ``feed``/``rapid``/``spindle`` override at ``percent``; bytes go out from :meth:`service`.
+
+        Grbl keeps override requests as flags: the same byte twice before its main loop runs counts
+        once. So the steps (100 % reset, +-10, +-1) are sent one at a time, ``OVR_SPACING_S`` apart,
+        and re-aimed from the ``Ov:`` values the status reports give back.
+        """
+        self._need_link()
         idx = {"feed": 0, "rapid": 1, "spindle": 2}.get(kind)
         if idx is None:
             raise ConfigError(f"unknown override {kind!r}: feed, rapid or spindle")
         try:
-            data = override_bytes(kind, current[idx], percent)
+            override_bytes(kind, 100, percent)        # validates the range
         except ValueError as err:
             raise ConfigError(str(err)) from err
-        for b in data:
-            link.send_realtime(bytes([b]))
-        self._last_poll = 0.0
+        self._ovr_target[kind] = percent
+        self._drive_overrides(time.monotonic())
+
+    def _drive_overrides(self, now: float) -> None:
+        if not self._ovr_target or self.link is None or now - self._ovr_sent_t < OVR_SPACING_S:
+            return
+        for kind, target in list(self._ovr_target.items()):
+            idx = {"feed": 0, "rapid": 1, "spindle": 2}[kind]
+            current = self._ovr_expect[idx]
+            if current == target:
+                continue
+            step = override_bytes(kind, current, target)[:1]
+            self.link.send_realtime(step)
+            self._ovr_expect[idx] = _apply_override(kind, current, step[0])
+            self._ovr_sent_t = now
+            return
+
+    def _sync_overrides(self, now: float) -> None:
+        """Re-aim from the reported ``Ov:`` once no override byte is in transit."""
+        if self.status is None or self.status.overrides is None or now - self._ovr_sent_t < 0.15:
+            return
+        self._ovr_expect = list(self.status.overrides)
+        for kind, target in list(self._ovr_target.items()):
+            if self._ovr_expect[{"feed": 0, "rapid": 1, "spindle": 2}[kind]] == target:
+                del self._ovr_target[kind]
 
     def unlock(self, done: Callable[[Response], None] | None = None) -> None:
         self._alarm = None

@@ -117,8 +117,9 @@ class DotParams:
     of the top-hat structuring element, px (must exceed the largest dot diameter); min_surround: least
     ratio of the local background to the spot's peak level — a projected dot adds light to a lit
     surface (ratio = ambient / (ambient + projector), about 0.6 in the cell), whereas the white bits of a
-    printed target sit in black ink (ratio about 0.1); size_spread: a dot whose half-maximum area is
-    more than this factor from the frame's median dot area is rejected.  Shape figures (area px^2,
+    printed target sit in black ink (ratio about 0.1); size_spread, size_spread_up: a dot whose half-maximum
+    area is below the frame's median dot area / size_spread (foreshortening shrinks dots a lot) or
+    above median * size_spread_up (nearness enlarges them little) is rejected.  Shape figures (area px^2,
     elongation, fill) are measured on the half-maximum region of the background-subtracted spot.
     """
 
@@ -130,7 +131,8 @@ class DotParams:
     threshold: float | None = None
     background_px: int = 31
     min_surround: float = 0.3
-    size_spread: float = 4.0
+    size_spread: float = 5.0
+    size_spread_up: float = 2.5
 
 
 @dataclass(frozen=True)
@@ -199,7 +201,7 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
         x0, y0, bw, bh, area = (int(v) for v in stats[i])
         if area < params.min_area or area > 20 * params.max_area:
             continue
-        pad = 10
+        pad = max(10, (max(bw, bh) + 1) // 2)
         xa, ya, xb, yb = x0 - pad, y0 - pad, x0 + bw + pad, y0 + bh + pad
         if xa < 0 or ya < 0 or xb > w or yb > h:
             continue  # cut by the image border: its centroid would be biased
@@ -222,7 +224,7 @@ def _reject_odd_sizes(blobs: list[Blob], params: DotParams) -> list[Blob]:
     med = float(np.median(areas))
     out = []
     for b in blobs:
-        if b.accepted and not (med / params.size_spread <= b.area <= med * params.size_spread):
+        if b.accepted and not (med / params.size_spread <= b.area <= med * params.size_spread_up):
             b = Blob(b.x, b.y, b.area, b.contrast, b.elongation, b.fill, False, "size unlike the other dots")
         out.append(b)
     return out
@@ -242,8 +244,11 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     level = float(patch[py, px])
     if level <= base:
         return None
-    n0, lab0 = cv2.connectedComponents((comp & (patch > base + 0.5 * (level - base))).astype(np.uint8), connectivity=8)
+    n0, lab0 = cv2.connectedComponents((patch > base + 0.5 * (level - base)).astype(np.uint8), connectivity=8)
     spot0 = lab0 == lab0[py, px]
+    if spot0[0, :].any() or spot0[-1, :].any() or spot0[:, 0].any() or spot0[:, -1].any():
+        # the bright region runs out of the window: part of a larger bright area, not an isolated spot
+        return Blob(px, py, float(spot0.sum()), level - base, 1.0, 0.0, False, "not isolated")
     r_half = float(np.sqrt(spot0.sum() / np.pi))
     grow = int(np.ceil(0.6 * r_half + 2.5))
     core = cv2.dilate(spot0.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1,) * 2)).astype(bool)
@@ -267,8 +272,10 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     cx = float((wgt * xx).sum() / total)
     cy = float((wgt * yy).sum() / total)
     # shape from the half-maximum region around the peak
-    n_half, half_lab = cv2.connectedComponents((core & (sig > 0.5 * peak)).astype(np.uint8), connectivity=8)
+    n_half, half_lab = cv2.connectedComponents((sig > 0.5 * peak).astype(np.uint8), connectivity=8)
     half = half_lab == half_lab[py, px]
+    if (half & ~core).any():
+        return Blob(cx, cy, float(half.sum()), peak, 1.0, 0.0, False, "not isolated")
     ys, xs = np.nonzero(half)
     area = float(len(xs))
     if len(xs) < 3:

@@ -133,8 +133,10 @@ def test_jog_override_unlock_home_bytes(scripted) -> None:
         c.jog_cancel().result(5)
         c.unlock().result(5)
         c.home().result(5)
-        c.wait(lambda s: "$H" in grbl.lines, TIMEOUT)
+        c.wait(lambda s: "$H" in grbl.lines and b"\x96" in grbl.realtime, TIMEOUT)
         assert grbl.lines[:3] == ["$J=G91G21X1.500Z-2.000F300", "$X", "$H"]
-        assert grbl.realtime[:4] == [b"\x91", b"\x91", b"\x96", b"\x85"]
+        assert b"\x85" in grbl.realtime
+        # override steps go one at a time (Grbl merges identical requests): +10, +10, then rapid 50 %
+        assert [b for b in grbl.realtime if b != b"\x85"][:3] == [b"\x91", b"\x91", b"\x96"]
     finally:
         c.close()
