@@ -16,8 +16,8 @@ from pathlib import Path
 from cellctl.cam.job import PLACEMENTS, CamOptions, plan_job
 from cellctl.cam.post import POSTS
 from cellctl.cam.preview import render_png, render_svg
-from cellctl.cam.tolerances import Tolerances
 from cellctl.cam.estimate import estimate_seconds
+from cellctl.cam.tolerances import Tolerances
 from cellctl.errors import ConfigError
 from cellctl.fsio import atomic_write_bytes, atomic_write_text
 from cellctl.profile import CUTTER_MODES, load_profile
@@ -51,6 +51,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="as-is: DXF coordinates are work coordinates (default); lower-left / center: move the "
                         "drawing into the work envelope")
     p.add_argument("--no-optimise", action="store_true", help="cut in drawing order from the first vertex")
+    p.add_argument("--no-estimate", action="store_true",
+                   help="skip the cut-time estimate (the shared planner simulation; slow on huge jobs)")
     p.add_argument("--preview", metavar="OUT.svg", help="write an SVG preview (and a PNG beside it)")
     p.add_argument("--png", metavar="OUT.png", help="write the PNG preview here (default: beside the SVG)")
     p.add_argument("--report", metavar="OUT.json", help="write statistics as JSON")
@@ -71,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
                      optimise=not args.no_optimise, tol=tol)
     result = plan_job(args.dxf, prof, opt)
     text = result.gcode
-    est = estimate_seconds(text, prof)
+    est = None if args.no_estimate else estimate_seconds(text, prof)
     result.stats["estimated_time_s"] = est
     result.stats["plan_seconds"] = time.perf_counter() - t0
     # render everything before writing anything, then write each file atomically
