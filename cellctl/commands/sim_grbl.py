@@ -12,8 +12,12 @@ import signal
 import sys
 import threading
 from types import FrameType
+from typing import TYPE_CHECKING
 
 from cellctl.errors import ConfigError, DeviceError
+
+if TYPE_CHECKING:
+    from simulators.grbl import SimConfig
 
 
 def _pair(text: str, what: str, second: type) -> tuple[int, float | int]:
@@ -52,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def build_config(args: argparse.Namespace):  # -> SimConfig (import kept local: faces import stages lazily)
+def build_config(args: argparse.Namespace) -> SimConfig:
+    """The simulator configuration the command-line flags describe (settings file validated)."""
     from simulators.grbl import Faults, SimConfig, load_settings_file
 
     faults = Faults(
