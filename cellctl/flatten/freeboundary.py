@@ -111,7 +111,7 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
          fold_free: bool = False) -> np.ndarray:
     """As-rigid-as-possible layout (n, 2) mm (Liu et al. 2008 local/global) from ``x0`` (n, 2) mm.
 
-    Local step: each triangle's best rotation (2x2 SVD) from its own plane to the layout; global step:
+    Local step: each triangle's best rotation (closed form in 2D) from its own plane to the layout; global step:
     the cotangent-Laplacian system (factored once, vertex 0 pinned). Plain ARAP may fold; with
     ``fold_free`` (and a fold-free ``x0``) each global step is taken only as far as no triangle folds
     (90 % of the first signed-area root along it), so the result stays fold-free.
@@ -136,16 +136,20 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
     x = np.array(x0, dtype=float)
     for _ in range(iterations):
         edges_x = np.stack([x[f[:, (k + 2) % 3]] - x[f[:, (k + 1) % 3]] for k in range(3)], 1)
-        cov = np.einsum("fk,fki,fkj->fij", cot, edges_x, edges_loc)
-        u, _, vt = np.linalg.svd(cov)
-        d = np.sign(np.linalg.det(u @ vt))
-        u[:, :, 1] *= d[:, None]
-        rot = u @ vt                                                        # (F, 2, 2)
+        # closest rotation to cov = sum w * e_x e_loc^T: in 2D its angle is atan2(c10 - c01, c00 + c11)
+        c00 = np.einsum("fk,fk,fk->f", cot, edges_x[:, :, 0], edges_loc[:, :, 0])
+        c01 = np.einsum("fk,fk,fk->f", cot, edges_x[:, :, 0], edges_loc[:, :, 1])
+        c10 = np.einsum("fk,fk,fk->f", cot, edges_x[:, :, 1], edges_loc[:, :, 0])
+        c11 = np.einsum("fk,fk,fk->f", cot, edges_x[:, :, 1], edges_loc[:, :, 1])
+        ang = np.arctan2(c10 - c01, c00 + c11)
+        cs, sn = np.cos(ang)[:, None], np.sin(ang)[:, None]
+        rot_e = np.stack([cs * edges_loc[:, :, 0] - sn * edges_loc[:, :, 1],
+                          sn * edges_loc[:, :, 0] + cs * edges_loc[:, :, 1]], 2) * cot[:, :, None]
         rhs = np.zeros((n, 2))
-        re = np.einsum("fij,fkj->fki", rot, edges_loc) * cot[:, :, None]    # w * R (p_j - p_i)
         for k in range(3):
-            np.add.at(rhs, f[:, (k + 2) % 3], re[:, k])
-            np.add.at(rhs, f[:, (k + 1) % 3], -re[:, k])
+            for dim in range(2):
+                rhs[:, dim] += np.bincount(f[:, (k + 2) % 3], rot_e[:, k, dim], minlength=n)
+                rhs[:, dim] -= np.bincount(f[:, (k + 1) % 3], rot_e[:, k, dim], minlength=n)
         xn = x.copy()
         xn[free] = solver.solve(rhs[free] - lap[free][:, [0]] @ x[[0]])
         if fold_free:
