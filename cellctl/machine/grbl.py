@@ -21,12 +21,13 @@ from collections.abc import Callable
 from cellctl.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
 from cellctl.gcode import GRBL_ALARMS, GRBL_ERRORS
 from cellctl.machine.backend import MachineBackend
+from cellctl.machine.overrides import OverrideStepper
 from cellctl.machine.snapshot import (JOB_ALARM, JOB_ENDED, JOB_ERROR, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST,
                                       JOB_NONE, JOB_RUNNING, JOB_STOPPED, AlarmInfo, Job, JobError,
                                       MachineSnapshot)
 from cellctl.machine.streamer import Streamer
 from drivers.grbl.link import GrblLink
-from drivers.grbl.responses import RT, Kind, Response, override_bytes
+from drivers.grbl.responses import RT, Kind, Response
 from drivers.grbl.status import StatusReport, parse_status
 
 log = logging.getLogger("cellctl.machine.grbl")
@@ -38,19 +39,6 @@ def error_text(code: int | None) -> str:
 
 #: s from a hold/resume to the status query that confirms it
 STATUS_AFTER_INTENT_S = 0.01
-#: s between override bytes (Grbl merges identical requests that arrive before its main loop runs)
-OVR_SPACING_S = 0.03
-
-
-def _apply_override(kind: str, current: int, byte: int) -> int:
-    """The override value after one real-time byte (realtime_cmds.md), clamped to Grbl's limits."""
-    if kind == "rapid":
-        return {RT.RAPID_100[0]: 100, RT.RAPID_50[0]: 50, RT.RAPID_25[0]: 25}[byte]
-    base = RT.FEED_100[0] if kind == "feed" else RT.SPINDLE_100[0]
-    delta = {0: None, 1: 10, 2: -10, 3: 1, 4: -1}[byte - base]
-    return 100 if delta is None else max(10, min(200, current + delta))
-
-
 def alarm_text(code: int | None) -> str:
     return GRBL_ALARMS.get(code or -1, "unknown alarm") if code is not None else "unknown alarm"
 
@@ -97,9 +85,7 @@ class GrblMachine(MachineBackend):
         self._idle_reports = 0          # consecutive Idle reports since the last ack
         self._leaving_check = False
         self._finishing = False
-        self._ovr_target: dict[str, int] = {}
-        self._ovr_expect: list[int] = [100, 100, 100]
-        self._ovr_sent_t = 0.0
+        self._ovr = OverrideStepper()
         self._status_due: float | None = None
 
     # ------------------------------------------------------------ connection
@@ -284,7 +270,8 @@ class GrblMachine(MachineBackend):
             log.warning("%s", msg)
         self._poll_out_since = None
         self._last_status_t = now
-        self._sync_overrides(now)
+        if self.status.overrides is not None:
+            self._ovr.sync(self.status.overrides, now)
         if self._job is not None and self._job.observer is not None and self.status.mpos is not None \
                 and self._job_state in (JOB_RUNNING, JOB_HOLD):
             line = self._streamer.last_acked.source if self._streamer and self._streamer.last_acked else 0
@@ -485,45 +472,19 @@ class GrblMachine(MachineBackend):
         self._need_link().send_realtime(RT.JOG_CANCEL)
 
     def override(self, kind: str, percent: int) -> None:
-        """Aim the ``feed``/``rapid``/``spindle`` override at ``percent``; bytes go out from :meth:`service`.
-
-        Grbl keeps override requests as flags: the same byte twice before its main loop runs counts
-        once. So the steps (100 % reset, +-10, +-1) are sent one at a time, ``OVR_SPACING_S`` apart,
-        and re-aimed from the ``Ov:`` values the status reports give back.
-        """
+        """Aim the ``feed``/``rapid``/``spindle`` override at ``percent`` (%); :meth:`service` sends the steps."""
         self._need_link()
-        idx = {"feed": 0, "rapid": 1, "spindle": 2}.get(kind)
-        if idx is None:
-            raise ConfigError(f"unknown override {kind!r}: feed, rapid or spindle")
         try:
-            override_bytes(kind, 100, percent)        # validates the range
+            self._ovr.aim(kind, percent)
         except ValueError as err:
             raise ConfigError(str(err)) from err
-        self._ovr_target[kind] = percent
         self._drive_overrides(time.monotonic())
 
     def _drive_overrides(self, now: float) -> None:
-        if not self._ovr_target or self.link is None or now - self._ovr_sent_t < OVR_SPACING_S:
-            return
-        for kind, target in list(self._ovr_target.items()):
-            idx = {"feed": 0, "rapid": 1, "spindle": 2}[kind]
-            current = self._ovr_expect[idx]
-            if current == target:
-                continue
-            step = override_bytes(kind, current, target)[:1]
+        step = self._ovr.next_byte(now) if self.link is not None else None
+        if step is not None:
+            assert self.link is not None
             self.link.send_realtime(step)
-            self._ovr_expect[idx] = _apply_override(kind, current, step[0])
-            self._ovr_sent_t = now
-            return
-
-    def _sync_overrides(self, now: float) -> None:
-        """Re-aim from the reported ``Ov:`` once no override byte is in transit."""
-        if self.status is None or self.status.overrides is None or now - self._ovr_sent_t < 0.15:
-            return
-        self._ovr_expect = list(self.status.overrides)
-        for kind, target in list(self._ovr_target.items()):
-            if self._ovr_expect[{"feed": 0, "rapid": 1, "spindle": 2}[kind]] == target:
-                del self._ovr_target[kind]
 
     def unlock(self, done: Callable[[Response], None] | None = None) -> None:
         self._alarm = None

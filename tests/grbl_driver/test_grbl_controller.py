@@ -140,3 +140,28 @@ def test_jog_override_unlock_home_bytes(scripted) -> None:
         assert [b for b in grbl.realtime if b != b"\x85"][:3] == [b"\x91", b"\x91", b"\x96"]
     finally:
         c.close()
+
+
+def test_rearm_reconnects_after_link_lost_and_a_new_job_runs() -> None:
+    from drivers.grbl.link import GrblLink
+    from drivers.grbl.transport import HandlerTransport
+
+    from .conftest import ScriptedGrbl
+    first, second = ScriptedGrbl(), ScriptedGrbl()
+    t1 = HandlerTransport(first)
+    links = [GrblLink(t1), GrblLink(HandlerTransport(second))]
+    m = GrblMachine("handler://", link_factory=lambda: links.pop(0), banner_wait=0.05)
+    c = MachineController(m)
+    c.open()
+    try:
+        t1.lose()
+        c.wait(lambda s: s.link == "link lost", TIMEOUT)
+        with pytest.raises(Exception):
+            c.start(job(["G0X1"])).result(5)      # nothing is sent before the operator re-arms
+        c.rearm().result(10)
+        assert c.wait(lambda s: s.link == "connected", TIMEOUT).message == "link re-armed"
+        c.start(job(["G0X1", "G0X2"])).result(5)
+        c.wait(lambda s: s.job == JOB_FINISHED, TIMEOUT)
+        assert second.lines == ["G0X1", "G0X2"] and first.lines == []
+    finally:
+        c.close()
