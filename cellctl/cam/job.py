@@ -162,7 +162,9 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     start = np.zeros(2)
     if opt.optimise:
         tour = plan_tour(items, (0.0, 0.0), budget_s=min(2.0, 0.2 + 1e-4 * len(items)))
-        nn_fixed = nearest_neighbour(items, start, fixed_start=True) if len(items) <= 5000 else None
+        small = len(items) <= 5000  # the comparison tours are for the report, skipped on huge jobs
+        nn_fixed = nearest_neighbour(items, start, fixed_start=True) if small else None
+        nn_free = nearest_neighbour(items, start) if small else None
     else:
         tour = None
     file_order = travel_length(items, _file_order(items), [0] * len(items), start)
@@ -201,6 +203,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "ignored_entities": dict(drw.ignored), "layers": drw.layers,
         "travel_file_order_mm": file_order,
         "travel_nearest_fixed_mm": nn_fixed.travel if opt.optimise and nn_fixed else None,
+        "travel_nearest_free_mm": nn_free.travel if opt.optimise and nn_free else None,
+        "travel_tour_mm": tour.travel if tour else file_order,
         "tolerances_mm": {"gap": tol.gap, "chord": tol.chord, "arc_fit": tol.arc_fit, "duplicate": tol.duplicate},
         "warnings": warnings,
     })
