@@ -1,8 +1,9 @@
 """Surface model from measured points: parameter plane, Delaunay mesh, smoothing.
 
 The parameter plane is the points' principal (PCA) plane; the points are triangulated there with
-:class:`scipy.spatial.Delaunay`; the boundary comes from the outer points by dropping triangles with an
-edge longer than ``max_edge_factor`` times the median edge (so a non-convex outline is followed);
+:class:`scipy.spatial.Delaunay`; the boundary comes from the outer points by peeling, from the outside
+in, triangles whose boundary edge is longer than ``max_edge_factor`` times the median edge (so a
+non-convex outline is followed);
 then the mesh is smoothed (trimesh Taubin or Laplacian). Lengths mm.
 """
 
@@ -13,8 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 from scipy.spatial import Delaunay, QhullError
-from scipy.sparse.csgraph import connected_components
-import scipy.sparse as sp
 
 from cellctl.errors import GeometryError
 
