@@ -61,9 +61,15 @@ def stream_modbus_file(program: str, url: str, regmap_path: str | None = None, m
                                  interpreter=None if resume else Interpreter(wcs={"G54": machine.work_origin}))
         job = Job(lines=lines, total=len(lines), name=prog.name, observer=journal)
         if summary is not None:
-            how = ctl.submit(lambda: backend.resume_job(job, summary.last_acked)).result(60)
             assert journal is not None
-            journal.on_resume(summary.last_acked + 1, {"reason": how})
+            resumed_journal = journal
+
+            def resume() -> str:   # on the controller thread: the journal is written from there only
+                how = backend.resume_job(job, summary.last_acked)
+                resumed_journal.on_resume(summary.last_acked + 1, {"reason": how})
+                return how
+
+            how = ctl.submit(resume).result(60)
             report["resume"] = how
             if not quiet:
                 print(f"cellctl stream: {how}", file=sys.stderr)
@@ -91,11 +97,11 @@ def stream_modbus_file(program: str, url: str, regmap_path: str | None = None, m
         report["failure"] = str(err)
         raise
     finally:
-        if report_path:
-            atomic_write_text(report_path, json.dumps(report, indent=2, sort_keys=True) + "\n")
+        ctl.close()              # first: the controller thread writes to the journal until it stops
         if journal is not None:
             journal.close()
-        ctl.close()
+        if report_path:
+            atomic_write_text(report_path, json.dumps(report, indent=2, sort_keys=True) + "\n")
 
 
 def _watch(ctl: MachineController, quiet: bool) -> MachineSnapshot:

@@ -179,6 +179,7 @@ class ModbusMachine(MachineBackend):
         self._message = message
         if self._job is not None and self._job.observer is not None:
             self._job.observer.on_end(state, message)
+            self._flush_observer()
 
     def busy(self) -> bool:
         return self._job_state in (JOB_RUNNING, JOB_HOLD)
@@ -204,6 +205,8 @@ class ModbusMachine(MachineBackend):
                     return
         except ControllerAlarm as err:
             self._end(JOB_ALARM, str(err))
+        finally:
+            self._flush_observer()
 
     def _report_sent(self, s: ModbusStreamer) -> None:
         """on_sent (write-ahead) for every line whose first block is in the next write."""
@@ -212,6 +215,7 @@ class ModbusMachine(MachineBackend):
             return
         upto = min(len(s.blocks), s.next_i + self.rmap.blocks_per_write)
         lines = self._program.lines
+        sent = self._sent_lines
         while self._sent_lines < len(lines):
             k = self._sent_lines
             first = self._cum[k - 1] if k else 0
@@ -219,6 +223,13 @@ class ModbusMachine(MachineBackend):
                 break
             obs.on_sent(ProgramLine(self._texts[lines[k]], lines[k]))
             self._sent_lines += 1
+        if self._sent_lines != sent:
+            self._flush_observer()   # write-ahead: the journal has the S records before the blocks go out
+
+    def _flush_observer(self) -> None:
+        obs = self._job.observer if self._job else None
+        if obs is not None and hasattr(obs, "flush"):
+            obs.flush()
 
     def _on_progress(self, p: StreamProgress) -> None:
         self.status = p.status

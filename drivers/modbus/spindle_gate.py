@@ -91,6 +91,11 @@ class _SegmentObserver:
     def on_end(self, job_state: str, message: str) -> None:
         self.gate.segment_ended(job_state, message)
 
+    def flush(self) -> None:
+        obs = self.gate.job_observer()
+        if obs is not None and hasattr(obs, "flush"):
+            obs.flush()
+
 
 class VfdGatedMachine(MachineBackend):
     """Wraps ``inner`` (e.g. a GRBL machine); ``spindle`` is the VFD on its own Modbus link."""
