@@ -2,8 +2,10 @@
 
 A point counts as seen when it projects inside the image and the rendered frame's own point map
 (the world point at that pixel) lies within ``tol`` mm of it — i.e. nothing is in front of it.
-A dot is ``full`` when its whole rim is seen too (not clipped by the object or the image edge);
-its centroid is only meaningful then.
+A dot is listed when its centre is seen and its surface faces the camera within 85 deg
+(``incidence_deg`` = angle between the surface normal and the line of sight); it is ``full`` when
+its whole rim is seen too (not clipped by the object or the image edge) — its centroid is only
+meaningful then.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ def _seen(cam: CameraModel, pose: Pose, rendered: Rendered, pts: np.ndarray, tol
 
 
 def view_truth(scene: SceneModel, cam: CameraModel, pose: Pose, rendered: Rendered, tol: float = 1.5,
-               max_incidence_deg: float = 75.0) -> dict:
+               max_incidence_deg: float = 85.0) -> dict:
     """Truth record of one frame: dots (ids into ``truth['dots']``, uv px, full flags) and markers (id -> 4x2 px)."""
     pts = scene.dot_points
     uv, ok = _seen(cam, pose, rendered, pts, tol)
@@ -41,7 +43,9 @@ def view_truth(scene: SceneModel, cam: CameraModel, pose: Pose, rendered: Render
         nrm[on_surface] = scene.surface.normal(pts[on_surface, 0], pts[on_surface, 1])
     view = pose.centre - pts
     view /= np.linalg.norm(view, axis=1, keepdims=True)
-    ok &= np.einsum("ij,ij->i", nrm, view) > np.cos(np.radians(max_incidence_deg))
+    cos_inc = np.einsum("ij,ij->i", nrm, view)
+    ok &= cos_inc > np.cos(np.radians(max_incidence_deg))
+    incidence = np.degrees(np.arccos(np.clip(cos_inc, -1, 1)))
     ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
     rim_r = scene.dots.radius + 2 * scene.dots.edge
     full = ok.copy()
@@ -61,7 +65,8 @@ def view_truth(scene: SceneModel, cam: CameraModel, pose: Pose, rendered: Render
         if mok.all():
             markers[str(mid)] = muv[:4].round(4).tolist()
     return {
-        "dots": {"ids": ids.tolist(), "uv": uv[ids].round(5).tolist(), "full": full[ids].tolist()},
+        "dots": {"ids": ids.tolist(), "uv": uv[ids].round(5).tolist(), "full": full[ids].tolist(),
+                 "incidence_deg": incidence[ids].round(2).tolist()},
         "markers": markers,
         "spurious": rendered.spurious,
     }

@@ -39,3 +39,15 @@ def load_truth(folder: Path) -> dict:
 @pytest.fixture()
 def truth_of():
     return load_truth
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging():
+    """``cellctl.cli.main`` installs handlers on the root logger bound to the captured stderr; undo them."""
+    import logging
+
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    yield
+    root.handlers[:] = handlers
+    root.setLevel(level)

@@ -21,7 +21,9 @@ def _dot_errors(folder, truth) -> tuple[np.ndarray, int, int]:
         gray = cv2.imread(str(folder / v["frame"]), cv2.IMREAD_GRAYSCALE)
         dots = detect_dots(gray, markers_mask(gray.shape, detect_markers(gray, plate)))
         uv = np.array(v["dots"]["uv"])
-        full = np.array(v["dots"]["full"])
+        # accuracy on dots seen whole and within 75 deg of face-on (the detector's elongation limit
+        # admits up to ~78 deg)
+        full = np.array(v["dots"]["full"]) & (np.array(v["dots"]["incidence_deg"]) <= 75.0)
         d, _ = cKDTree(dots).query(uv[full], distance_upper_bound=2.0)
         errs += list(d[np.isfinite(d)])
         missed += int((~np.isfinite(d)).sum())
@@ -55,7 +57,7 @@ def test_dot_centroids_within_0_05_px(saddle_session, truth_of) -> None:
     errs, missed, extra = _dot_errors(saddle_session, truth_of(saddle_session))
     print(f"dots (1536x1024): n {len(errs)} mean {errs.mean():.4f} median {np.median(errs):.4f} "
           f"max {errs.max():.4f} px; missed {missed}, unmatched detections {extra}")
-    assert len(errs) >= 120 and missed <= 0.03 * len(errs)
+    assert len(errs) >= 120 and missed <= 0.03 * len(errs) and extra <= 3 * 3
     assert errs.mean() <= 0.05 and np.median(errs) <= 0.05 and errs.max() < 0.4
 
 
@@ -65,7 +67,7 @@ def test_default_resolution_dots_and_markers(tmp_path, truth_of) -> None:
     truth = truth_of(tmp_path)
     errs, missed, extra = _dot_errors(tmp_path, truth)
     print(f"dots (3072x2048): n {len(errs)} mean {errs.mean():.4f} median {np.median(errs):.4f} max {errs.max():.4f} px")
-    assert len(errs) >= 35 and missed == 0 and errs.mean() <= 0.05 and errs.max() < 0.2
+    assert len(errs) >= 35 and missed == 0 and extra <= 3 and errs.mean() <= 0.05 and errs.max() < 0.2
 
 
 def test_non_dot_blobs_are_rejected_by_shape_size_and_contrast(spurious_session, truth_of) -> None:
