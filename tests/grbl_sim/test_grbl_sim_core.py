@@ -112,6 +112,9 @@ def test_controller_survives_any_byte_stream(chunks, homing):
     for line in text.split("\r\n"):
         assert (line == "" or line in ("ok",) or line.startswith(("error:", "ALARM:", "<", "[", ">", "$", "Grbl 1.1h"))), line
     assert ctl.settings.within_travel(ctl.machine.position) or not homing   # soft limits hold the envelope
+    recs = ctl.log.records   # nothing skipped or run twice: each block starts where the last one ended
+    for a, b in zip(recs, recs[1:]):
+        assert max(abs(x - y) for x, y in zip(a["end"], b["start"])) < 1e-5, (a, b)
 
 
 def test_override_arithmetic():
