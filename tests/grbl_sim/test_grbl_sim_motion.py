@@ -344,3 +344,28 @@ def test_hard_limit_switch_alarm_and_pin_state(grbl_sim, connect):
     assert c.command("G1 X5 F600") == ["ok"]            # moving off the switch is allowed
     _wait_state(c, "Idle")
     assert "Pn:" not in c.status()
+
+
+def test_5000_line_program_executes_exactly_once_in_order(grbl_sim, connect, stream):
+    fast = {110: 20000.0, 111: 20000.0, 112: 20000.0, 120: 3000.0, 121: 3000.0, 122: 3000.0}
+    sim = grbl_sim(time_scale=50, settings=fast)
+    c = connect(sim)
+    offset = (-190.0, -190.0, -10.0)
+    head = ["G21G90G94", "G10L2P1X-190Y-190Z-10", "G0Z1", "G0X0Y0", "G1Z-1F6000"]
+    points = []
+    for i in range(5000 - len(head)):
+        row, col = divmod(i, 60)
+        x = (col if row % 2 == 0 else 59 - col) * 0.5
+        points.append((x, row * 0.5 + (i % 3) * 0.01))
+    lines = head + [f"G1X{x:.3f}Y{y:.3f}" for x, y in points]
+    assert stream(c, lines, timeout=120) == ["ok"] * len(lines)
+    _wait_state(c, "Idle", 60)
+    ex = sim.executed
+    # ground truth by arithmetic: machine = work + G54 offset; lines 3..5 are the lead-in
+    assert [r["line"] for r in ex] == list(range(3, len(lines) + 1))
+    for rec, (x, y) in zip(ex[3:], points):
+        assert rec["end"] == pytest.approx([x + offset[0], y + offset[1], -1 + offset[2]], abs=1e-6)
+        assert rec["mode"] == "G1" and "partial" not in rec
+    for a, b in zip(ex, ex[1:]):
+        assert a["end"] == b["start"]
+    assert sim.snapshot()["rx_dropped"] == 0
