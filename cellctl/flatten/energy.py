@@ -115,7 +115,7 @@ class Energy:
 
     def cost(self, x: np.ndarray) -> float:
         r = self.residuals(x)
-        return 0.5 * float(r @ r)
+        return 0.5 * float(np.einsum("i,i->", r, r))   # not BLAS: its threads spin on a busy machine
 
     def jacobian(self, x: np.ndarray) -> sp.csr_matrix:
         """Analytic sparse Jacobian (E + A, 2n) of :meth:`residuals` at ``x`` (n, 2) mm."""

@@ -161,7 +161,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
                             f"(first: face {int(flipped[0])})")
     out = SolveResult(x=x, rows=[distortion_row(energy, x, 0)])
     r = energy.residuals(x)
-    cost = 0.5 * float(r @ r)
+    cost = energy.cost(x)
     mu = options.mu0
     linear = _LaggedSolver(ordering)
     rejects = 0
@@ -185,7 +185,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
                     alpha *= 0.5
                     continue
                 rn = energy.residuals(xn)
-                cn = 0.5 * float(rn @ rn)
+                cn = 0.5 * float(np.einsum("i,i->", rn, rn))
                 if cn < cost:
                     accepted = True
                     break
