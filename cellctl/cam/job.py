@@ -17,6 +17,7 @@ from cellctl.cam.chaining import chain
 from cellctl.cam.contours import build_contours, nest
 from cellctl.cam.dxf_import import Drawing, load_drawing
 from cellctl.cam.kerf import compensate
+from cellctl.cam.operations import plan_marks, split_by_operation
 from cellctl.cam.ordering import Item, nearest_neighbour, plan_tour, travel_length
 from cellctl.cam.post import CutSettings, Program, emit_program, program_stats
 from cellctl.cam.segments import Segments, bounds
@@ -48,6 +49,7 @@ class CamOptions:
     place: str = "as-is"            # as-is | lower-left | center (of the work envelope)
     margin: float = 5.0             # lower-left placement: distance from the envelope corner
     optimise: bool = True           # False: file order, first vertex (for comparisons)
+    layer_ops: tuple[tuple[str, str], ...] = ()  # (layer, cut|mark|ignore); other layers are cut
     tol: Tolerances = field(default_factory=Tolerances)
 
 
@@ -106,6 +108,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     shift = _placement(drw.segments, drw.points, prof, opt)
     seg = drw.segments.transformed(1.0, shift)
     pts = drw.points + np.asarray(shift) if len(drw.points) else drw.points
+    seg, mark_seg, pts, pt_src = split_by_operation(seg, pts, drw.point_src, drw.sources, opt.layer_ops)
+    marks, mark_end = plan_marks(mark_seg, tol)
     chains, crep = chain(seg, tol)
     open_chains = [c for c in chains if not c.closed]
     for c in open_chains[:20]:
@@ -116,8 +120,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     if len(open_chains) > 20:
         warnings.append(f"... and {len(open_chains) - 20} more open contours")
     contours = build_contours(chains, drw.sources, tol.chord, str(path))
-    if not contours and not (opt.cut_open and open_chains) and len(pts) == 0:
-        if len(drw.segments) == 0:
+    if not contours and not (opt.cut_open and open_chains) and len(pts) == 0 and not marks:
+        if len(seg) == 0 and not open_chains:
             what = ", ".join(f"{n} {k}" for k, n in drw.ignored.most_common(4)) or "nothing"
             raise GeometryError(f"{path}: empty drawing: no cuttable entities on the selected layers "
                                 f"(found {what})")
@@ -159,15 +163,17 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
             items.append(Item(np.array([cut.path.start[0], cut.path.end[-1]]), False, -1))
         else:
             items.append(Item(candidates(cut.path, vertices=with_vertices), True, after))
-    start = np.zeros(2)
+    start = np.asarray(mark_end, dtype=float)
     if opt.optimise:
-        tour = plan_tour(items, (0.0, 0.0), budget_s=min(2.0, 0.2 + 1e-4 * len(items)))
+        tour = plan_tour(items, mark_end, budget_s=min(2.0, 0.2 + 1e-4 * len(items)))
         small = len(items) <= 5000  # the comparison tours are for the report, skipped on huge jobs
         nn_fixed = nearest_neighbour(items, start, fixed_start=True) if small else None
         nn_free = nearest_neighbour(items, start) if small else None
     else:
         tour = None
     file_order = travel_length(items, _file_order(items), [0] * len(items), start)
+    wenv = prof.work_envelope()
+    limits = (wenv.x[0], wenv.y[0], wenv.x[1], wenv.y[1])
     ordered: list[Cut] = []
     seq = tour.order if tour else _file_order(items)
     for i in seq:
@@ -177,14 +183,13 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
                 cut.path = cut.path.reversed()
         else:
             choice = tour.choice[i] if tour else 0
-            cut.path = rotate_to(cut.path, choice if with_vertices else choice + len(cut.path))
-            add_leads(cut, opt.lead, opt.lead_length, tol.chord)
+            _start_with_lead(cut, items[i].cands, choice, with_vertices, opt, tol.chord, limits)
             add_tabs(cut, opt.tabs, opt.tab_width)
         if cut.note:
             warnings.append(f"{drw.sources[cut.src].describe()}: {cut.note}")
         ordered.append(cut)
-    points = [(float(x), float(y), int(s)) for (x, y), s in zip(pts, drw.point_src)]
-    prog = emit_program(ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
+    points = [(float(x), float(y), int(s)) for (x, y), s in zip(pts, pt_src)]
+    prog = emit_program(marks + ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
     stats: dict[str, Any] = dict(program_stats(prog))
     allcut = Segments.concat([c.path for c in ordered])
     stats.update({
@@ -196,7 +201,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "bounds_mm": list(bounds(allcut)) if len(allcut) else None,
         "parts": len(parts), "holes": sum(len(p.holes) for p in parts),
         "contours": len(contours), "open_contours": len(open_chains), "points": len(points),
-        "cuts": len(ordered), "gcode_lines": len(prog.lines),
+        "cuts": len(ordered), "marks": len(marks), "gcode_lines": len(prog.lines),
         "duplicates_removed": crep.exact_duplicates, "overlap_groups": crep.overlaps,
         "overlap_length_mm": crep.overlap_length, "endpoints_snapped": crep.snapped,
         "vanished": vanished, "repairs": drw.repairs,
@@ -209,6 +214,26 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "warnings": warnings,
     })
     return CamResult(prog, ordered, drw, stats, warnings)
+
+
+def _start_with_lead(cut: Cut, cands: np.ndarray, choice: int, with_vertices: bool, opt: CamOptions,
+                     chord: float, limits: tuple[float, float, float, float]) -> None:
+    """Start the closed cut at candidate ``choice``; if no lead fits there (part or envelope in the way),
+    try up to 8 other candidates nearest to it before piercing on the contour."""
+    base = cut.path
+    n = len(base)
+    order = [choice]
+    if opt.lead != "none" and len(cands) > 1:
+        near = np.argsort(np.hypot(*(cands - cands[choice]).T))
+        order += [int(k) for k in near[1:9]]
+    for k in order:
+        cut.path = rotate_to(base, k if with_vertices else k + n)
+        cut.note = ""
+        add_leads(cut, opt.lead, opt.lead_length, chord, limits)
+        if len(cut.lead_in) or opt.lead == "none":
+            return
+    cut.path = rotate_to(base, choice if with_vertices else choice + n)
+    cut.note = "no room for a lead on the waste side: pierced on the contour"
 
 
 def _nearest_alive(contours: list, parent: int, first_cut_of: dict[int, int]) -> int:

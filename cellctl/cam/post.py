@@ -243,7 +243,8 @@ def emit_program(cuts: list[Cut], points: list[tuple[float, float, int]], prof: 
     if post == "linuxcnc":
         em.raw("%")
     em.raw(sanitize_comment(f"cellctl cam {title}"))
-    em.raw(sanitize_comment(f"machine {prof.name} mode {st.mode} post {post}"))
+    em.raw(sanitize_comment(f"machine {prof.name}"))
+    em.raw(sanitize_comment(f"mode {st.mode} post {post} units mm"))
     em.raw("G21 G90 G17 G94 G54" + (" G40 G49 G64 P0.01" if post == "linuxcnc" else ""))
     em.rapid_z(st.safe_z if st.mode != "laser" else st.cut_z)
     if st.mode == "router":

@@ -21,7 +21,7 @@ from cellctl.cam.segments import (Segments, flatten, lengths, point_at, sample, 
 class Cut:
     """One contour to cut, starting at its entry point, in cutting direction."""
 
-    role: str                       # outer | hole | open
+    role: str                       # outer | hole | open | mark
     part: int
     path: Segments
     lead_in: Segments = field(default_factory=Segments.empty)
@@ -86,13 +86,15 @@ def _lead_geometry(p: np.ndarray, t: np.ndarray, kind: str, size: float) -> tupl
             Segments(np.array([p]), np.array([e]), np.zeros(1), np.zeros(1, dtype=np.int64)))
 
 
-def add_leads(cut: Cut, kind: str, size: float, chord: float) -> None:
+def add_leads(cut: Cut, kind: str, size: float, chord: float,
+              limits: tuple[float, float, float, float] | None = None) -> None:
     """Lead-in/out on the waste side; shortened up to three times where it would touch the part.
 
     A lead is accepted when every sample of it (chords within ``chord`` mm, its end on the contour
-    excluded) lies in the waste: outside the outline of an outer contour, inside a hole.
+    excluded) lies in the waste: outside the outline of an outer contour, inside a hole — and, given
+    ``limits`` (xmin, ymin, xmax, ymax) mm, inside the machine's work envelope.
     """
-    if kind == "none" or size <= 0 or cut.role == "open":
+    if kind == "none" or size <= 0 or cut.role in ("open", "mark"):
         return
     path = cut.path
     p = path.start[0]
@@ -110,6 +112,9 @@ def add_leads(cut: Cut, kind: str, size: float, chord: float) -> None:
         lin, _ = _lead_geometry(p, t, kind, sz)
         _, lout = _lead_geometry(p, te, kind, sz)
         samples = np.vstack([_samples(lin, chord)[:-1], _samples(lout, chord)[1:]])
+        if limits is not None and not (np.all(samples >= np.array(limits[:2]))
+                                       and np.all(samples <= np.array(limits[2:]))):
+            continue
         inside = shapely.contains_xy(region, samples[:, 0], samples[:, 1])
         wrong = inside if cut.role == "outer" else ~inside
         if wrong.any():  # the region is a chord polygon: a sample within 2 chords of its edge is on the edge

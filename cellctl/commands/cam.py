@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from cellctl.cam.job import PLACEMENTS, CamOptions, plan_job
+from cellctl.cam.operations import parse_layer_ops
 from cellctl.cam.post import POSTS
 from cellctl.cam.preview import render_png, render_svg
 from cellctl.cam.estimate import estimate_seconds
@@ -37,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--feed", type=float, metavar="MM_PER_MIN", help="cutting feed (default: profile)")
     p.add_argument("--units", metavar="UNIT", help="drawing units when the file says none or lies: mm, cm, m, in, ft ...")
     p.add_argument("--layers", metavar="A,B", help="only these layers (comma separated, case-insensitive)")
+    p.add_argument("--layer-op", metavar="LAYER=OP,...",
+                   help="operation per layer: cut (default), mark (as drawn, no kerf, first) or ignore, "
+                        "e.g. MARK=mark,DIM=ignore")
     p.add_argument("--lead", choices=("arc", "line", "none"), default="arc", help="lead-in/out shape (default arc)")
     p.add_argument("--lead-length", type=float, default=2.0, metavar="MM", help="lead radius/length (default 2)")
     p.add_argument("--tabs", type=int, default=0, metavar="N", help="tabs (bridges) per part outline (default 0)")
@@ -70,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     opt = CamOptions(kerf=args.kerf, mode=args.mode, feed=args.feed, units=args.units, layers=layers,
                      lead=args.lead, lead_length=args.lead_length, tabs=args.tabs, tab_width=args.tab_width,
                      tab_height=args.tab_height, post=args.post, cut_open=args.cut_open, place=args.place,
-                     optimise=not args.no_optimise, tol=tol)
+                     optimise=not args.no_optimise, tol=tol, layer_ops=parse_layer_ops(args.layer_op))
     result = plan_job(args.dxf, prof, opt)
     text = result.gcode
     est = None if args.no_estimate else estimate_seconds(text, prof)

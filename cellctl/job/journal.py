@@ -110,7 +110,7 @@ class JobJournal:
             self._write(f"E {line.source} {code if code is not None else -1}")
             return
         self._write(f"A {line.source}")
-        if self._interp is not None:
+        if self._interp is not None and not (line.text.startswith("$") and not line.text.startswith("$J=")):
             try:
                 self._interp.execute(line.text, line.source)
             except Exception:  # the controller accepted it; our model did not: keep the last state

@@ -107,7 +107,8 @@ def plan_resume(program: Iterable[ProgramLine], summary: JournalSummary, mpos: V
         before = interp.copy() if pl.source >= lo or pl.source == resume_from else None
         start = interp.position
         blocks: list[Block] = []
-        if pl.source not in rejected:      # the controller answered error:N: it did nothing
+        system = pl.text.startswith("$") and not pl.text.startswith("$J=")
+        if pl.source not in rejected and not system:   # error:N answered: it did nothing; '$x=': no G-code
             try:
                 blocks = interp.execute(pl.text, pl.source)
             except Exception:

@@ -210,6 +210,8 @@ class GrblMachine(MachineBackend):
             line = s.next_line()
             if line is None:
                 break
+            if line.text.startswith("$") and not line.text.startswith("$J=") and self._idle_reports < 1:
+                break     # '$' commands need an Idle controller (error:8): wait for the planner to drain
             if obs is not None:
                 obs.on_sent(line)
             burst.append(line.text)
@@ -284,7 +286,7 @@ class GrblMachine(MachineBackend):
         if self._flush_pending and (self.status.full_state == "Hold:0" or st in ("Idle", "Check")):
             self._reset_and_flush(self._flush_pending)
         self._idle_since = (self._idle_since or now) if st in ("Idle", "Check") else None
-        self._idle_reports = self._idle_reports + 1 if st == "Idle" else 0
+        self._idle_reports = self._idle_reports + 1 if st in ("Idle", "Check") else 0
 
     def _on_ack(self, r: Response, now: float) -> None:
         ok = r.kind is Kind.OK

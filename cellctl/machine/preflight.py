@@ -120,6 +120,8 @@ def preflight(lines: Iterable[ProgramLine], envelope: Envelope, kin: Kinematics,
     for pl in lines:
         rep.lines_total += 1
         last_line = pl.source
+        if pl.text.startswith("$") and not pl.text.startswith("$J="):
+            continue      # a system command ($x=, $H, ...): the controller's, not G-code
         try:
             blocks = interp.execute(pl.text, pl.source)
         except GcodeError as err:

@@ -56,6 +56,8 @@ def expected_blocks(lines: list[str]) -> list[tuple[int, tuple[float, ...]]]:
     it = Interpreter()
     out = []
     for n, text in enumerate(lines, 1):
+        if text.startswith("$") and not text.startswith("$J="):
+            continue      # a system command: no motion
         for b in it.execute(text, n):
             if b.is_motion:
                 out.append((n, tuple(round(v, 3) for v in b.end)))

@@ -123,3 +123,16 @@ def test_machine_command_jog_zero_status(sim_factory, tmp_path) -> None:
     assert r.returncode == 0 and "MPos -12.500,-3.000,0.000" in r.stdout and "WPos 0.000,0.000,0.000" in r.stdout
     r = machine("jog", "--port", sim.path, "-x", "5", "--feed", "0")
     assert r.returncode == 2 and "feed" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_eeprom_writes_mid_program_go_send_response_and_lose_no_byte(sim_factory) -> None:
+    """While Grbl writes EEPROM its interrupts stop and arriving bytes are lost: G10 L20 / $x= must go alone."""
+    sim = sim_factory(time_scale=50.0, eeprom_byte_time=0.002)
+    prog = zigzag(600)
+    prog[200] = "G10L20P1X5Y5"       # re-zero G54 mid-program (an EEPROM write)
+    prog[400] = "$11=0.02"           # a setting (an EEPROM write)
+    with controller(sim.path) as ctl:
+        snap = run_job(ctl, prog)
+    assert snap.job == JOB_FINISHED and snap.errors == (), snap.message
+    assert sim.controller.eeprom_lost == 0 and sim.snapshot()["rx_dropped"] == 0
+    assert executed_blocks(sim.executed) == expected_blocks(prog)
