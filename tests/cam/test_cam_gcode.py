@@ -197,3 +197,25 @@ def test_outside_the_envelope_refuses_to_build(tmp_path, table, h):
         plan_job(str(path), table, CamOptions())
     msg = str(ei.value)
     assert "far.dxf" in msg and "LWPOLYLINE #" in msg and "X 1230.000 > 1200.000" in msg and "\n" not in msg
+
+
+def test_layer_operations_and_leads_inside_the_envelope(tmp_path, h):
+    from cellctl.profile import load_profile
+
+    def build(doc):  # a flattened pattern as cellctl.flatten writes it: corner at the origin, CUT + MARK
+        msp = doc.modelspace()
+        msp.add_lwpolyline([(0, 0), (120, 0), (120, 80), (0, 80)], close=True, dxfattribs={"layer": "CUT"})
+        msp.add_lwpolyline([(30, 30), (50, 30), (50, 50), (30, 50)], close=True, dxfattribs={"layer": "CUT"})
+        msp.add_lwpolyline([(10, 70), (100, 70)], dxfattribs={"layer": "MARK"})
+        msp.add_circle((90, 20), 5, dxfattribs={"layer": "DIM"})
+    path = h.make_dxf(tmp_path / "pattern.dxf", build)
+    prof = load_profile(None)  # the 200 mm default machine, work origin at its corner
+    res = plan_job(str(path), prof, CamOptions(layer_ops=(("MARK", "mark"), ("dim", "ignore"))))
+    assert res.stats["marks"] == 1 and res.stats["cuts"] == 2 and res.stats["parts"] == 1
+    assert all(len(c.lead_in) == 1 for c in res.cuts)  # the outline's lead found room inside the envelope
+    runs = h.trace(res.gcode, prof)
+    first = runs[0].points
+    assert np.allclose(first[[0, -1]], [(10, 70), (100, 70)]) or np.allclose(first[[0, -1]], [(100, 70), (10, 70)])
+    allp = np.vstack([r.points for r in runs])
+    assert allp.min() >= 0.0 and allp.max() <= 200.0
+    assert not any(np.hypot(*(r.points - [90, 20]).T).max() < 6 for r in runs)  # DIM ignored
