@@ -3,19 +3,24 @@
 Keys: s start, space feed hold, r resume, x stop, ctrl+x soft reset, u unlock ($X), h home,
 a re-arm after a lost link, arrows / PgUp / PgDn jog X, Y, Z by one step, j cycles the jog step
 (0.1 / 1 / 10 mm), + / - / 0 feed override, q quit. The UI never streams by itself: it sends
-intents to the machine controller, which owns the link.
+intents to the machine controller, which owns the link. Before a job starts, the same
+pre-flight as ``cellctl stream`` runs against the controller's own settings and offsets: a
+program with a move outside the travel envelope is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
-from cellctl.errors import ConfigError
+from cellctl.errors import ConfigError, EnvelopeError
 from cellctl.machine import Job, MachineController
 from cellctl.machine.grbl import GrblMachine
-from cellctl.profile import load_profile
-from drivers.grbl.program import count_program, read_program
+from cellctl.machine.preflight import preflight
+from cellctl.profile import MachineProfile, load_profile
+from drivers.grbl.program import read_program
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,14 +29,34 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("program", nargs="?", help="G-code program to run with 's'")
     p.add_argument("--port", help="device path, pty path or pyserial URL (default: the machine profile's)")
     p.add_argument("--baud", type=int, help="baud rate (default: the machine profile's)")
-    p.add_argument("--machine", help="machine profile TOML")
+    p.add_argument("--machine", help="machine profile TOML (its envelope wins over the controller's $130-$132)")
     p.add_argument("--jog-feed", type=float, default=500.0, help="jog feed, mm/min")
     p.set_defaults(func=run)
 
 
-def job_from_file(path: Path) -> Job:
-    """A lazily read program as a :class:`Job` (every line validated first)."""
-    return Job(lines=read_program(path), total=count_program(path), name=path.name)
+def job_maker(ctl: MachineController, machine: GrblMachine, profile: MachineProfile,
+              keep_envelope: bool) -> Callable[[Path], Job]:
+    """Build jobs after pre-flight against the controller's settings ($$), offsets ($#) and position.
+
+    Runs on a worker thread (it waits for the controller); raises :class:`EnvelopeError` for a
+    program that would leave the travel envelope.
+    """
+
+    def make(path: Path) -> Job:
+        offsets = ctl.submit(lambda: (machine.read_info(), machine.link.offsets())[1]).result(30)  # type: ignore[union-attr]
+        prof = profile.with_grbl_settings(machine.settings)
+        if keep_envelope:
+            prof = replace(prof, envelope=profile.envelope)
+        wcs = {k: v for k, v in offsets.items() if k.startswith("G5")}
+        start = ctl.snapshot().mpos or (0.0, 0.0, 0.0)
+        pre = preflight(read_program(path), prof.envelope, prof.kinematics, wcs=wcs,
+                        g92=offsets.get("G92", (0.0, 0.0, 0.0)), start=start)
+        if not pre.ok:
+            raise EnvelopeError(pre.envelope_message(str(path)), line=pre.envelope[0].line)
+        return Job(lines=read_program(path), total=pre.lines_total, name=path.name,
+                   time_marks=pre.time_marks, estimate_s=pre.estimate_s)
+
+    return make
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,5 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if program is not None and not program.is_file():
         raise ConfigError(f"{program}: no such G-code file")
     machine = GrblMachine(args.port or profile.port, args.baud or profile.baud, rx_size=profile.rx_buffer)
-    app = CellApp(MachineController(machine), program=program, make_job=job_from_file, jog_feed=args.jog_feed)
+    ctl = MachineController(machine)
+    app = CellApp(ctl, program=program, make_job=job_maker(ctl, machine, profile, args.machine is not None),
+                  jog_feed=args.jog_feed)
     return int(app.run() or 0)

@@ -119,11 +119,19 @@ class CellApp(App[int]):
         if self.program is None or self.make_job is None:
             self.say("no program loaded (start cellctl tui with a G-code file)")
             return
+        self.say(f"pre-flight {self.program.name} …")
+        self.start_job(self.program, self.make_job)
+
+    @work(thread=True, exclusive=True, group="job")
+    def start_job(self, program: Path, make_job: Callable[[Path], Job]) -> None:
+        """Pre-flight and start on a worker thread (it waits for the controller's answers)."""
         try:
-            job = self.make_job(self.program)
+            job = make_job(program)
         except CellError as err:
-            self.say(f"cannot start: {err}")
+            self.call_from_thread(self.say, f"refused: {err}")
             return
+        if job.estimate_s is not None:
+            self.call_from_thread(self.say, f"pre-flight ok; estimated run time {job.estimate_s:.1f} s")
         self._intent("start", self.controller.start(job))
 
     def action_hold(self) -> None:
