@@ -78,14 +78,14 @@ def run_colmap(bal: BalProblem) -> dict | None:
     config = pycolmap.BundleAdjustmentConfig()
     for c in range(len(p.cams)):
         config.add_image(c + 1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     adjuster = pycolmap.create_default_bundle_adjuster(opts, config, rec)
     t1 = time.perf_counter()
     summary = adjuster.solve()
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     solve_only = time.perf_counter() - t1
     s = summary.ceres_summary if hasattr(summary, "ceres_summary") else summary
-    out = {"time_s": elapsed, "solve_only_time_s": solve_only}
+    out = {"time_s": elapsed, "solve_only_time_s": solve_only, "cpu_s": cpu}
     for key in ("initial_cost", "final_cost", "num_successful_steps", "num_unsuccessful_steps"):
         if hasattr(s, key):
             out[key] = float(getattr(s, key))
@@ -102,34 +102,40 @@ def main() -> int:
     bal = load_bal(args.problem)
     ours, theirs = [], []
     for _ in range(args.runs):  # interleaved, so machine load affects both alike
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = solve_bal(bal)
-        ours.append((time.perf_counter() - t0, res))
+        ours.append((time.perf_counter() - t0, res, time.process_time() - c0))
         col = run_colmap(bal)
         if col is not None:
             theirs.append(col)
-    t_ours = statistics.median(t for t, _ in ours)
+    t_ours = statistics.median(t for t, _, _ in ours)
+    cpu_ours = statistics.median(c for _, _, c in ours)
     report = bal_report(bal, ours[-1][1])
     result = {
         "problem": args.problem.name,
         "runs": args.runs,
         "blas_threads_env": os.environ.get("OPENBLAS_NUM_THREADS", "unset"),
-        "cellctl": {**report, "time_s_median": t_ours, "time_s_all": [t for t, _ in ours]},
+        "cellctl": {**report, "time_s_median": t_ours, "time_s_all": [t for t, _, _ in ours],
+                    "cpu_s_median": cpu_ours},
         "targets": {"final_cost_max": 13310.0, "ceres_reference_time_s": 1.5},
     }
     print(f"cellctl BA: cost {report['initial_cost']:.1f} -> {report['final_cost']:.2f} px^2, "
           f"{report['iterations']} iterations, RMS {report['rms_px']:.3f} px, "
-          f"median {t_ours:.3f} s over {args.runs} runs ({report['dropped_behind_camera']} behind-camera observations dropped)")
+          f"median {t_ours:.3f} s ({cpu_ours:.3f} s CPU) over {args.runs} runs ({report['dropped_behind_camera']} behind-camera observations dropped)")
     if theirs:
         t_col = statistics.median(c["time_s"] for c in theirs)
         result["colmap_ceres"] = {**theirs[-1], "time_s_median": t_col, "time_s_all": [c["time_s"] for c in theirs]}
         result["time_ratio_cellctl_over_ceres"] = t_ours / t_col
+        cpu_col = statistics.median(c["cpu_s"] for c in theirs)
+        result["colmap_ceres"]["cpu_s_median"] = cpu_col
+        result["cpu_ratio_cellctl_over_ceres"] = cpu_ours / cpu_col
         fc = theirs[-1].get("final_cost", float("nan"))
         t_col_solve = statistics.median(c["solve_only_time_s"] for c in theirs)
         result["colmap_ceres"]["solve_only_time_s_median"] = t_col_solve
         print(f"COLMAP/Ceres BA: final cost {fc:.2f} px^2, median {t_col:.3f} s with its problem set-up, "
               f"{t_col_solve:.3f} s solve only")
-        print(f"time ratio cellctl / Ceres = {t_ours / t_col:.2f}")
+        print(f"time ratio cellctl / Ceres = {t_ours / t_col:.2f} wall, {cpu_ours / cpu_col:.2f} CPU "
+              f"(CPU {cpu_ours:.3f} s vs {cpu_col:.3f} s)")
     else:
         print("pycolmap not installed: no side-by-side Ceres run (pip install '.[bench]')")
     out = ROOT / "bench/results/recon_bal.json"

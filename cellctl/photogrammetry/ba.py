@@ -22,10 +22,11 @@ from threadpoolctl import threadpool_limits
 from cellctl.errors import GeometryError
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, ProjectionModel
 from cellctl.photogrammetry.robust import loss_terms
-from cellctl.photogrammetry.schur import (SchurStructure, camera_pair_blocks,
+from cellctl.photogrammetry.schur import (SchurStructure, camera_pair_blocks, per_camera_gram,
                                           scatter_blocks, subtract_pairs, sum_by_runs)
 
 _DIAG_MIN, _DIAG_MAX = 1e-6, 1e32
+_TRI_I, _TRI_J = np.triu_indices(3)  # the 6 distinct entries of a symmetric 3x3 block
 
 
 @dataclass
@@ -208,13 +209,17 @@ class _Solver:
         scatter_blocks(u, seen_cols, seen_cols, u_cam)
         g = np.zeros(n)
         np.add.at(g, seen_cols, g_cam)
-        v_obs = jx[:, 0, :, None] * jx[:, 0, None, :] + jx[:, 1, :, None] * jx[:, 1, None, :]
-        gp_obs = jx[:, 0, :] * r[:, 0, None] + jx[:, 1, :] * r[:, 1, None]
+        # the 6 distinct entries of J^T J (3x3, symmetric) and J^T r per observation, in one array
+        jt = np.swapaxes(jx, 1, 2)                               # (nobs, 3, 2)
+        per_obs = np.concatenate([np.einsum("nik,nik->ni", jt[:, _TRI_I, :], jt[:, _TRI_J, :]),
+                                  np.einsum("nik,nk->ni", jt, r)], axis=1)
         npt = len(pts)
         v = np.zeros((npt, 3, 3))
         gp = np.zeros((npt, 3))
-        v[st.pt_ids] = sum_by_runs(v_obs, st.pt_starts)
-        gp[st.pt_ids] = sum_by_runs(gp_obs, st.pt_starts)
+        sums = sum_by_runs(per_obs, st.pt_starts)
+        v[st.pt_ids[:, None], _TRI_I, _TRI_J] = sums[:, :6]
+        v[st.pt_ids[:, None], _TRI_J, _TRI_I] = sums[:, :6]
+        gp[st.pt_ids] = sums[:, 6:]
         if self.prior_w is not None:
             v[:, [0, 1, 2], [0, 1, 2]] += self.prior_w[:, None]
             gp += self.prior_w[:, None] * (pts - self.p.prior_points)
@@ -239,7 +244,7 @@ class _Solver:
         s = lin.u.copy()
         s[np.diag_indices_from(s)] += lam * du
         seen_cols = st.cam_cols[np.asarray(st.cam_ids, dtype=np.intp)]
-        scatter_blocks(s, seen_cols, seen_cols, -self._diagonal_terms(lin, b))
+        scatter_blocks(s, seen_cols, seen_cols, -per_camera_gram(st, z))
         subtract_pairs(s, st, camera_pair_blocks(st, z))
         # rhs = -g + W V^-1 gp, with W V^-1 gp = sum_o A_o^T J_o (V^-1 gp)_p
         zp = _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), lin.gp))
@@ -259,21 +264,6 @@ class _Solver:
             s[fc, fc] = 1.0
             rhs[fc] = 0.0
         return s, rhs, ell, z, du, dv
-
-    def _diagonal_terms(self, lin: "_Lin", b: np.ndarray) -> np.ndarray:
-        """Per camera ``sum_o Z_o^T Z_o = sum_o A_o^T (B_o B_o^T) A_o`` (ncams_seen, m, m).
-
-        Uses the camera-ordered rows of A already at hand and only gathers the 2x2 ``B B^T``.
-        """
-        st = self.st
-        m2 = (b @ np.swapaxes(b, 1, 2))[st.cam_order]
-        m = lin.ac.shape[1]
-        ma = (m2 @ lin.ac.reshape(-1, 2, m)).reshape(-1, m)
-        bnd = st.cam_bounds
-        out = np.empty((len(st.cam_ids), m, m))
-        for i in range(len(out)):
-            np.matmul(lin.ac[2 * bnd[i]:2 * bnd[i + 1]].T, ma[2 * bnd[i]:2 * bnd[i + 1]], out=out[i])
-        return out
 
     def back_substitute(self, lin: "_Lin", ell: np.ndarray, dc: np.ndarray) -> np.ndarray:
         """Point steps ``dp = V^-1 (-gp - W^T dc)`` (npt, 3)."""
