@@ -75,7 +75,8 @@ def build_config(args: argparse.Namespace) -> SimConfig:
     settings = load_settings_file(args.settings) if args.settings else {}
     return SimConfig(time_scale=args.time_scale, baud=args.baud, executed_log=args.executed_log,
                      settings=settings, startup_lines=(startup[0], startup[1]), link=args.link, faults=faults,
-                     line_time=args.line_time, eeprom_byte_time=args.eeprom_byte_time)
+                     line_time=args.line_time, eeprom_byte_time=args.eeprom_byte_time,
+                     keep_executed=False)  # the JSONL file is the record; memory stays flat on long runs
 
 
 def run(args: argparse.Namespace) -> int:

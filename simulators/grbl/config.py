@@ -70,6 +70,8 @@ class SimConfig:
     ``power_on_position``: where the machine physically stands at power-up, in the machine
     coordinates homing establishes (mm); MPos reads 0 until ``$H``.
     ``line_time``: simulated seconds the firmware spends parsing one line (0 = instantaneous).
+    ``keep_executed``: keep executed-block records in memory (``sim.executed``); a long run from the
+    command line keeps only the JSONL file.
     ``eeprom_byte_time``: simulated seconds per EEPROM byte written by ``$n=``, ``$N``, ``$I=``,
     ``$RST``, G10 L2/L20, G28.1, G30.1 (0 = off; 0.0034 models an ATmega328p). While it writes,
     interrupts are off: the line's ``ok`` waits, and received bytes beyond the UART's 2-byte FIFO
@@ -87,6 +89,7 @@ class SimConfig:
     power_on_position: tuple[float, float, float] = (-100.0, -100.0, -5.0)
     line_time: float = 0.0
     eeprom_byte_time: float = 0.0
+    keep_executed: bool = True
     tick: float = 0.002
     faults: Faults = field(default_factory=Faults)
 

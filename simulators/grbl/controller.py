@@ -416,7 +416,7 @@ class GrblController:
     def snapshot(self) -> dict[str, Any]:
         """A plain summary for tests and logs (called from the simulator thread)."""
         return {"state": self.status_state(), "mpos": self.machine.position, "wco": self.wco(),
-                "lines_received": self.lines_received, "bytes_received": self.bytes_received,
+                "lines_received": self.lines_received, "executed": self.log.count, "bytes_received": self.bytes_received,
                 "rx_dropped": self.ring.dropped, "eeprom_lost": self.eeprom_lost, "planner_free": self.machine.free(),
                 "starvations": getattr(self.machine.planner, "starvations", 0), "time": self.now}
 

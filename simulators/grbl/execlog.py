@@ -41,10 +41,12 @@ def make_record(line: int, start: tuple[float, float, float], end: tuple[float, 
 
 
 class ExecutedLog:
-    """In-memory list (``records``) plus an optional JSONL file, flushed per record."""
+    """In-memory list (``records``, unless ``keep`` is False) plus an optional JSONL file, flushed per record."""
 
-    def __init__(self, path: str | os.PathLike[str] | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str] | None = None, keep: bool = True) -> None:
         self.records: list[dict[str, Any]] = []
+        self.keep = keep
+        self.count = 0
         self._lock = threading.Lock()
         self._fh: TextIO | None = None
         self.path = Path(path) if path is not None else None
@@ -57,7 +59,9 @@ class ExecutedLog:
 
     def append(self, record: dict[str, Any]) -> None:
         with self._lock:
-            self.records.append(record)
+            self.count += 1
+            if self.keep:
+                self.records.append(record)
             if self._fh is not None:
                 self._fh.write(json.dumps(record) + "\n")
                 self._fh.flush()

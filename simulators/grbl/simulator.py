@@ -38,7 +38,7 @@ class GrblSimulator:
         self.config = config if config is not None else SimConfig()
         self.config.validate()
         self.faults: Faults = self.config.faults
-        self._log = ExecutedLog(self.config.executed_log)
+        self._log = ExecutedLog(self.config.executed_log, keep=self.config.keep_executed)
         self.controller = GrblController(self.config, self._log, self.faults)
         self.link: PtyLink | None = None
         self._thread: threading.Thread | None = None
