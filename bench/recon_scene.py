@@ -61,6 +61,9 @@ def main() -> int:
                                      calib_views=12 if args.calibrate else 0))
         times["render_s (not part of reconstruct)"] = time.perf_counter() - t
     truth = json.loads((frames / "truth.json").read_text())
+    args.scene = truth.get("scene", args.scene)
+    args.spurious = float(truth.get("spurious_fraction", args.spurious))
+    args.views = len(truth.get("views", [])) or args.views
     if args.calibrate:
         from cellctl.cli import main as cli
 
