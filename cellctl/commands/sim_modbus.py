@@ -12,9 +12,11 @@ from cellctl.errors import ConfigError
 
 
 def _host_port(text: str) -> tuple[str, int]:
+    """``HOST:PORT``, or a bare ``PORT`` on 127.0.0.1 (never every interface unless asked)."""
     host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    host = host or "127.0.0.1"
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT or PORT, got {text!r}")
     return host, int(port)
 
 
@@ -35,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "Prints the link URL (tcp://... or rtu://...) on stdout, then runs until "
                                    "interrupted.")
     where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--tcp", type=_host_port, metavar="HOST:PORT", help="listen on TCP (port 0: any free port)")
+    where.add_argument("--tcp", type=_host_port, metavar="HOST:PORT", help="listen on TCP (a bare PORT listens on 127.0.0.1; "
+                                                                        "port 0: any free port)")
     where.add_argument("--rtu", metavar="PATH", help="RTU: a symlink to create for the master's end of a pty "
                                                     "pair, or an existing port to open")
     p.add_argument("--baud", type=int, default=19200, help="RTU baud rate (bytes are paced to it; default 19200)")
@@ -53,6 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     faults.add_argument("--exception-after", metavar="N:CODE[:COUNT]",
                         help="after N blocks answer COUNT (default 1) requests with exception CODE")
     faults.add_argument("--corrupt-crc-after", metavar="N[:COUNT]", help="RTU: corrupt the CRC of COUNT replies")
+    faults.add_argument("--freeze-after", type=int, metavar="N", help="after N blocks the controller's program "
+                                                                    "halts (no motion, no heartbeat) but answers")
     p.set_defaults(func=run)
 
 
@@ -73,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.drop_after is not None:
             f.drop_after_blocks = args.drop_after
+        if args.freeze_after is not None:
+            f.freeze_after_blocks = args.freeze_after
         if args.stall_after:
             n, t = _ints(args.stall_after, 2, 2, "--stall-after N:T")
             f.stall_after_blocks = (int(n), t)

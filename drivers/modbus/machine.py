@@ -21,7 +21,7 @@ from cellctl.errors import ConfigError, ControllerAlarm, DeviceError, EnvelopeEr
 from cellctl.fsio import atomic_write
 from cellctl.gcode import Interpreter
 from cellctl.machine.backend import MachineBackend
-from cellctl.machine.snapshot import (JOB_ALARM, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST, JOB_NONE, JOB_RUNNING,
+from cellctl.machine.snapshot import (JOB_ALARM, JOB_ERROR, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST, JOB_NONE, JOB_RUNNING,
                                       JOB_STOPPED, AlarmInfo, Job, MachineSnapshot)
 from cellctl.modbus_profiles import ControllerStatus, MotionBlock, RegisterMap, load_regmap
 from cellctl.profile import MachineProfile, load_profile
@@ -266,6 +266,10 @@ class ModbusMachine(MachineBackend):
             names = {v: k for k, v in self.rmap.alarms.items()}
             self._alarm = AlarmInfo(code, names.get(code, "alarm"))
             self._end(JOB_ALARM, f"alarm {code} ({self._alarm.text}) at line {st.line if st else 0}")
+        elif end == "frozen":
+            st = s.last_status
+            self._end(JOB_ERROR, f"controller heartbeat stuck at {st.heartbeat if st else '?'}: it answers but its "
+                                 f"program is not running ({r.executed} of {r.total} blocks executed)")
         else:
             self._end(JOB_STOPPED, f"stopped after {r.executed} of {r.total} blocks")
 

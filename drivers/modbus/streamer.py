@@ -44,7 +44,7 @@ class StreamProgress:
 
 @dataclass
 class StreamReport:
-    """How a stream went. ``state``: done | stopped | alarm."""
+    """How a stream went. ``state``: done | stopped | alarm | frozen (the heartbeat stopped)."""
 
     state: str
     total: int
@@ -67,8 +67,13 @@ class ModbusStreamer:
     """Streams one job's blocks; :meth:`hold`, :meth:`resume`, :meth:`stop` may be called from any thread."""
 
     def __init__(self, link: ModbusLink, rmap: RegisterMap, blocks: list[MotionBlock], *, poll: float = 0.005,
-                 idle_poll: float = 0.05, on_progress: Callable[[StreamProgress], None] | None = None) -> None:
-        """``poll`` s between status reads while the ring is full; ``idle_poll`` once everything is sent."""
+                 idle_poll: float = 0.05, heartbeat_timeout: float | None = 3.0,
+                 on_progress: Callable[[StreamProgress], None] | None = None) -> None:
+        """``poll`` s between status reads while the ring is full; ``idle_poll`` once everything is sent;
+        a job ends ``frozen`` when the heartbeat register has not changed for ``heartbeat_timeout`` s
+        (None, or a map without a heartbeat, disables the check)."""
+        self.heartbeat_timeout = heartbeat_timeout if "heartbeat" in rmap.status else None
+        self._beat: tuple[int, float] | None = None
         self.link = link
         self.rmap = rmap
         self.blocks = blocks
@@ -208,10 +213,15 @@ class ModbusStreamer:
         st = self.read_status()
         if st.state == "alarm":
             return self._finish("alarm", st)
+        now = time.monotonic()
+        if self.heartbeat_timeout is not None:
+            if self._beat is None or self._beat[0] != st.heartbeat:
+                self._beat = (st.heartbeat, now)
+            elif now - self._beat[1] > self.heartbeat_timeout:
+                return self._finish("frozen", st)   # it answers, but its program is not running
         self.next_i = max(0, st.accepted - origin.seq0)
         self.free = st.free
         executed = st.executed - origin.exec0
-        now = time.monotonic()
         if self.on_progress is not None and now - self._last_progress > 0.05:
             self.on_progress(StreamProgress(total, self.next_i, executed, st))
             self._last_progress = now
@@ -244,9 +254,12 @@ class ModbusStreamer:
         while self.step() is None:
             pass
         assert self.report is not None and self.last_status is not None
+        st = self.last_status
         if self.state == "alarm":
-            st = self.last_status
             raise ControllerAlarm(f"{self.link.spec}: controller alarm {st.alarm} at line {st.line}", code=st.alarm)
+        if self.state == "frozen":
+            raise DeviceError(f"{self.link.spec}: controller heartbeat stuck at {st.heartbeat} for over "
+                              f"{self.heartbeat_timeout:g} s: it answers but its program is not running")
         return self.report
 
     def _apply_commands(self) -> bool:

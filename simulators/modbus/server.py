@@ -44,13 +44,17 @@ class Faults:
     ``stall_after_blocks = (K, T)``: after K blocks, answer nothing for T s.
     ``exception_after_blocks = (K, code, n)``: after K blocks, answer the next n requests with ``code``.
     ``corrupt_crc_after_blocks = (K, n)``: after K blocks, corrupt the CRC of the next n RTU replies.
+    ``freeze_after_blocks``: after K blocks the controller's program stops (no motion, no heartbeat)
+    while its Modbus interface still answers, like a PLC halted in a fault.
     """
 
     drop_after_blocks: int | None = None
     stall_after_blocks: tuple[int, float] | None = None
     exception_after_blocks: tuple[int, int, int] | None = None
     corrupt_crc_after_blocks: tuple[int, int] | None = None
+    freeze_after_blocks: int | None = None
     # live state
+    frozen: bool = False
     stall_until: float = 0.0
     exceptions_left: int = 0
     exception_code: int = 4
@@ -201,6 +205,8 @@ class ModbusCutterSimulator:
             now = time.monotonic()
             dt = (now - last) * self.config.time_scale
             last = now
+            if self.faults.frozen:
+                continue
             with self.lock:
                 self.cutter.tick(dt)
                 if self.vfd is not None:
@@ -270,6 +276,10 @@ class ModbusCutterSimulator:
             _, f.exception_code, f.exceptions_left = f.exception_after_blocks
             f.fired.append(f"exception@{n}")
             f.exception_after_blocks = None
+        if f.freeze_after_blocks is not None and n >= f.freeze_after_blocks:
+            f.frozen = True
+            f.fired.append(f"freeze@{n}")
+            f.freeze_after_blocks = None
         if f.corrupt_crc_after_blocks is not None and n >= f.corrupt_crc_after_blocks[0]:
             f.corrupt_left = f.corrupt_crc_after_blocks[1]
             f.fired.append(f"crc@{n}")

@@ -125,3 +125,16 @@ def test_stream_stops_on_a_controller_alarm(modbus_sim) -> None:
     # like Grbl's soft limits the alarm comes when the block arrives: what was queued is dropped
     assert [r["line"] for r in sim.executed] == [] and sim.cutter.state == "alarm"
     assert small.envelope.contains(sim.cutter.status().position)
+
+
+def test_a_frozen_controller_is_noticed_by_its_heartbeat(modbus_sim, mbkit) -> None:
+    sim = modbus_sim("tcp", time_scale=20.0)
+    sim.faults.freeze_after_blocks = 20          # the PLC program halts; Modbus still answers
+    text = zigzag(60)
+    lines = [ProgramLine(t, n) for n, t in mbkit.program_lines(text)]
+    backend = ModbusMachine(sim.url)
+    with MachineController(backend) as ctl:
+        ctl.start(Job(lines=lines, total=len(lines), name="zigzag")).result(10)
+        snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=60)
+    assert sim.faults.fired and snap.job == "error"
+    assert "heartbeat stuck" in snap.message and "program is not running" in snap.message
