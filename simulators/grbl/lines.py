@@ -259,6 +259,9 @@ class LineRunner:
         """``mc_line`` / ``mc_arc``: soft-limit check of every chord, then queue the moves."""
         ctl, m = self.ctl, self.ctl.machine
         _, b, n_word = step
+        if check and not ctl.settings.soft_limits:
+            self.steps.popleft()   # nothing to check, nothing to move
+            return True
         moves = m.moves_for(b)
         if ctl.settings.soft_limits and b.kind != "jog":
             if any(not ctl.settings.within_travel(mv.end) for mv in moves):
