@@ -76,7 +76,7 @@ def stream_modbus_file(program: str, url: str, regmap_path: str | None = None, m
         else:
             ctl.start(job).result(60)
         snap = _watch(ctl, quiet)
-        s = backend._streamer
+        s = backend.streamer
         report.update({"job_state": snap.job, "message": snap.message, "lines_acked": snap.lines_acked,
                        "last_line": snap.line, "mpos": snap.mpos, "duration_s": round(time.monotonic() - t0, 3)})
         if s is not None and s.report is not None:

@@ -81,6 +81,16 @@ class ModbusMachine(MachineBackend):
         self._last_poll = 0.0
         self._last_pos = 0.0
 
+    @property
+    def program(self) -> ModbusProgram | None:
+        """The job's program as blocks (None before a job)."""
+        return self._program
+
+    @property
+    def streamer(self) -> ModbusStreamer | None:
+        """The job's streamer (its ``report`` once the job ended)."""
+        return self._streamer
+
     # --- connection ---------------------------------------------------------------------------
 
     def connect(self) -> None:

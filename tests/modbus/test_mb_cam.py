@@ -36,7 +36,7 @@ def test_cam_program_streams_exactly_and_on_time(modbus_sim, mbkit, tmp_path) ->
         ctl.start(Job(lines=lines, total=len(lines), name=nc.name)).result(30)
         snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=240)
     assert snap.job == JOB_FINISHED, snap.message
-    prog = backend._program
+    prog = backend.program
     assert prog is not None and sum(b.kind in ("arc_cw", "arc_ccw") for b in prog.blocks) > 100
     # the model's time for the same program from where the cutter starts (machine 0, 0, 0)
     estimate = estimate_time(prog.gcode_blocks, machine.kinematics)
