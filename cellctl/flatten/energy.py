@@ -47,8 +47,10 @@ def signed_areas(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def mesh_edges(faces: np.ndarray) -> np.ndarray:
     """(E, 2) unique undirected edges (sorted pairs) of a triangle list."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    return np.unique(np.sort(e, axis=1), axis=0)
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1).astype(np.int64)
+    n = int(e.max()) + 1 if len(e) else 1
+    code = np.unique(e[:, 0] * n + e[:, 1])                  # 1-D unique: much faster than axis=0
+    return np.stack([code // n, code % n], 1)
 
 
 @dataclass(frozen=True)
