@@ -39,6 +39,13 @@ def error_text(code: int | None) -> str:
 
 #: s from a hold/resume to the status query that confirms it
 STATUS_AFTER_INTENT_S = 0.01
+def _flush(observer: object) -> None:
+    """Observers without ``flush`` (an older or a UI-side observer) are fine."""
+    fn = getattr(observer, "flush", None)
+    if fn is not None:
+        fn()
+
+
 def alarm_text(code: int | None) -> str:
     return GRBL_ALARMS.get(code or -1, "unknown alarm") if code is not None else "unknown alarm"
 
@@ -197,7 +204,7 @@ class GrblMachine(MachineBackend):
         self._poll(now)
         self._check_progress(now)
         if self._job is not None and self._job.observer is not None:
-            self._job.observer.flush()
+            _flush(self._job.observer)
 
     def _send_lines(self) -> None:
         s, link = self._streamer, self.link
@@ -218,7 +225,7 @@ class GrblMachine(MachineBackend):
             s.mark_sent(line)
         if burst:
             if obs is not None:
-                obs.flush()             # write-ahead: the journal has the S records before the wire has the bytes
+                _flush(obs)             # write-ahead: the journal has the S records before the wire has the bytes
             link.send_lines(burst)      # one write: fewer syscalls; never more than the RX window
 
     def _send_command(self) -> None:

@@ -136,3 +136,35 @@ def test_eeprom_writes_mid_program_go_send_response_and_lose_no_byte(sim_factory
     assert snap.job == JOB_FINISHED and snap.errors == (), snap.message
     assert sim.controller.eeprom_lost == 0 and sim.snapshot()["rx_dropped"] == 0
     assert executed_blocks(sim.executed) == expected_blocks(prog)
+
+
+def test_cli_bad_input_is_one_line_and_nothing_is_written(tmp_path) -> None:
+    f = tmp_path / "long.nc"
+    f.write_text("G21\nG1X1F100\nG1X" + "1" * 90 + "\n")
+    rep = tmp_path / "r.json"
+    r = cellctl_stream(str(f), "--port", str(tmp_path / "no-such-port"), "--report", str(rep))
+    assert r.returncode != 0 and f"{f}:3:" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    f.write_text("G21\nG1X1F100\n")
+    r = cellctl_stream(str(f), "--port", str(tmp_path / "no-such-port"))
+    assert r.returncode == 3 and "cannot open port" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = cellctl_stream(str(tmp_path / "missing.nc"), "--port", "x")
+    assert r.returncode == 2 and "missing.nc" in r.stderr
+    r = cellctl_stream(str(f), "--port", "x", "--resume")
+    assert r.returncode == 2 and "--journal" in r.stderr
+
+
+def test_cli_link_lost_keeps_report_and_journal(sim_factory, tmp_path) -> None:
+    from cellctl.job.journal import read_journal
+    sim = sim_factory(time_scale=50.0, faults={"close_after_lines": 500})
+    prog = zigzag(1500)
+    f = tmp_path / "p.nc"
+    f.write_text("\n".join(prog) + "\n")
+    rep = tmp_path / "r.json"
+    r = cellctl_stream(str(f), "--port", sim.path, "--report", str(rep), "--journal", str(tmp_path / "j"))
+    assert r.returncode == 3
+    last = r.stderr.strip().splitlines()[-1]
+    assert "link lost" in last and "--resume" in last
+    data = json.loads(rep.read_text())
+    assert data["job_state"] == "link lost" and 0 < data["lines_acked"] <= 500 - 3   # 3 handshake lines
+    s = read_journal(tmp_path / "j")
+    assert s.ended == "link lost" and s.last_acked == data["last_line"] and s.last_sent >= s.last_acked
