@@ -163,8 +163,10 @@ class _Solver:
         p = self.p
         return p.model.project(cams, intr, p.obs_cam, pts[p.obs_pt]) - p.uv
 
-    def cost(self, cams, pts, intr) -> float:
-        r = self.residuals(cams, pts, intr)
+    def cost(self, cams, pts, intr, r: np.ndarray | None = None) -> float:
+        """1/2 sum rho(|r / sigma|^2) (+ the priors); ``r`` the residuals if already known."""
+        if r is None:
+            r = self.residuals(cams, pts, intr)
         if self.inv_sigma is not None:
             r = r * self.inv_sigma[:, None]
         rho, _ = loss_terms(np.einsum("ij,ij->i", r, r), self.o.loss, self.o.loss_scale)
@@ -175,10 +177,15 @@ class _Solver:
         return c
 
     # -- linearisation -------------------------------------------------------------------
-    def linearise(self, cams, pts, intr) -> "_Lin":
+    def evaluate(self, cams, pts, intr) -> tuple[float, tuple]:
+        """Cost and the Jacobians at a point (for a step that will probably be accepted)."""
+        jac = self.p.model.jacobians(cams, intr, self.p.obs_cam, pts[self.p.obs_pt])
+        return self.cost(cams, pts, intr, jac[0] - self.p.uv), jac
+
+    def linearise(self, cams, pts, intr, jac: tuple | None = None) -> "_Lin":
         """Weighted Jacobians and the undamped blocks U (dense), g, V, gp."""
         p, st = self.p, self.st
-        uv, jc, jx, ji = p.model.jacobians(cams, intr, p.obs_cam, pts[p.obs_pt])
+        uv, jc, jx, ji = jac if jac is not None else p.model.jacobians(cams, intr, p.obs_cam, pts[p.obs_pt])
         r = uv - p.uv
         a = np.concatenate([jc, ji[:, :, self.sel]], axis=2) if len(self.sel) else jc
         if self.inv_sigma is not None:
@@ -345,7 +352,7 @@ def _solve(prob: BAProblem, opts: BAOptions) -> BAResult:
             termination = "parameter_tolerance"
             break
         nc_, np_, ni_ = solver.apply(cams, pts, intr, dc, dp)
-        new_cost = solver.cost(nc_, np_, ni_)
+        new_cost, jac = solver.evaluate(nc_, np_, ni_)
         rho = (cost - new_cost) / pred if pred > 0 else -1.0
         if np.isfinite(new_cost) and rho > 1e-3:
             succ += 1
@@ -357,7 +364,7 @@ def _solve(prob: BAProblem, opts: BAOptions) -> BAResult:
             if decrease <= opts.function_tolerance * cost:
                 termination = "function_tolerance"
                 break
-            lin = solver.linearise(cams, pts, intr)
+            lin = solver.linearise(cams, pts, intr, jac)
         else:
             mu, nu = mu / nu, nu * 2.0
             if mu < 1e-32:

@@ -65,6 +65,7 @@ class SchurStructure:
     pair_b: np.ndarray        # (or the same camera twice, then both orders), sorted by camera pair
     pair_bounds: list[int]    # run boundaries of equal camera pair
     pair_cams: np.ndarray     # (nruns, 2) the camera pair (ca <= cb) of each run
+    pair_groups: list[int]    # run boundaries of equal first camera (len = groups + 1)
 
     @classmethod
     def build(cls, obs_cam: np.ndarray, obs_pt: np.ndarray, n_cams: int, cam_cols: np.ndarray,
@@ -87,7 +88,8 @@ class SchurStructure:
         pair_cams = np.stack([key[starts] // n_cams, key[starts] % n_cams], -1)
         return cls(n_reduced, cam_cols, obs_cam, obs_pt, pt_starts, obs_pt[pt_starts], cam_order,
                    np.r_[cam_starts, len(cam_order)].tolist(), obs_cam[cam_order][cam_starts].tolist(),
-                   pa, pb, np.r_[starts, len(pa)].tolist(), pair_cams)
+                   pa, pb, np.r_[starts, len(pa)].tolist(), pair_cams,
+                   np.r_[runs(pair_cams[:, 0]), len(pair_cams)].tolist())
 
 
 def scatter_blocks(out: np.ndarray, rows: np.ndarray, cols: np.ndarray, blocks: np.ndarray) -> None:
@@ -119,18 +121,23 @@ def camera_pair_blocks(st: SchurStructure, z: np.ndarray) -> np.ndarray:
     """``T[ca, cb] = sum_pairs Z_a^T Z_b`` (nruns, m, m), one GEMM per camera pair.
 
     Gathering one camera pair's (3, m) blocks makes its run a contiguous (3 n, m) matrix, so
-    its sum over pairs is a single ``A^T B`` product; gathering run by run keeps the copies in
-    cache instead of streaming the whole pair list through memory.
+    its sum over pairs is a single ``A^T B`` product. The blocks are gathered once for all the
+    pairs of one first camera (a cache-sized piece), then sliced run by run.
     """
     nobs, k, m = z.shape
     z2 = z.reshape(nobs, k * m)
     b = st.pair_bounds
+    g = st.pair_groups
     pa, pb = st.pair_a, st.pair_b
     out = np.empty((len(b) - 1, m, m))
-    for i in range(len(out)):
-        za = z2[pa[b[i]:b[i + 1]]].reshape(-1, m)
-        zb = z2[pb[b[i]:b[i + 1]]].reshape(-1, m)
-        np.matmul(za.T, zb, out=out[i])
+    for j in range(len(g) - 1):
+        r0, r1 = g[j], g[j + 1]
+        lo = b[r0]
+        za = z2[pa[lo:b[r1]]].reshape(-1, m)
+        zb = z2[pb[lo:b[r1]]].reshape(-1, m)
+        for i in range(r0, r1):
+            s0, s1 = k * (b[i] - lo), k * (b[i + 1] - lo)
+            np.matmul(za[s0:s1].T, zb[s0:s1], out=out[i])
     return out
 
 
