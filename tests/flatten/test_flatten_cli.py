@@ -143,3 +143,22 @@ def test_model_command_writes_mesh_and_grid(tmp_path: Path, write_ply, make_cap)
     assert len(surf.faces) > 1000
     grid = trimesh.load(tmp_path / "grid.obj", process=False)
     assert len(grid.vertices) == 120 and len(grid.faces) == 2 * 11 * 9
+
+
+def test_mesh_with_grid_is_refitted_and_developed_strip_by_strip(tmp_path: Path) -> None:
+    from cellctl.flatten.shapes import saddle_patch
+
+    g = saddle_patch(400.0, 1000.0, 15, 12)
+    write_mesh(tmp_path / "saddle.obj", g.vertices + [0, 0, 50.0], g.faces())
+    rc = main(["flatten", str(tmp_path / "saddle.obj"), "-o", str(tmp_path / "s.dxf"), "--grid", "30x30",
+               "--report", str(tmp_path / "s.json"), "--flat-mesh", str(tmp_path / "s.obj")])
+    assert rc == 0
+    rep = json.loads((tmp_path / "s.json").read_text())
+    assert rep["kind"] == "grid" and rep["start"] == "strip development" and rep["vertices"] == 900
+    assert rep["surface_fit"]["max_residual_mm"] < 0.05          # a quadratic: the cubic spline holds it
+    assert rep["final"]["dist_max"] < rep["iterations"][0]["dist_max"]
+    # the cut outline is the input mesh's own boundary (a 400 mm square on the saddle), mapped flat
+    loops = _cut_loops(ezdxf.readfile(tmp_path / "s.dxf"))
+    b = check_disk(g.vertices, g.faces())
+    length3d = _perimeter(g.vertices[b])
+    assert abs(_perimeter(loops[0]) - length3d) < 0.01 * length3d
