@@ -80,6 +80,9 @@ class CutSettings:
     tab_height: float = 0.5
 
 
+_PENDING = "\0path"  # placeholder line for a path formatted in Emitter.finish
+
+
 class Emitter:
     """Writes G-code lines and records pieces, checking every target against the envelope."""
 
@@ -97,6 +100,7 @@ class Emitter:
         self.order = 0
         self.pierces = 0
         self.xy_checked = False  # set when every path was checked at once (see emit_program)
+        self._pending: list[tuple[Segments, str]] = []
 
     # -- checks -------------------------------------------------------------------------------------------
     def _refuse(self, point: tuple[float, float, float], src: int | None, what: str) -> None:
@@ -150,26 +154,46 @@ class Emitter:
             self._refuse(p, src, what)
 
     def path(self, seg: Segments, feed: float, kind: str) -> None:
-        """G1/G2/G3 moves along ``seg`` at the current Z (vectorised formatting)."""
+        """G1/G2/G3 moves along ``seg`` at the current Z; formatted later, all at once (see :meth:`finish`)."""
         if len(seg) == 0:
             return
         self.check_path(seg, self.pos[2], kind)
-        c, _ = arc_geometry(seg.start, seg.end, seg.bulge)
-        # an arc whose sagitta is below the output resolution is a straight line (and a huge I/J)
-        sagitta = np.abs(seg.bulge) * 0.5 * np.hypot(*(seg.end - seg.start).T)
-        arc = sagitta > 2e-4
-        ij = c - seg.start
-        xs, ys = _nums(seg.end[:, 0]), _nums(seg.end[:, 1])
-        ii, jj = _nums(ij[:, 0]), _nums(ij[:, 1])
-        bul = seg.bulge.tolist()
-        body = [f"{('G3' if bul[k] > 0 else 'G2')} X{xs[k]} Y{ys[k]} I{ii[k]} J{jj[k]}" if a else
-                f"G1 X{xs[k]} Y{ys[k]}" for k, a in enumerate(arc.tolist())]
-        if feed != self.feed:
-            body[0] += f" F{_num(feed)}"
-        self.lines.extend(body)
+        self._pending.append((seg, f" F{_num(feed)}" if feed != self.feed else ""))
+        self.lines.append(_PENDING)
         self.feed = feed
         self.pieces.append(Piece(kind, seg, self.pos[2], self.order))
         self.pos[0], self.pos[1] = float(seg.end[-1, 0]), float(seg.end[-1, 1])
+
+    def finish(self) -> list[str]:
+        """The program lines, every pending path formatted in one vectorised pass."""
+        if not self._pending:
+            return [ln for ln in self.lines if ln]
+        allseg = Segments.concat([p[0] for p in self._pending])
+        c, _ = arc_geometry(allseg.start, allseg.end, allseg.bulge)
+        # an arc whose sagitta is below the output resolution is a straight line (and a huge I/J)
+        sagitta = np.abs(allseg.bulge) * 0.5 * np.hypot(*(allseg.end - allseg.start).T)
+        arc = (sagitta > 2e-4).tolist()
+        ij = c - allseg.start
+        xs, ys = _nums(allseg.end[:, 0]), _nums(allseg.end[:, 1])
+        ii, jj = _nums(ij[:, 0]), _nums(ij[:, 1])
+        g = ["G3" if b > 0 else "G2" for b in allseg.bulge.tolist()]
+        body = [f"{g[k]} X{xs[k]} Y{ys[k]} I{ii[k]} J{jj[k]}" if a else f"G1 X{xs[k]} Y{ys[k]}"
+                for k, a in enumerate(arc)]
+        out: list[str] = []
+        k = 0
+        pend = iter(self._pending)
+        for ln in self.lines:
+            if ln is _PENDING:
+                seg, fword = next(pend)
+                n = len(seg)
+                chunk = body[k:k + n]
+                if fword:
+                    chunk[0] += fword
+                out.extend(chunk)
+                k += n
+            elif ln:
+                out.append(ln)
+        return out
 
     def dwell(self, seconds: float) -> None:
         if seconds > 0:
@@ -278,7 +302,7 @@ def emit_program(cuts: list[Cut], points: list[tuple[float, float, int]], prof: 
     em.raw("M2")
     if post == "linuxcnc":
         em.raw("%")
-    return Program([ln for ln in em.lines if ln], em.pieces, em.pierces)
+    return Program(em.finish(), em.pieces, em.pierces)
 
 
 def program_stats(prog: Program) -> dict[str, float]:
