@@ -156,6 +156,13 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
             step = xn - x
             t = min(1.0, 0.9 * max_fold_free_step(f, x, step))
             xn = x + t * step
+            for _ in range(30):                       # round-off guard at the fold limit
+                if np.all(signed_areas(xn, f) > 0):
+                    break
+                t *= 0.5
+                xn = x + t * step
+            else:
+                break
         x = xn
     return x
 

@@ -139,8 +139,9 @@ def max_fold_free_step(faces: np.ndarray, x: np.ndarray, dx: np.ndarray) -> floa
         t = np.where(lin & (tl > 0), tl, t)
         disc = b * b - 4 * a * c
         sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        r1 = (-b - sq) / (2 * a)
-        r2 = (-b + sq) / (2 * a)
+        q = -0.5 * (b + np.where(b >= 0, sq, -sq))              # stable roots: q / a and c / q
+        r1 = q / a
+        r2 = c / q
     for r in (r1, r2):
         ok = ~lin & (disc >= 0) & (r > 0)
         t = np.where(ok, np.minimum(t, r), t)
