@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spurious", type=float, default=0.0, help="spurious blobs as a fraction of the dots, e.g. 0.1")
     p.add_argument("--resolution", type=_resolution, default=(3072, 2048), help="WxH px (default 3072x2048)")
     p.add_argument("--dot-pitch", type=float, default=50.0, help="projected dot grid pitch, mm (default 50)")
-    p.add_argument("--dot-radius", type=float, default=3.0, help="projected dot radius, mm (default 3)")
+    p.add_argument("--dot-radius", type=float, default=2.5, help="projected dot radius, mm (default 2.5)")
     p.add_argument("--calib-views", type=int, default=12, help="calibration board frames (0: none; default 12)")
     p.add_argument("--calib-pattern", default="charuco", choices=("charuco", "chessboard", "circles", "acircles"))
     p.add_argument("--format", dest="fmt", default="png", choices=("png", "jpg"))

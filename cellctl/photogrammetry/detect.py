@@ -125,7 +125,7 @@ class DotParams:
 
     min_area: float = 6.0
     max_area: float = 2500.0
-    max_elongation: float = 5.0
+    max_elongation: float = 4.5
     min_fill: float = 0.88
     min_contrast: float = 20.0
     threshold: float | None = None

@@ -40,7 +40,7 @@ class SimSettings:
     spurious: float = 0.0
     resolution: tuple[int, int] = (3072, 2048)
     dot_pitch: float = 50.0
-    dot_radius: float = 3.0
+    dot_radius: float = 2.5
     calib_views: int = 12
     calib_pattern: str = "charuco"
     fmt: str = "png"

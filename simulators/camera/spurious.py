@@ -17,7 +17,7 @@ def _profile(kind: str, xx: np.ndarray, yy: np.ndarray, r: float, angle: float) 
     a = xx * c + yy * s
     b = -xx * s + yy * c
     if kind == "streak":
-        return ((a / (4.0 * r)) ** 2 + (b / (0.45 * r)) ** 2 <= 1).astype(np.float32)
+        return ((a / (5.0 * r)) ** 2 + (b / (0.45 * r)) ** 2 <= 1).astype(np.float32)
     if kind == "ring":
         rho = np.hypot(a, b)
         return (np.abs(rho - 1.4 * r) <= 0.35 * r).astype(np.float32)

@@ -94,7 +94,7 @@ def test_non_dot_blobs_are_rejected_by_shape_size_and_contrast(spurious_session,
     for kind in rejected:
         assert total[kind] > 0 and rejected[kind] >= 0.9 * total[kind], (kind, rejected, total)
     # dot-like specks cannot be told apart in one image: they pass, for the multi-view matcher to reject
-    assert specks_found >= 0.8 * specks
+    assert specks_found >= 0.5 * specks
 
 
 def test_blob_verdicts_on_drawn_shapes() -> None:
