@@ -217,9 +217,11 @@ class _Solver:
         g = np.zeros(n)
         np.add.at(g, seen_cols, g_cam)
         # the 6 distinct entries of J^T J (3x3, symmetric) and J^T r per observation, in one array
-        jt = np.swapaxes(jx, 1, 2)                               # (nobs, 3, 2)
-        per_obs = np.concatenate([np.einsum("nik,nik->ni", jt[:, _TRI_I, :], jt[:, _TRI_J, :]),
-                                  np.einsum("nik,nk->ni", jt, r)], axis=1)
+        j0, j1 = jx[:, 0, :], jx[:, 1, :]                       # the two rows, (nobs, 3) each
+        per_obs = np.empty((len(r), 9))
+        for col, (i, j) in enumerate(zip(_TRI_I.tolist(), _TRI_J.tolist())):
+            np.add(j0[:, i] * j0[:, j], j1[:, i] * j1[:, j], out=per_obs[:, col])
+        per_obs[:, 6:] = j0 * r[:, 0, None] + j1 * r[:, 1, None]
         npt = len(pts)
         v = np.zeros((npt, 3, 3))
         gp = np.zeros((npt, 3))
