@@ -1,15 +1,16 @@
 """``cellctl model``: points.ply (or MODEL/) -> Delaunay surface mesh (smoothed), optionally a B-spline
-isoparametric grid mesh; written as PLY/OBJ/STL."""
+isoparametric grid mesh (fitted to the measured points, not the smoothed ones); written as PLY/OBJ/STL.
+Points on the base plate (z below ``--min-height`` mm in the base-plate frame) are left out."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-from cellctl.errors import ConfigError
+from cellctl.errors import ConfigError, GeometryError
 from cellctl.flatten.bspline import fit_bspline
 from cellctl.flatten.meshio import load_geometry, write_mesh
-from cellctl.flatten.surface import delaunay_mesh, smooth_mesh
+from cellctl.flatten.surface import MIN_POINTS, delaunay_mesh, drop_plate_points, smooth_mesh
 from cellctl.flatten.topology import check_disk
 
 
@@ -21,6 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--smooth-iterations", type=int, default=10)
     p.add_argument("--max-edge-factor", type=float, default=3.0,
                    help="outline: drop boundary triangles with an edge above this x the median edge (3)")
+    p.add_argument("--min-height", type=float, default=0.5, metavar="MM",
+                   help="drop points below this z (base-plate frame, mm) as plate dots (0.5)")
+    p.add_argument("--keep-plate", action="store_true", help="keep the points on the plate")
     p.add_argument("--grid", metavar="NxM", help="also sample a fitted B-spline surface on an NxM grid")
     p.add_argument("--grid-out", metavar="GRID.obj", help="where to write the grid mesh (with --grid)")
     p.set_defaults(func=run)
@@ -34,13 +38,21 @@ def run(args: argparse.Namespace) -> int:
     loaded = load_geometry(args.input)
     if not loaded.is_points:
         raise ConfigError(f"{loaded.path}: already a mesh; `cellctl model` builds one from points")
-    v, f, _ = delaunay_mesh(loaded.vertices, args.max_edge_factor)
+    points, dropped = loaded.vertices, 0
+    if not args.keep_plate:
+        points, dropped = drop_plate_points(points, args.min_height)
+        if dropped and len(points) < MIN_POINTS:
+            raise GeometryError(f"{loaded.path}: only {len(points)} of {len(loaded.vertices)} points lie above "
+                                f"z = {args.min_height:g} mm; the rest are taken as base-plate dots "
+                                "(--keep-plate or --min-height to change that)")
+    v, f, _ = delaunay_mesh(points, args.max_edge_factor)
     v = smooth_mesh(v, f, args.smooth, args.smooth_iterations)
     check_disk(v, f, str(loaded.path))
-    info = {"points": int(len(loaded.vertices)), "vertices": int(len(v)), "faces": int(len(f))}
+    info = {"points": int(len(loaded.vertices)), "plate_points_dropped": dropped, "vertices": int(len(v)),
+            "faces": int(len(f))}
     grid_mesh = None
     if args.grid:
-        surf = fit_bspline(v)
+        surf = fit_bspline(points)
         grid, _, _ = surf.sample_grid(*parse_grid(args.grid))
         grid_mesh = (grid.vertices, grid.faces())
         info.update(grid=list(grid.shape), fit_rms_mm=surf.rms, fit_max_residual_mm=surf.max_residual)

@@ -134,8 +134,9 @@ def test_bad_options_are_refused(tmp_path: Path, capsys, write_ply, make_cap) ->
     assert ".dxf" in capsys.readouterr().err
 
 
-def test_model_command_writes_mesh_and_grid(tmp_path: Path, write_ply, make_cap) -> None:
-    write_ply(tmp_path / "points.ply", make_cap(900))
+def test_model_command_writes_mesh_and_grid(tmp_path: Path, capsys, write_ply, make_cap) -> None:
+    plate = [[500.0, 500.0, 0.0], [510.0, 500.0, 0.0], [500.0, 510.0, 0.02]]
+    write_ply(tmp_path / "points.ply", np.vstack([make_cap(900) + [0, 0, 80.0], plate]))
     rc = main(["model", str(tmp_path), "-o", str(tmp_path / "surf.stl"), "--grid", "12x10",
                "--grid-out", str(tmp_path / "grid.obj")])
     assert rc == 0
@@ -143,6 +144,8 @@ def test_model_command_writes_mesh_and_grid(tmp_path: Path, write_ply, make_cap)
     assert len(surf.faces) > 1000
     grid = trimesh.load(tmp_path / "grid.obj", process=False)
     assert len(grid.vertices) == 120 and len(grid.faces) == 2 * 11 * 9
+    info = json.loads(capsys.readouterr().out)
+    assert info["plate_points_dropped"] == 3 and info["fit_rms_mm"] < 0.05
 
 
 def test_mesh_with_grid_is_refitted_and_developed_strip_by_strip(tmp_path: Path) -> None:
