@@ -54,9 +54,10 @@ def stream_modbus_file(program: str, url: str, regmap_path: str | None = None, m
     try:
         ctl.open()
         if journal_dir:
+            mpos = ctl.snapshot().mpos
             header = {"program": str(prog.resolve()), "sha256": checksum, "lines_total": len(lines),
                       "wcs": {"G54": list(machine.work_origin)}, "started": time.time(), "port": url,
-                      "controller": "modbus"}
+                      "controller": "modbus", "start_position": list(mpos) if mpos else None}
             journal = JobJournal(journal_dir, header=None if resume else header, append=resume,
                                  interpreter=None if resume else Interpreter(wcs={"G54": machine.work_origin}))
         job = Job(lines=lines, total=len(lines), name=prog.name, observer=journal)
@@ -64,8 +65,10 @@ def stream_modbus_file(program: str, url: str, regmap_path: str | None = None, m
             assert journal is not None
             resumed_journal = journal
 
+            start = summary.header.get("start_position")
+
             def resume() -> str:   # on the controller thread: the journal is written from there only
-                how = backend.resume_job(job, summary.last_acked)
+                how = backend.resume_job(job, summary.last_acked, tuple(start) if start else None)
                 resumed_journal.on_resume(summary.last_acked + 1, {"reason": how})
                 return how
 

@@ -65,6 +65,7 @@ class ModbusMachine(MachineBackend):
         self.job_dir = Path(job_dir) if job_dir else None
         self.poll_s, self.slice_s = poll_s, slice_s
         self.status: ControllerStatus | None = None
+        self.start_position: tuple[float, float, float] = (0.0, 0.0, 0.0)   # where the job's program starts, mm
         self._link_state = "closed"
         self._job: Job | None = None
         self._job_state = JOB_NONE
@@ -118,11 +119,13 @@ class ModbusMachine(MachineBackend):
 
     # --- jobs ---------------------------------------------------------------------------------
 
-    def _prepare(self, job: Job) -> ModbusStreamer:
+    def _prepare(self, job: Job, start: tuple[float, float, float] | None = None) -> ModbusStreamer:
+        """Convert the job (the interpreter starts at ``start``, default the controller's position)."""
         if self._job_state in (JOB_RUNNING, JOB_HOLD):
             raise DeviceError(f"{self.url}: a job is already running")
         st = self._scratch().read_status()
-        interp = Interpreter(position=st.position, wcs={"G54": self.machine.work_origin})
+        self.start_position = tuple(start) if start is not None else st.position
+        interp = Interpreter(position=self.start_position, wcs={"G54": self.machine.work_origin})
         lines = list(job.lines)
         self._texts = {pl.source: pl.text for pl in lines}
         self._program = program_blocks(((pl.source, pl.text) for pl in lines), self.rmap, interp,
@@ -132,6 +135,16 @@ class ModbusMachine(MachineBackend):
                 where = ", ".join(self.machine.envelope.violations(b.end))
                 raise EnvelopeError(f"{job.name}:{b.line}: move leaves the travel envelope ({where}, machine mm)",
                                     line=b.line)
+        self._index_lines()
+        self._job = job
+        self._sent_lines = self._acked_lines = 0
+        self._alarm = None
+        self._t0, self._t1 = time.monotonic(), None
+        return ModbusStreamer(self.link, self.rmap, self._program.blocks, on_progress=self._on_progress)
+
+    def _index_lines(self) -> None:
+        """Blocks up to and including each program line (a line is done once its last block ran)."""
+        assert self._program is not None
         counts: dict[int, int] = {}
         for b in self._program.blocks:
             counts[b.line] = counts.get(b.line, 0) + 1
@@ -139,11 +152,6 @@ class ModbusMachine(MachineBackend):
         for n in self._program.lines:
             total += counts.get(n, 0)
             self._cum.append(total)
-        self._job = job
-        self._sent_lines = self._acked_lines = 0
-        self._alarm = None
-        self._t0, self._t1 = time.monotonic(), None
-        return ModbusStreamer(self.link, self.rmap, self._program.blocks, on_progress=self._on_progress)
 
     def start(self, job: Job, job_id: int | None = None) -> None:
         streamer = self._prepare(job)
@@ -151,26 +159,58 @@ class ModbusMachine(MachineBackend):
         self._save(origin, job.name)
         self._open(streamer, origin, f"streaming {job.name}: {len(streamer.blocks)} blocks")
 
-    def resume_job(self, job: Job, last_executed_line: int) -> str:
+    def resume_job(self, job: Job, last_executed_line: int,
+                   start_position: tuple[float, float, float] | None = None) -> str:
         """Continue a job a dead process was streaming; ``last_executed_line``: the last source line the
-        journal saw executed (0: none). Returns how it resumed (the controller's own counts win while it
-        still has the job; the journal only counts when the controller lost it)."""
+        journal saw executed (0: none); ``start_position``: where the job started (machine mm; the
+        interpreter needs it for incremental programs). Returns how it resumed: the controller's own
+        counts win while it still has the job; the journal counts when it lost it (power cycle), and
+        then the tool re-enters safely: up to safe Z, over to where block k starts, spindle as it was,
+        down at the plunge feed."""
         if self.job_dir is None:
             raise ConfigError("resuming a Modbus job needs its job folder")
         origin = load_origin(self.job_dir)
-        streamer = self._prepare(job)
+        streamer = self._prepare(job, start_position)
         assert self._program is not None
         k = bisect.bisect_right(self._program.lines, last_executed_line)   # program lines done
         known = self._cum[k - 1] if k > 0 else 0
         origin, how = streamer.reattach(origin, known)
+        st = streamer.last_status
+        if how.startswith("controller lost") and st is not None:
+            prelude = self._reentry(known, st.position)
+            blocks = self._program.blocks[:known] + prelude + self._program.blocks[known:]
+            self._program.blocks = streamer.blocks = blocks
+            self._index_lines()
+            how += f", re-entering through Z {prelude[0].z:.3f} at {self.machine.cutter.plunge_feed:g} mm/min"
         self._save(origin, job.name)
         self._open(streamer, origin, f"resumed {job.name}: {how}")
         # lines the controller already executed are not reported again
-        st = streamer.last_status
         done = st.executed - origin.exec0 if st else 0
         self._acked_lines = bisect.bisect_right(self._cum, done)
         self._sent_lines = self._acked_lines
         return how
+
+    def _reentry(self, k: int, position: tuple[float, float, float]) -> list[MotionBlock]:
+        """Blocks that bring the tool from ``position`` to where block ``k`` starts, from above (mm)."""
+        assert self._program is not None
+        blocks = self._program.blocks
+        start = self.start_position
+        for b in reversed(blocks[:k]):
+            if b.kind in ("rapid", "line", "arc_cw", "arc_ccw", "dwell"):
+                start = b.end
+                break
+        nxt = blocks[k] if k < len(blocks) else MotionBlock("rapid", *start)
+        z_top = self.machine.envelope.z[1]
+        z_safe = min(self.machine.work_origin[2] + self.machine.safe_z, z_top)
+        z_up = min(max(position[2], z_safe, start[2]), z_top)
+        out = [MotionBlock("rapid", position[0], position[1], z_up, line=nxt.line),
+               MotionBlock("rapid", start[0], start[1], z_up, line=nxt.line)]
+        state = next((b for b in reversed(blocks[:k]) if b.kind == "output"), None)
+        if state is not None and "output" in self.rmap.kinds:
+            out.append(MotionBlock("output", spindle=state.spindle, aux=state.aux, line=nxt.line))
+        out.append(MotionBlock("line", start[0], start[1], start[2], self.machine.cutter.plunge_feed,
+                               nxt.spindle, nxt.aux, nxt.line))
+        return out
 
     def _save(self, origin: JobOrigin, name: str) -> None:
         if self.job_dir is not None:

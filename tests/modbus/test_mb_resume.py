@@ -34,7 +34,7 @@ def streamer_process(prog: Path, url: str, journal: Path, report: Path, resume: 
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.parametrize("after_kill", ["controller-keeps-running", "controller-stopped"])
+@pytest.mark.parametrize("after_kill", ["controller-keeps-running", "controller-stopped", "controller-restarted"])
 def test_kill_mid_job_then_resume(modbus_sim, mbkit, tmp_path, after_kill: str) -> None:
     sim = modbus_sim("tcp", time_scale=40.0)
     text = zigzag(150)
@@ -53,19 +53,39 @@ def test_kill_mid_job_then_resume(modbus_sim, mbkit, tmp_path, after_kill: str) 
     assert at_kill < len(prog.blocks) - RMAP.slots, "the job was nearly done at the kill: make it longer"
     summary = read_journal(journal)
     assert summary.ended is None and 0 < summary.last_acked   # the journal saw part of the job, no END
+    old = sim
     if after_kill == "controller-stopped":
         link = ModbusLink(sim.url)
         ModbusStreamer(link, RMAP, []).command("stop")
         link.close()
         mbkit.wait_until(lambda: sim.cutter.state == "idle", 10, "the controller to stop")
+    elif after_kill == "controller-restarted":      # power cycle: a new controller, tool back at 0, 0, 0
+        old.stop()
+        sim = modbus_sim("tcp", time_scale=40.0)
     resumed = streamer_process(prog_file, sim.url, journal, report, resume=True)
     out, err = resumed.communicate(timeout=120)
     assert resumed.returncode == 0, err
     data = json.loads(report.read_text())
     assert data["job_state"] == "finished"
     expected = mbkit.expected_records(prog.blocks)
-    assert mbkit.logged_records(sim.executed) == expected          # every block once, in order
     assert sim.cutter.counters.rejected == 0
+    if after_kill == "controller-restarted":
+        before, after = mbkit.logged_records(old.executed), mbkit.logged_records(sim.executed)
+        assert "lost the job" in data["resume"] and "re-entering" in data["resume"]
+        # re-entry: up to at least safe Z (work Z 5 = machine -5), over, then down at the plunge feed
+        up, over, down = sim.executed[:3]
+        assert up["end"][2] == pytest.approx(max(-5.0, up["start"][2])) and up["mode"] == "G0"
+        assert over["mode"] == "G0" and over["end"][2] == up["end"][2]
+        assert over["end"][:2] == pytest.approx(down["end"][:2]) and down["mode"] == "G1" and down["feed"] == 200.0
+        rest = after[3:]
+        assert rest == expected[len(expected) - len(rest):]      # the rest of the job, in order
+        assert before == expected[:len(before)]
+        overlap = len(before) + len(rest) - len(expected)
+        # nothing lost; what ran again is only what the old controller executed after the journal's last
+        # record (a few blocks: the journal is flushed every service slice, 30 ms)
+        assert 0 <= overlap <= RMAP.slots
+    else:
+        assert mbkit.logged_records(sim.executed) == expected      # every block once, in order
     if after_kill == "controller-keeps-running":
         assert "still has the job" in data["resume"]
         mbkit.assert_continuous(sim.executed)
