@@ -86,13 +86,21 @@ class BalModel:
         uv = q * (f * d)[:, None]
         # duv/dq = f d I + g q q^T with g = f (2 k1 + 4 k2 r2); dq/dP = -[I | q] / z
         g = f * (2.0 * k1 + 4.0 * k2 * r2)
+        q0, q1 = q[:, 0], q[:, 1]
+        a_ = -iz * g
+        fdz = iz * f * d
+        h = -iz * (f * d + g * r2)
         duv_dp = np.empty((n, 2, 3))
-        duv_dp[:, :, :2] = (-iz * g)[:, None, None] * q[:, :, None] * q[:, None, :]
-        duv_dp[:, 0, 0] -= iz * f * d
-        duv_dp[:, 1, 1] -= iz * f * d
-        duv_dp[:, :, 2] = q * (-iz * (f * d + g * r2))[:, None]
+        off = a_ * q0 * q1
+        duv_dp[:, 0, 0] = a_ * q0 * q0 - fdz
+        duv_dp[:, 0, 1] = off
+        duv_dp[:, 1, 0] = off
+        duv_dp[:, 1, 1] = a_ * q1 * q1 - fdz
+        duv_dp[:, 0, 2] = h * q0
+        duv_dp[:, 1, 2] = h * q1
         jc = np.empty((n, 2, 9))
-        jc[:, :, 0:3], jx = _chain(duv_dp, rx, fac, r)
+        np.matmul(_cross_rows(rx, duv_dp), fac, out=jc[:, :, 0:3])  # duv/dw = duv/dP (-[RX]x) C
+        jx = duv_dp @ r
         jc[:, :, 3:6] = duv_dp
         jc[:, :, 6] = q * d[:, None]
         jc[:, :, 7] = q * (f * r2)[:, None]
