@@ -169,23 +169,17 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
 
 def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray,
                         score: Callable[[np.ndarray], float] | None = None) -> tuple[np.ndarray, str]:
-    """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then
-    fold-free ARAP iterations from it, kept if ``score(x)`` (lower is better; default
-    none: ARAP preferred) says it is better."""
+    """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then ARAP
+    iterations from it, kept if they fold nothing and ``score(x)`` (lower is better; default none:
+    ARAP preferred) says they are better."""
     f = np.asarray(faces)
     x = lscm(vertices, faces, boundary)
     name = "lscm"
     if not np.all(signed_areas(x, f) > 0):
         x, name = tutte(vertices, faces, boundary), "tutte"
-    best, best_name = x, name
-    best_score = score(x) if score is not None else np.inf
-    for fold_free in (False, True):
-        xa = arap(vertices, faces, x, fold_free=fold_free)
-        if not np.all(signed_areas(xa, f) > 0):
-            continue
-        sc = score(xa) if score is not None else -np.inf
-        if sc < best_score:
-            label = "fold-free arap" if fold_free else "arap"
-            best, best_name, best_score = xa, f"{label} (from {name})", sc
-        break
-    return best, best_name
+    xa = arap(vertices, faces, x)
+    if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
+        return xa, f"arap (from {name})"
+    # (a fold-free ARAP variant, arap(..., fold_free=True), ends with triangles pressed against the
+    # fold limit, from which the energy minimisation cannot move: measured worse on bff_face/cowhead)
+    return x, name

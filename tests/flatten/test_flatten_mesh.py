@@ -127,3 +127,10 @@ def test_principal_strain_of_the_distortion_map() -> None:
     assert np.allclose(principal_strain(fl.vertices, fl.faces, squeezed), -0.03, atol=1e-9)
     png = render_png(fl.vertices, fl.faces, stretched, size_px=300)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_fold_free_arap_option_keeps_every_triangle(mesh_dir: Path) -> None:
+    m = load_geometry(mesh_dir / "bff_spothead.obj")
+    b = check_disk(m.vertices, m.faces)
+    x = arap(m.vertices, m.faces, lscm(m.vertices, m.faces, b), iterations=10, fold_free=True)
+    assert np.all(signed_areas(x, m.faces) > 0)
