@@ -54,12 +54,17 @@ def load_geometry(path: str | Path) -> Loaded:
         if len(meshes) != 1:
             raise GeometryError(f"{p}: holds {len(meshes)} meshes; expected exactly one")
         geom = meshes[0]
-    if isinstance(geom, trimesh.Trimesh) and len(geom.faces):
-        return Loaded(p, np.asarray(geom.vertices, dtype=float), np.asarray(geom.faces, dtype=np.int64))
     verts = getattr(geom, "vertices", None)
     if verts is None or len(verts) == 0:
         raise GeometryError(f"{p}: no vertices")
-    return Loaded(p, np.asarray(verts, dtype=float), None)
+    v = np.asarray(verts, dtype=float)
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        raise GeometryError(f"{p}: {int(bad.sum())} vertex/vertices with non-finite coordinates, first "
+                            f"vertex {int(np.flatnonzero(bad)[0])}")
+    if isinstance(geom, trimesh.Trimesh) and len(geom.faces):
+        return Loaded(p, v, np.asarray(geom.faces, dtype=np.int64))
+    return Loaded(p, v, None)
 
 
 def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes:

@@ -98,7 +98,7 @@ def test_mesh_pattern_boundary_matches_flat_mesh(tmp_path: Path) -> None:
     assert rep["final"]["dist_max"] < 1e-4                      # % -> 1e-6 relative
 
 
-@pytest.mark.parametrize("case", ["closed", "few_points", "missing", "two_pieces", "plate_only"])
+@pytest.mark.parametrize("case", ["closed", "few_points", "missing", "two_pieces", "plate_only", "nan", "garbage"])
 def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys, case: str, write_ply) -> None:
     src = tmp_path / "in.ply"
     if case == "closed":
@@ -106,6 +106,12 @@ def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys,
         write_mesh(src, s.vertices, s.faces)
     elif case == "few_points":
         write_ply(src, np.random.default_rng(0).normal(size=(6, 3)) + [0, 0, 100.0])
+    elif case == "nan":
+        pts = np.random.default_rng(0).uniform(0, 300, (200, 3))
+        pts[17, 1] = np.nan
+        write_ply(src, pts)
+    elif case == "garbage":
+        src.write_text("ply\nnot really\n")
     elif case == "plate_only":
         pts = np.random.default_rng(0).uniform(-300, 300, (200, 3)) * [1, 1, 0]
         write_ply(src, pts)
@@ -120,7 +126,8 @@ def test_bad_input_is_one_line_error_and_nothing_written(tmp_path: Path, capsys,
     assert rc != 0
     assert len(err.splitlines()) == 1 and "error" in err
     assert {"closed": "closed surface", "few_points": "too few points", "missing": "no such file",
-            "two_pieces": "separate pieces", "plate_only": "base-plate dots"}[case] in err
+            "two_pieces": "separate pieces", "plate_only": "base-plate dots",
+            "nan": "non-finite coordinates, first vertex 17", "garbage": "cannot read geometry"}[case] in err
     assert out.read_text() == "previous pattern"
     assert not (tmp_path / "r.json").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
