@@ -18,7 +18,7 @@ from scipy.special import erfc
 
 from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.plate import BasePlate
-from simulators.camera.raster import Pose, RayMap, plane_hits, rasterise_ids, sample_texture, triangle_planes, world_rays
+from simulators.camera.raster import Pose, RayMap, plane_hits, rasterise_ids, triangle_planes, world_rays
 from simulators.camera.scenes import Surface, make_scene, mesh
 from simulators.camera.spurious import draw_spurious
 from simulators.camera.textures import Texture, plate_texture
@@ -191,7 +191,7 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     px, py, s = plane_hits(centre, d)
     tu, tv = scene.texture.texel(px, py)
     tu = np.where(s > 0, tu, -10).astype(np.float32)
-    albedo = sample_texture(scene.texture.image, tu, tv, scene.texture.border).astype(np.float32) / 255.0
+    albedo = scene.texture.sample(tu, tv) / np.float32(255.0)
     pts = np.zeros((h, w, 3), np.float32)
     pts[..., 0] = px
     pts[..., 1] = py

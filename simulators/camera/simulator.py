@@ -21,7 +21,7 @@ from cellctl.photogrammetry.boards import BoardSpec, save_board
 from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.plate import BasePlate, default_plate, save_plate
 from simulators.camera.poses import board_poses, convergent_poses, default_camera
-from simulators.camera.raster import Pose, RayMap, plane_hits, sample_texture, world_rays
+from simulators.camera.raster import Pose, RayMap, plane_hits, world_rays
 from simulators.camera.render import Lighting, Optics, build_scene, render_view
 from simulators.camera.textures import board_texture
 from simulators.camera.visibility import view_truth
@@ -69,7 +69,7 @@ def render_board_frame(spec_tex, rays: RayMap, pose: Pose, rng: np.random.Genera
     x, y, s = plane_hits(pose.centre, d)
     tu, tv = spec_tex.texel(x, y)
     tu = np.where(s > 0, tu, -10).astype(np.float32)
-    img = sample_texture(spec_tex.image, tu, tv, spec_tex.border).astype(np.float32) * np.float32(0.92)
+    img = spec_tex.sample(tu, tv) * np.float32(0.92)
     if optics.vignetting:
         img *= 1 - np.float32(optics.vignetting) * rays.radius2()
     img = cv2.GaussianBlur(img, (0, 0), optics.blur_sigma)

@@ -6,7 +6,7 @@ coordinates, ``texel = A @ [x, y, 1]``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -27,10 +27,47 @@ class Texture:
     image: np.ndarray
     A: np.ndarray
     border: float
+    _levels: list[np.ndarray] = field(default_factory=list)
 
     def texel(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a = self.A.astype(np.float32)
         return a[0, 0] * x + a[0, 1] * y + a[0, 2], a[1, 0] * x + a[1, 1] * y + a[1, 2]
+
+    def levels(self, count: int = 5) -> list[np.ndarray]:
+        """Mip levels: the image, then successively ``cv2.pyrDown``-ed (Gaussian-filtered, halved)."""
+        if not self._levels:
+            self._levels = [self.image.astype(np.float32)]
+            for _ in range(count - 1):
+                if min(self._levels[-1].shape) < 8:
+                    break
+                self._levels.append(cv2.pyrDown(self._levels[-1]))
+        return self._levels
+
+    def sample(self, tu: np.ndarray, tv: np.ndarray) -> np.ndarray:
+        """Grey levels (float32) at texel coordinates (tu, tv), filtered to each pixel's footprint.
+
+        The footprint (texels per pixel) comes from the coordinate derivatives across the image;
+        levels of the pyramid are blended linearly in log2(footprint) (trilinear mip-mapping), so
+        strongly foreshortened parts of a plane are not aliased.
+        """
+        du_x, du_y = np.gradient(tu, axis=1), np.gradient(tu, axis=0)
+        dv_x, dv_y = np.gradient(tv, axis=1), np.gradient(tv, axis=0)
+        foot = np.maximum(np.hypot(du_x, dv_x), np.hypot(du_y, dv_y))
+        levels = self.levels()
+        lod = np.clip(np.log2(np.maximum(foot, 1.0)), 0, len(levels) - 1).astype(np.float32)
+        out = np.zeros(tu.shape, np.float32)
+        top = int(np.ceil(float(lod.max()))) if lod.size else 0
+        for k in range(top + 1):
+            wk = np.clip(1.0 - np.abs(lod - k), 0, None)
+            if not wk.any():
+                continue
+            scale = np.float32(2.0**-k)  # cv2.pyrDown keeps the even texels: level-k texel i is texel i*2^k
+            mu = tu * scale
+            mv = tv * scale
+            samp = cv2.remap(levels[k], mu.astype(np.float32), mv.astype(np.float32), cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=float(self.border))
+            out += wk * samp
+        return out
 
 
 def _dictionary(name: str) -> cv2.aruco.Dictionary:

@@ -37,13 +37,13 @@ def test_charuco_calibration_recovers_the_simulated_intrinsics(charuco_views, sa
     cam = cal.camera
     print(f"charuco: rms {cam.rms_px:.3f} px; fx {cam.fx - K[0, 0]:+.2f} fy {cam.fy - K[1, 1]:+.2f} "
           f"cx {cam.cx - K[0, 2]:+.2f} cy {cam.cy - K[1, 2]:+.2f} px; dist error {np.round(cam.dist - dist, 4)}")
-    assert cam.rms_px < 0.3 and not cal.rejected
-    assert abs(cam.fx / K[0, 0] - 1) < 2e-3 and abs(cam.fy / K[1, 1] - 1) < 2e-3
-    assert abs(cam.cx - K[0, 2]) < 2.0 and abs(cam.cy - K[1, 2]) < 2.0
+    assert cam.rms_px < 0.15 and not cal.rejected
+    assert abs(cam.fx / K[0, 0] - 1) < 1e-3 and abs(cam.fy / K[1, 1] - 1) < 1e-3
+    assert abs(cam.cx - K[0, 2]) < 1.0 and abs(cam.cy - K[1, 2]) < 1.0
     assert abs(cam.dist[0] - dist[0]) < 0.01 and abs(cam.dist[1] - dist[1]) < 0.05 and abs(cam.dist[4] - dist[4]) < 0.1
     assert np.allclose(cam.dist[2:4], dist[2:4], atol=5e-4)
     # distortion close where the boards were seen: over the central 80 % of the frame the two
-    # distortion functions displace a ray by the same amount within half a pixel (8 views leave the
+    # distortion functions displace a ray by the same amount within 0.2 px (8 views leave the
     # extreme corners, and so k3, less well determined)
     gx, gy = np.meshgrid(np.linspace(0.1, 0.9, 9) * 1535, np.linspace(0.1, 0.9, 7) * 1023)
     grid = np.stack([gx.ravel(), gy.ravel()], axis=1).reshape(-1, 1, 2)
@@ -54,7 +54,7 @@ def test_charuco_calibration_recovers_the_simulated_intrinsics(charuco_views, sa
     d_cal = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), eye, cam.dist)[0].reshape(-1, 2) - rays
     diff = np.abs(d_true - d_cal).max() * K[0, 0]
     print(f"distortion difference over the central 80 %: max {diff:.3f} px")
-    assert diff < 0.5
+    assert diff < 0.2
     assert set(cam.per_view_errors) == {v.name for v in views}
 
 
