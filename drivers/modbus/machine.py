@@ -261,7 +261,7 @@ class ModbusMachine(MachineBackend):
     def _report_sent(self, s: ModbusStreamer) -> None:
         """on_sent (write-ahead) for every line whose first block is in the next write."""
         obs = self._job.observer if self._job else None
-        if obs is None or self._program is None:
+        if self._program is None:
             return
         upto = min(len(s.blocks), s.next_i + self.rmap.blocks_per_write)
         lines = self._program.lines
@@ -271,7 +271,8 @@ class ModbusMachine(MachineBackend):
             first = self._cum[k - 1] if k else 0
             if first >= upto and not (s.next_i >= len(s.blocks)):
                 break
-            obs.on_sent(ProgramLine(self._texts[lines[k]], lines[k]))
+            if obs is not None:
+                obs.on_sent(ProgramLine(self._texts[lines[k]], lines[k]))
             self._sent_lines += 1
         if self._sent_lines != sent:
             self._flush_observer()   # write-ahead: the journal has the S records before the blocks go out
@@ -289,16 +290,17 @@ class ModbusMachine(MachineBackend):
         elif self._job_state == JOB_HOLD:
             self._job_state = JOB_RUNNING
         obs = self._job.observer if self._job else None
-        if obs is None or self._program is None:
+        if self._program is None:
             return
         lines = self._program.lines
         while self._acked_lines < len(lines) and self._cum[self._acked_lines] <= p.executed \
                 and self._acked_lines < self._sent_lines:
             n = lines[self._acked_lines]
-            obs.on_ack(ProgramLine(self._texts[n], n), True, None)
+            if obs is not None:
+                obs.on_ack(ProgramLine(self._texts[n], n), True, None)
             self._acked_lines += 1
         now = time.monotonic()
-        if now - self._last_pos > 0.2:
+        if obs is not None and now - self._last_pos > 0.2:
             self._last_pos = now
             line = lines[self._acked_lines - 1] if self._acked_lines else 0
             obs.on_position(line, p.status.position, STATE_NAMES.get(p.status.state, p.status.state))

@@ -36,6 +36,7 @@ def test_cam_program_streams_exactly_and_on_time(modbus_sim, mbkit, tmp_path) ->
         ctl.start(Job(lines=lines, total=len(lines), name=nc.name)).result(30)
         snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=240)
     assert snap.job == JOB_FINISHED, snap.message
+    assert snap.lines_acked == len(lines) and snap.progress == 1.0     # progress without a journal too
     prog = backend.program
     assert prog is not None and sum(b.kind in ("arc_cw", "arc_ccw") for b in prog.blocks) > 100
     # the model's time for the same program from where the cutter starts (machine 0, 0, 0)

@@ -138,3 +138,26 @@ def test_a_frozen_controller_is_noticed_by_its_heartbeat(modbus_sim, mbkit) -> N
         snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=60)
     assert sim.faults.fired and snap.job == "error"
     assert "heartbeat stuck" in snap.message and "program is not running" in snap.message
+
+
+def test_hold_resume_stop_through_the_controller(modbus_sim, mbkit) -> None:
+    sim = modbus_sim("tcp", time_scale=10.0)
+    text = zigzag(80)
+    lines = [ProgramLine(t, n) for n, t in mbkit.program_lines(text)]
+    with MachineController(ModbusMachine(sim.url)) as ctl:
+        ctl.start(Job(lines=lines, total=len(lines), name="zigzag")).result(10)
+        ctl.wait(lambda s: s.lines_acked >= 8, timeout=60)
+        ctl.hold().result(10)
+        held = ctl.wait(lambda s: s.job == "hold" and s.state == "Hold:0", timeout=30)
+        n_held = len(sim.executed)
+        ctl.wait(lambda s: s.mpos == held.mpos and s.state == "Hold:0", timeout=5)
+        assert len(sim.executed) <= n_held + 1          # nothing more completes while held
+        ctl.resume().result(10)
+        ctl.wait(lambda s: s.job == "running" and s.mpos != held.mpos, timeout=30)
+        ctl.stop().result(10)
+        snap = ctl.wait(lambda s: s.job not in ("running", "hold"), timeout=30)
+    assert snap.job == "stopped" and "stopped after" in snap.message
+    assert sim.cutter.state == "idle" and sim.cutter.free() == RMAP.slots
+    done = len(sim.executed)
+    assert 0 < done < len(mbkit.make_program(text).blocks)
+    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(mbkit.make_program(text).blocks)[:done]
