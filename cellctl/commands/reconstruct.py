@@ -13,6 +13,7 @@ import argparse
 import json
 import logging
 import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--refine-intrinsics", default="", metavar="NAMES",
                    help=f"intrinsics to refine in the adjustment: 'all' or a comma list of {','.join(INTRINSIC_NAMES)}")
     p.add_argument("--min-views", type=int, default=3, help="fewest oriented views (default 3)")
+    p.add_argument("--jobs", type=int, default=1, help="processes detecting targets and dots (default 1)")
     p.set_defaults(func=run)
 
 
@@ -55,24 +57,41 @@ def _refine(text: str) -> tuple[str, ...]:
     return names
 
 
-def detect_all(folder: Path, cam: CameraModel, plate: BasePlate) -> tuple[list[ViewDetections], dict[str, str], int]:
-    """Detections of every usable frame; unusable frames with the reason; the count of image files."""
+def detect_frame(name: str, gray: np.ndarray, plate: BasePlate) -> ViewDetections:
+    """Coded targets and dots of one frame (px)."""
+    markers = detect_markers(gray, plate)
+    dots = detect_dots(gray, markers_mask(gray.shape, markers))
+    log.info("%s: %d coded targets, %d dots", name, len(markers), len(dots))
+    return ViewDetections(name, markers, dots)
+
+
+def detect_all(folder: Path, cam: CameraModel, plate: BasePlate,
+               jobs: int = 1) -> tuple[list[ViewDetections], dict[str, str], int]:
+    """Detections of every usable frame (in name order); unusable frames with the reason; the
+    count of image files. ``jobs`` > 1 detects in that many worker processes while this one reads."""
     files = sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS)
-    dets: list[ViewDetections] = []
     excluded: dict[str, str] = {}
     read = set()
-    for frame in folder_frames(folder, grayscale=True):
-        read.add(frame.name)
-        if frame.size != cam.image_size:
-            excluded[frame.name] = (f"{frame.name}: image is {frame.size[0]}x{frame.size[1]} px, the camera "
-                                    f"{cam.image_size[0]}x{cam.image_size[1]} px (a frame of something else?)")
-            log.warning("not using %s", excluded[frame.name])
-            continue
-        gray = frame.gray
-        markers = detect_markers(gray, plate)
-        dots = detect_dots(gray, markers_mask(gray.shape, markers))
-        dets.append(ViewDetections(frame.name, markers, dots))
-        log.info("%s: %d coded targets, %d dots", frame.name, len(markers), len(dots))
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    pending: list = []
+    try:
+        for frame in folder_frames(folder, grayscale=True):
+            read.add(frame.name)
+            if frame.size != cam.image_size:
+                excluded[frame.name] = (f"{frame.name}: image is {frame.size[0]}x{frame.size[1]} px, the camera "
+                                        f"{cam.image_size[0]}x{cam.image_size[1]} px (a frame of something else?)")
+                log.warning("not using %s", excluded[frame.name])
+                continue
+            if pool is None:
+                pending.append(detect_frame(frame.name, frame.gray, plate))
+            else:
+                while sum(not f.done() for f in pending if isinstance(f, Future)) >= 2 * jobs:
+                    wait([f for f in pending if isinstance(f, Future) and not f.done()], return_when=FIRST_COMPLETED)
+                pending.append(pool.submit(detect_frame, frame.name, frame.gray, plate))
+        dets = [f.result() if isinstance(f, Future) else f for f in pending]
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     for name in files:
         if name not in read:
             excluded[name] = f"{name}: unreadable or corrupt image"
@@ -92,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         raise CaptureError(f"{folder}: no such folder of frames")
     if args.min_views < 2:
         raise ConfigError("--min-views must be at least 2")
+    if args.jobs < 1:
+        raise ConfigError("--jobs must be at least 1")
     cam = load_camera(args.camera)
     plate_path = Path(args.plate) if args.plate else folder / "plate.json"
     if plate_path.is_file():
@@ -103,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         plate = default_plate()
     settings = ReconSettings(min_views=args.min_views, refine=_refine(args.refine_intrinsics))
     out = Path(args.output)
-    dets, excluded, n_files = detect_all(folder, cam, plate)
+    dets, excluded, n_files = detect_all(folder, cam, plate, args.jobs)
     if n_files == 0:
         raise CaptureError(f"{folder}: no image frames (JPEG, PNG or TIFF) in the folder")
     t_detect = time.perf_counter() - t0

@@ -144,3 +144,12 @@ def test_missing_inputs_give_one_line_errors(frames, tmp_path, capsys):
     shutil.copy(frames["saddle"] / "camera.json", empty)
     assert main(["reconstruct", str(empty), "--camera", str(empty / "camera.json"), "-o", str(tmp_path / "m")]) != 0
     assert "no image frames" in capsys.readouterr().err
+
+
+def test_parallel_detection_gives_the_same_detections(frames, saddle_report, tmp_path):
+    model, _ = saddle_report
+    code, rep = run_reconstruct(frames["saddle"], tmp_path / "m", "--jobs", "2")
+    assert code == 0
+    one = json.loads((model / "detections.json").read_text())
+    two = json.loads((tmp_path / "m" / "detections.json").read_text())
+    assert one == two
