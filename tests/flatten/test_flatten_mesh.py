@@ -134,3 +134,11 @@ def test_fold_free_arap_option_keeps_every_triangle(mesh_dir: Path) -> None:
     b = check_disk(m.vertices, m.faces)
     x = arap(m.vertices, m.faces, lscm(m.vertices, m.faces, b), iterations=10, fold_free=True)
     assert np.all(signed_areas(x, m.faces) > 0)
+
+
+def test_non_manifold_vertex_rejected() -> None:
+    # two triangles touching at one vertex only (a bow tie)
+    v = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [-10, 0, 0], [0, -10, 0]], float)
+    f = np.array([[0, 1, 2], [0, 3, 4]])
+    with pytest.raises(GeometryError, match="non-manifold vertex 0"):
+        check_disk(v, f)
