@@ -182,3 +182,20 @@ def test_vfd_on_the_bus_and_driven_by_the_program(modbus_sim, mbkit) -> None:
     mbkit.wait_until(lambda: c.read_input_registers(0, count=1, device_id=2).registers[0] == 1500, 10, "150 Hz")
     assert status(c).spindle == 9000
     c.close()
+
+
+def test_rtu_on_an_existing_port(tmp_path) -> None:
+    """--rtu with an existing serial device opens it (here one end of a pty pair joined like socat's)."""
+    from simulators.modbus import ModbusCutterSimulator, SimConfig, VirtualLine
+
+    with VirtualLine(baud=None) as line:
+        sim = ModbusCutterSimulator(SimConfig(rtu=line.server_path, baud=115200))
+        url = sim.start()
+        try:
+            assert sim.line is None and url.startswith(f"rtu://{line.server_path}?")
+            c = ModbusSerialClient(line.client_path, baudrate=115200, timeout=1.0, retries=0)
+            assert c.connect()
+            assert status(c).capacity == RMAP.slots
+            c.close()
+        finally:
+            sim.stop()
