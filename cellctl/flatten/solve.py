@@ -24,8 +24,10 @@ from cellctl.flatten.metrics import DistortionRow, distortion_row
 
 @dataclass(frozen=True)
 class SolveOptions:
-    """Stopping rules: ``max_iter`` accepted steps; stop when the relative energy decrease of a step
-    falls below ``ftol`` or the energy below ``cost_floor`` (exact development); ``max_rejects`` consecutive rejected steps end the run."""
+    """Stopping rules: at most ``max_iter`` accepted steps; stop when the relative energy decrease of a
+    step falls below ``ftol`` or the energy below ``cost_floor`` (an exact development); ``max_rejects``
+    consecutive rejected steps end the run. ``mu0`` the initial damping, ``backtracks`` the step
+    halvings tried before a step is rejected."""
 
     max_iter: int = 30
     ftol: float = 1e-4

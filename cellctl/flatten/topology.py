@@ -62,7 +62,8 @@ def check_disk(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh") -> n
     if len(f) == 0 or len(v) < 3:
         raise GeometryError(f"{name}: no triangles")
     if not np.all(np.isfinite(v)):
-        raise GeometryError(f"{name}: non-finite vertex coordinates (vertex {int(np.flatnonzero(~np.isfinite(v).all(1))[0])})")
+        first = int(np.flatnonzero(~np.isfinite(v).all(1))[0])
+        raise GeometryError(f"{name}: non-finite vertex coordinates (vertex {first})")
     if f.min() < 0 or f.max() >= len(v):
         raise GeometryError(f"{name}: a face refers to a vertex that does not exist")
     f = f.astype(np.int64)
