@@ -2,7 +2,8 @@
 
 Prints and writes bench/results/flatten_grid.json: wall time (median of repeats), peak traced memory,
 final distortion (Table-2 figures). With libigl installed (``pip install libigl``, the ``bench``
-extra), runs libigl's ARAP (100 iterations, free boundary with dynamic regularisation, harmonic start: libigl tutorial 503) on the same meshes in the
+extra), runs libigl's ARAP (100 iterations, free boundary with dynamic regularisation, harmonic
+start: libigl tutorial 503) on the same meshes in the
 same run and reports the time ratio and the edge-length errors side by side.
 Usage: ``.venv/bin/python bench/flatten_grid.py [SIZE ...]`` (default sizes 40 and 200).
 
