@@ -124,11 +124,14 @@ def run(args: argparse.Namespace) -> int:
         plate = default_plate()
     settings = ReconSettings(min_views=args.min_views, refine=_refine(args.refine_intrinsics))
     out = Path(args.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(f"{out}: cannot create the model folder ({err.strerror or err})") from err
     dets, excluded, n_files = detect_all(folder, cam, plate, args.jobs)
     if n_files == 0:
         raise CaptureError(f"{folder}: no image frames (JPEG, PNG or TIFF) in the folder")
     t_detect = time.perf_counter() - t0
-    out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "detections.json", json.dumps(_detections_json(dets, excluded)) + "\n")
     try:
         model = reconstruct(dets, cam, plate, settings)

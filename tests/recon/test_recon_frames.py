@@ -144,6 +144,11 @@ def test_missing_inputs_give_one_line_errors(frames, tmp_path, capsys):
     shutil.copy(frames["saddle"] / "camera.json", empty)
     assert main(["reconstruct", str(empty), "--camera", str(empty / "camera.json"), "-o", str(tmp_path / "m")]) != 0
     assert "no image frames" in capsys.readouterr().err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    assert main(["reconstruct", str(frames["saddle"]), "--camera", str(frames["saddle"] / "camera.json"),
+                 "-o", str(blocker)]) != 0
+    assert "cannot create the model folder" in capsys.readouterr().err
 
 
 def test_parallel_detection_gives_the_same_detections(frames, saddle_report, tmp_path):
