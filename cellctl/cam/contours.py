@@ -15,7 +15,7 @@ import shapely
 from shapely.strtree import STRtree
 
 from cellctl.cam.chaining import Chain
-from cellctl.cam.segments import Segments, Source, arc_geometry, flatten, signed_area, sweep
+from cellctl.cam.segments import Segments, Source, arc_geometry, flatten, signed_areas, sweep
 from cellctl.errors import GeometryError
 
 
@@ -50,12 +50,12 @@ def build_contours(chains: list[Chain], sources: list[Source], chord: float, pat
     closed = [c for c in chains if c.closed]
     if not closed:
         return []
-    areas = np.array([signed_area(c.seg) for c in closed])
+    counts = np.array([len(c.seg) for c in closed])
+    owner = np.repeat(np.arange(len(closed)), counts)
+    areas = signed_areas(Segments.concat([c.seg for c in closed]), owner, len(closed))
     segs = [c.seg if a >= 0 else c.seg.reversed() for c, a in zip(closed, areas)]
     allseg = Segments.concat(segs)
-    counts = np.array([len(s) for s in segs])
     # flatten every contour in one vectorised call, then split per contour
-    owner = np.repeat(np.arange(len(segs)), counts)
     pts = flatten(allseg, chord, include_end=False)
     # number of points per segment as flatten made them
     per_seg = _points_per_segment(allseg, chord)

@@ -22,7 +22,7 @@ from cellctl.cam.ordering import Item, nearest_neighbour, plan_tour, travel_leng
 from cellctl.cam.post import CutSettings, Program, emit_program, program_stats
 from cellctl.cam.segments import Segments, bounds
 from cellctl.cam.tolerances import Tolerances
-from cellctl.cam.toolpath import Cut, add_leads, add_tabs, candidates, oriented, rotate_to
+from cellctl.cam.toolpath import Cut, add_leads, add_leads_batch, add_tabs, candidates, oriented, rotate_to
 from cellctl.errors import ConfigError, GeometryError
 from cellctl.profile import CUTTER_MODES, MachineProfile, load_profile
 
@@ -165,7 +165,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
             items.append(Item(candidates(cut.path, vertices=with_vertices), True, after))
     start = np.asarray(mark_end, dtype=float)
     if opt.optimise:
-        tour = plan_tour(items, mark_end, budget_s=min(2.0, 0.2 + 1e-4 * len(items)))
+        tour = plan_tour(items, mark_end, budget_s=min(1.0, 0.2 + 5e-5 * len(items)))
         small = len(items) <= 5000  # the comparison tours are for the report, skipped on huge jobs
         nn_fixed = nearest_neighbour(items, start, fixed_start=True) if small else None
         nn_free = nearest_neighbour(items, start) if small else None
@@ -176,6 +176,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     limits = (wenv.x[0], wenv.y[0], wenv.x[1], wenv.y[1])
     ordered: list[Cut] = []
     seq = tour.order if tour else _file_order(items)
+    pending: list[tuple[Cut, Segments, int, int]] = []
     for i in seq:
         cut = cuts[i]
         if cut.role == "open":
@@ -183,11 +184,18 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
                 cut.path = cut.path.reversed()
         else:
             choice = tour.choice[i] if tour else 0
-            _start_with_lead(cut, items[i].cands, choice, with_vertices, opt, tol.chord, limits)
-            add_tabs(cut, opt.tabs, opt.tab_width)
-        if cut.note:
-            warnings.append(f"{drw.sources[cut.src].describe()}: {cut.note}")
+            base = cut.path
+            cut.path = rotate_to(base, choice if with_vertices else choice + len(base))
+            pending.append((cut, base, i, choice))
         ordered.append(cut)
+    # leads for every closed cut in one vectorised pass; the few that do not fit try harder one by one
+    ok = add_leads_batch([p[0] for p in pending], opt.lead, opt.lead_length, limits)
+    for (cut, base, i, choice), good in zip(pending, ok):
+        if not good:
+            cut.path = base
+            _start_with_lead(cut, items[i].cands, choice, with_vertices, opt, tol.chord, limits)
+        add_tabs(cut, opt.tabs, opt.tab_width)
+    warnings += [f"{drw.sources[c.src].describe()}: {c.note}" for c in ordered if c.note]
     points = [(float(x), float(y), int(s)) for (x, y), s in zip(pts, pt_src)]
     prog = emit_program(marks + ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
     stats: dict[str, Any] = dict(program_stats(prog))

@@ -215,6 +215,19 @@ def signed_area(seg: Segments) -> float:
     return poly
 
 
+def signed_areas(seg: Segments, owner: Array, count: int) -> Array:
+    """Signed areas (count,) mm^2 of many closed paths stored back to back; ``owner`` (N,) path index."""
+    s, e = seg.start, seg.end
+    term = 0.5 * (s[:, 0] * e[:, 1] - e[:, 0] * s[:, 1])
+    arcs = seg.bulge != 0
+    if arcs.any():
+        _, r = arc_geometry(s[arcs], e[arcs], seg.bulge[arcs])
+        th = sweep(seg.bulge[arcs])
+        term = term.copy()
+        term[arcs] += 0.5 * r**2 * (th - np.sin(th))
+    return np.bincount(owner, term, minlength=count)
+
+
 def distance_to_segments(points: Array, seg: Segments) -> Array:
     """Distance (P,) mm from each point to the nearest of the segments (arcs exact)."""
     points = np.atleast_2d(points)
@@ -259,5 +272,5 @@ def circle(centre: tuple[float, float], radius: float, src: int, ccw: bool = Tru
 
 
 __all__ = ["Source", "Segments", "sweep", "sample", "arc_geometry", "lengths", "point_at", "split_bulge",
-           "tangent_at_start", "tangent_at_end", "flatten", "bounds", "signed_area", "distance_to_segments",
+           "tangent_at_start", "tangent_at_end", "flatten", "bounds", "signed_area", "signed_areas", "distance_to_segments",
            "circle"]

@@ -131,6 +131,82 @@ def add_leads(cut: Cut, kind: str, size: float, chord: float,
     cut.note = "no room for a lead on the waste side: pierced on the contour"
 
 
+def _rot(v: np.ndarray, ang: np.ndarray) -> np.ndarray:
+    ca, sa = np.cos(ang), np.sin(ang)
+    return np.stack([v[:, 0] * ca - v[:, 1] * sa, v[:, 0] * sa + v[:, 1] * ca], axis=1)
+
+
+def add_leads_batch(cuts: list[Cut], kind: str, size: float,
+                    limits: tuple[float, float, float, float] | None) -> np.ndarray:
+    """Full-size leads at the current start of every closed cut at once (one point-in-polygon call).
+
+    Returns which cuts got their leads; the others are left untouched for :func:`add_leads` (with its
+    edge tolerance, shorter leads and other start points). Lengths mm.
+    """
+    m = len(cuts)
+    ok = np.zeros(m, dtype=bool)
+    if m == 0:
+        return ok
+    if kind == "none" or size <= 0:
+        return np.ones(m, dtype=bool)
+    usable = np.array([c.region is not None and c.role in ("outer", "hole") for c in cuts])
+    s0 = np.array([c.path.start[0] for c in cuts])
+    e0 = np.array([c.path.end[0] for c in cuts])
+    b0 = np.array([c.path.bulge[0] for c in cuts])
+    s1 = np.array([c.path.start[-1] for c in cuts])
+    e1 = np.array([c.path.end[-1] for c in cuts])
+    b1 = np.array([c.path.bulge[-1] for c in cuts])
+
+    def unit(v: np.ndarray) -> np.ndarray:
+        return v / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-300)[:, None]
+
+    t = _rot(unit(e0 - s0), -2.0 * np.arctan(b0))
+    te = _rot(unit(e1 - s1), 2.0 * np.arctan(b1))
+    n_in = np.stack([-t[:, 1], t[:, 0]], axis=1)
+    n_out = np.stack([-te[:, 1], te[:, 0]], axis=1)
+    p = s0
+    f = np.linspace(0.0, 1.0, 17)
+    if kind == "arc":
+        a_in, a_out = p + size * (n_in - t), p + size * (n_out + te)
+        bul = float(np.tan(np.pi / 8))
+        c_in, c_out = p + size * n_in, p + size * n_out
+        ang = (np.pi / 2) * f[:-1]  # lead-in: from its start towards p (p excluded)
+        v_in = (a_in - c_in)
+        pts_in = c_in[:, None, :] + np.stack([np.cos(ang)[None] * v_in[:, :1] - np.sin(ang)[None] * v_in[:, 1:],
+                                              np.sin(ang)[None] * v_in[:, :1] + np.cos(ang)[None] * v_in[:, 1:]],
+                                             axis=2)
+        ang = (np.pi / 2) * f[1:]   # lead-out: from p (excluded) to its end
+        v_out = (p - c_out)
+        pts_out = c_out[:, None, :] + np.stack([np.cos(ang)[None] * v_out[:, :1] - np.sin(ang)[None] * v_out[:, 1:],
+                                                np.sin(ang)[None] * v_out[:, :1] + np.cos(ang)[None] * v_out[:, 1:]],
+                                               axis=2)
+    else:
+        a_in = p + size * (n_in - t) / np.sqrt(2)
+        a_out = p + size * (n_out + te) / np.sqrt(2)
+        bul = 0.0
+        pts_in = a_in[:, None, :] + (p - a_in)[:, None, :] * f[:-1][None, :, None]
+        pts_out = p[:, None, :] + (a_out - p)[:, None, :] * f[1:][None, :, None]
+    samples = np.concatenate([pts_in, pts_out], axis=1)  # (m, 32, 2)
+    k = samples.shape[1]
+    good = usable.copy()
+    if limits is not None:
+        lo, hi = np.array(limits[:2]), np.array(limits[2:])
+        good &= np.all((samples >= lo) & (samples <= hi), axis=(1, 2))
+    sel = np.nonzero(good)[0]
+    if len(sel):
+        regions = np.array([cuts[i].region for i in sel], dtype=object)
+        xy = samples[sel].reshape(-1, 2)
+        inside = shapely.contains_xy(np.repeat(regions, k), xy[:, 0], xy[:, 1]).reshape(len(sel), k)
+        outer = np.array([cuts[i].role == "outer" for i in sel])
+        good[sel] = np.where(outer, ~inside.any(axis=1), inside.all(axis=1))
+    zero = np.zeros(1, dtype=np.int64)
+    for i in np.nonzero(good)[0].tolist():
+        c = cuts[i]
+        c.lead_in = Segments(a_in[i:i + 1].copy(), p[i:i + 1].copy(), np.array([bul]), zero)
+        c.lead_out = Segments(p[i:i + 1].copy(), a_out[i:i + 1].copy(), np.array([bul]), zero)
+    return good
+
+
 def _samples(lead: Segments, chord: float) -> np.ndarray:
     """17 points (mm) evenly along a one-segment lead, both ends included."""
     return sample(lead.start[0], lead.end[0], float(lead.bulge[0]), 16)

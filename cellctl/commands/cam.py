@@ -8,9 +8,12 @@ leaves a half-written or stale-but-new output behind.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import json
 import logging
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from cellctl.cam.job import PLACEMENTS, CamOptions, plan_job
@@ -63,6 +66,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection while planning: the drawing is hundreds of thousands of objects
+    that all live to the end, and collecting over and over costs more than reading the file."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     prof = load_profile(args.machine)
@@ -75,9 +91,10 @@ def run(args: argparse.Namespace) -> int:
                      lead=args.lead, lead_length=args.lead_length, tabs=args.tabs, tab_width=args.tab_width,
                      tab_height=args.tab_height, post=args.post, cut_open=args.cut_open, place=args.place,
                      optimise=not args.no_optimise, tol=tol, layer_ops=parse_layer_ops(args.layer_op))
-    result = plan_job(args.dxf, prof, opt)
-    text = result.gcode
-    est = None if args.no_estimate else estimate_seconds(text, prof)
+    with _gc_paused():
+        result = plan_job(args.dxf, prof, opt)
+        text = result.gcode
+        est = None if args.no_estimate else estimate_seconds(text, prof)
     result.stats["estimated_time_s"] = est
     result.stats["plan_seconds"] = time.perf_counter() - t0
     # render everything before writing anything, then write each file atomically
