@@ -95,13 +95,37 @@ class BSplineSurface:
         return IsoGrid(nodes), u, v
 
 
+#: control-point counts per direction tried when none is given (chosen by generalised cross-validation)
+COEF_CANDIDATES = (4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
+
+
+def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int, kv: int,
+         smoothing: float) -> BSplineSurface:
+    tu = _knots(float(u.min()), float(u.max()), ku)
+    tv = _knots(float(v.min()), float(v.max()), kv)
+    a = _row_kron(_design(tu, u), _design(tv, v), kv)
+    du = sp.kron(_second_diff(ku), sp.identity(kv))
+    dv = sp.kron(sp.identity(ku), _second_diff(kv))
+    pen = (du.T @ du + dv.T @ dv) * (smoothing * len(h) / (ku * kv))
+    lhs = (a.T @ a + pen).tocsc()
+    try:
+        c = spla.splu(lhs).solve(a.T @ h)
+    except RuntimeError as err:
+        raise GeometryError(f"B-spline fit singular ({err}); the points do not cover the surface") from err
+    res = a @ c - h
+    return BSplineSurface(frame, tu, tv, c.reshape(ku, kv), float(np.sqrt(np.mean(res ** 2))),
+                          float(np.abs(res).max()))
+
+
 def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tuple[int, int] | None = None,
                 smoothing: float = 1e-5) -> BSplineSurface:
     """Fit a cubic B-spline height field to ``points`` (n, 3) mm over their PCA plane (or ``frame``),
     axes aligned with the footprint's minimum-area rectangle.
 
-    ``n_coef`` control points per direction (default from the point count, 4..30); ``smoothing`` the
-    weight of the second-difference penalty relative to the data term.
+    ``n_coef`` control points per direction; by default the square count ``k x k`` from
+    :data:`COEF_CANDIDATES` (4, and larger ones with ``k^2 < n - 4``) that minimises the generalised cross-validation
+    score ``n * RSS / (n - k^2)^2``. ``smoothing`` is the weight of the second-difference penalty
+    relative to the data term.
     """
     p = np.asarray(points, dtype=float)
     if len(p) < MIN_POINTS:
@@ -109,23 +133,20 @@ def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tup
     frame = frame or aligned_frame(p)
     uvh = frame.to_plane(p)
     u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
-    if n_coef is None:
-        k = int(np.clip(np.sqrt(len(p) / 4.0), 4, 30))
-        n_coef = (k, k)
-    ku, kv = n_coef
-    if ku * kv > len(p):
-        raise GeometryError(f"too few points ({len(p)}) for a {ku}x{kv} B-spline surface")
-    tu = _knots(float(u.min()), float(u.max()), ku)
-    tv = _knots(float(v.min()), float(v.max()), kv)
-    bu, bv = _design(tu, u), _design(tv, v)
-    a = _row_kron(bu, bv, kv)
-    du = sp.kron(_second_diff(ku), sp.identity(kv))
-    dv = sp.kron(sp.identity(ku), _second_diff(kv))
-    pen = (du.T @ du + dv.T @ dv) * (smoothing * len(p) / (ku * kv))
-    lhs = (a.T @ a + pen).tocsc()
-    try:
-        c = spla.splu(lhs).solve(a.T @ h)
-    except RuntimeError as err:
-        raise GeometryError(f"B-spline fit singular ({err}); the points do not cover the surface") from err
-    res = a @ c - h
-    return BSplineSurface(frame, tu, tv, c.reshape(ku, kv), float(np.sqrt(np.mean(res ** 2))), float(np.abs(res).max()))
+    n = len(p)
+    if n_coef is not None:
+        ku, kv = n_coef
+        if ku < 4 or kv < 4 or ku * kv > n:
+            raise GeometryError(f"too few points ({n}) for a {ku}x{kv} B-spline surface (at least 4x4)")
+        return _fit(frame, u, v, h, ku, kv, smoothing)
+    best: BSplineSurface | None = None
+    best_score = np.inf
+    for k in COEF_CANDIDATES:
+        if k > 4 and k * k >= n - 4:
+            break
+        surf = _fit(frame, u, v, h, k, k, smoothing)            # 4 x 4 is always tried (n >= 16)
+        score = n * n * surf.rms ** 2 / max(n - k * k, 1) ** 2
+        if best is None or score < best_score:
+            best, best_score = surf, score
+    assert best is not None
+    return best

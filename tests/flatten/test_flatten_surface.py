@@ -78,3 +78,17 @@ def test_points_to_pattern_keeps_the_cap_area(cap_points: np.ndarray) -> None:
     enclosed = 0.5 * abs(np.dot(o[:, 0], np.roll(o[:, 1], -1)) - np.dot(o[:, 1], np.roll(o[:, 0], -1)))
     assert enclosed == pytest.approx(data_area, rel=0.005)
     assert enclosed < s["area_flat_mm2"]                       # the grid rectangle covers the data
+
+
+def test_bspline_size_chosen_by_cross_validation() -> None:
+    g = np.linspace(-200, 200, 30)
+    xx, yy = np.meshgrid(g, g)
+    wavy = np.column_stack([xx.ravel(), yy.ravel(), 20 * np.sin(xx.ravel() / 40) * np.cos(yy.ravel() / 40)])
+    surf = fit_bspline(wavy)
+    assert surf.coef.shape[0] > 8 and surf.rms < 0.2            # needs many control points
+    assert fit_bspline(wavy, n_coef=(4, 4)).rms > 5.0             # a 4x4 patch cannot follow it
+    gq = np.linspace(-100, 100, 6)
+    qx, qy = np.meshgrid(gq, gq)
+    quad = np.column_stack([qx.ravel(), qy.ravel(), (qx.ravel() ** 2 - qy.ravel() ** 2) / 400])
+    sq = fit_bspline(quad)                                         # sparse exact quadratic: 4x4 holds it
+    assert sq.coef.shape == (4, 4) and sq.rms < 0.01
