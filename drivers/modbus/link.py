@@ -29,6 +29,34 @@ EXCEPTION_NAMES = {1: "illegal function", 2: "illegal data address", 3: "illegal
                    10: "gateway path unavailable", 11: "gateway target failed to respond"}
 
 
+class _RtuClient(ModbusSerialClient):
+    """pymodbus's serial client, reading a reply by the length its header gives (blocking reads that
+    return when the bytes are there) instead of polling until 1 ms passes without a new byte: that
+    saves 1-2 ms a transaction, 5-10 % of the line at 115200 baud."""
+
+    def recv(self, size: int | None) -> bytes:
+        sock = self.socket
+        if size is not None or sock is None:
+            return super().recv(size)
+        try:
+            head = sock.read(3)              # device id, function code, byte count / address high
+            if len(head) < 3:
+                return head
+            fc = head[1]
+            if fc & 0x80:
+                need = 5                     # exception: id fc code crc crc
+            elif fc in (1, 2, 3, 4, 23):
+                need = 5 + head[2]
+            elif fc in (5, 6, 15, 16):
+                need = 8
+            else:
+                return head + super().recv(None)
+            return head + sock.read(need - 3)
+        except OSError as err:
+            self.close()
+            raise ConnectionException(str(self)) from err
+
+
 class ModbusExceptionResponse(DeviceError):
     """The device answered a request with a Modbus exception code."""
 
@@ -65,8 +93,8 @@ class ModbusLink:
         s = self.spec
         if s.kind == "tcp":
             return ModbusTcpClient(s.host, port=s.port, timeout=s.timeout, retries=0, reconnect_delay=0.0)
-        return ModbusSerialClient(s.path, baudrate=s.baud, parity=s.parity, timeout=s.timeout, retries=0,
-                                  reconnect_delay=0.0)
+        return _RtuClient(s.path, baudrate=s.baud, parity=s.parity, timeout=s.timeout, retries=0,
+                          reconnect_delay=0.0)
 
     def connect(self) -> None:
         """Open the link; LinkLost when the port or host cannot be reached."""

@@ -3,7 +3,10 @@
 The server opens one slave pty (:attr:`VirtualLine.server_path`), the master opens the other
 (:attr:`VirtualLine.client_path`, optionally behind a symlink). Ptys do not enforce a baud rate, so
 the relay delivers each chunk when its last character would have arrived on a real line:
-``bits_per_char / baud`` s a character (10 bits for 8N1, 11 with parity). Times in s.
+``bits_per_char / baud`` s a character (10 bits for 8N1, 11 with parity). The line is half-duplex,
+shared by both directions, and a frame starts no sooner than the Modbus inter-frame silence t3.5 after
+the previous one ended (3.5 characters; fixed 1.75 ms above 19200 baud), as a compliant master and
+slave would wait. Times in s.
 """
 
 from __future__ import annotations
@@ -26,6 +29,10 @@ class VirtualLine:
                  chunk_s: float = 0.001) -> None:
         self.baud = baud
         self.char_time = (11 if parity.upper() != "N" else 10) / baud if baud else 0.0
+        self.silence = (1.75e-3 if baud > 19200 else 3.5 * self.char_time) if baud else 0.0
+        self._line_free = 0.0          # when the last character on the line ends
+        self._line_dir = -1            # which direction sent it
+        self._line_lock = threading.Lock()
         self.chunk_s = chunk_s
         self.link = Path(link) if link else None
         self._fds: list[int] = []
@@ -50,14 +57,25 @@ class VirtualLine:
                 self.link.unlink()
             self.link.symlink_to(self.client_path)
         self._running = True
-        for src, dst in ((ma, mb), (mb, ma)):
-            t = threading.Thread(target=self._pump, args=(src, dst), daemon=True, name="rtu-line")
+        for k, (src, dst) in enumerate(((ma, mb), (mb, ma))):
+            t = threading.Thread(target=self._pump, args=(src, dst, k), daemon=True, name="rtu-line")
             t.start()
             self._threads.append(t)
         return str(self.link) if self.link else self.client_path
 
-    def _pump(self, src: int, dst: int) -> None:
-        line_free = 0.0
+    def _reserve(self, direction: int, n: int) -> float:
+        """Book the line for ``n`` characters from ``direction``; when they start."""
+        with self._line_lock:
+            now = time.monotonic()
+            if now < self._line_free and direction == self._line_dir:
+                start = self._line_free                       # the same frame, still on the wire
+            else:
+                start = max(now, self._line_free + self.silence)
+            self._line_free = start + n * self.char_time
+            self._line_dir = direction
+            return start
+
+    def _pump(self, src: int, dst: int, direction: int) -> None:
         while self._running:
             try:
                 ready, _, _ = select.select([src], [], [], 0.05)
@@ -77,7 +95,7 @@ class VirtualLine:
             if not self.char_time:
                 self._write(dst, data)
                 continue
-            t = max(time.monotonic(), line_free)
+            t = self._reserve(direction, len(data))
             per_chunk = max(1, int(self.chunk_s / self.char_time))
             for i in range(0, len(data), per_chunk):
                 chunk = data[i:i + per_chunk]
@@ -86,7 +104,6 @@ class VirtualLine:
                 if delay > 0:
                     time.sleep(delay)
                 self._write(dst, chunk)
-            line_free = t
 
     def _write(self, fd: int, data: bytes) -> None:
         try:
