@@ -58,7 +58,8 @@ def detect_markers(gray: np.ndarray, plate: BasePlate, refine: bool = True) -> d
     """Coded targets of ``plate`` found in ``gray``: id -> (4, 2) corners px (ArUco order).
 
     Corners are refined from the markers' outer edges (:mod:`cellctl.photogrammetry.marker_edges`)
-    unless ``refine`` is False.  Ids not on the plate and ids seen more than once (ambiguous) are dropped.
+    unless ``refine`` is False; a marker whose edges cannot be measured (partly covered, tiny) is
+    then dropped rather than given biased corners.  Ids not on the plate and ids seen more than once (ambiguous) are dropped.
     """
     img = as_gray(gray)
     if img.dtype != np.uint8:
@@ -81,7 +82,15 @@ def detect_markers(gray: np.ndarray, plate: BasePlate, refine: bool = True) -> d
     if refine and found:
         fimg = img.astype(np.float32)
         bits = _marker_bits(plate.dictionary)
-        found = {m: refine_quad(fimg, refine_quad(fimg, q, bits), bits) for m, q in found.items()}
+        refined = {}
+        for m, q in found.items():
+            once = refine_quad(fimg, q, bits)
+            twice = refine_quad(fimg, once, bits) if once is not None else None
+            if twice is None:
+                log.debug("marker %d dropped: its edges cannot be measured (occluded, too small)", m)
+                continue
+            refined[m] = twice
+        found = refined
     return found
 
 

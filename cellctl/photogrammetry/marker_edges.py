@@ -13,30 +13,48 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+#: edges longer than this (px) are fitted with a quadratic, shorter ones with a line
+QUADRATIC_EDGE_PX = 150.0
 
-def _edge_points(img: np.ndarray, a: np.ndarray, b: np.ndarray, outward: np.ndarray, half: float,
-                 samples: int) -> np.ndarray:
-    """Sub-pixel points (K, 2) px on the dark-to-bright edge from a to b (bright on the ``outward`` side)."""
-    length = float(np.linalg.norm(b - a))
+
+def _edge_profiles(img: np.ndarray, a: np.ndarray, b: np.ndarray, outward: np.ndarray, half: float,
+                   samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Intensity profiles (K, M) across the edge a->b: base points (K, 2) px, offsets (M,) px along ``outward``."""
     t = np.linspace(0.12, 0.88, samples)
     offs = np.arange(-half, half + 1e-9, 0.25)
     base = a[None, :] + (b - a)[None, :] * t[:, None]
     pts = base[:, None, :] + offs[None, :, None] * outward[None, None, :]
     prof = cv2.remap(img, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+    return base, offs, prof
+
+
+def _edge_points(base: np.ndarray, offs: np.ndarray, prof: np.ndarray, outward: np.ndarray,
+                 ink: float, paper: float) -> np.ndarray:
+    """Sub-pixel points (K', 2) px of a dark-to-bright edge from its profiles.
+
+    A profile is used only when its inner end is black ink and its outer end white paper (levels
+    ``ink``, ``paper`` from the whole marker): where something else — the object, the paper's
+    edge — lies within the window, the edge position would be biased."""
+    contrast = paper - ink
+    inner, outer = prof[:, :2].mean(axis=1), prof[:, -3:].mean(axis=1)
+    good = (np.abs(outer - paper) < 0.15 * contrast) & (np.abs(inner - ink) < 0.15 * contrast)
+    good &= prof.max(axis=1) < paper + 0.15 * contrast
     deriv = np.gradient(prof, axis=1)
     peak = deriv.max(axis=1)
-    good = peak > 0.3 * np.median(peak)
+    good &= peak > 0.3 * np.median(peak)
     w = np.clip(deriv - 0.25 * peak[:, None], 0, None)
     tot = w.sum(axis=1)
     good &= tot > 0
     off = (w * offs[None, :]).sum(axis=1) / np.where(tot > 0, tot, 1)
-    del length
     return (base + off[:, None] * outward[None, :])[good]
 
 
-def _fit_edge(points: np.ndarray, a: np.ndarray, tangent: np.ndarray, normal: np.ndarray):
-    """Quadratic e(s) = c0 + c1 s + c2 s^2 of the normal offset e against arc position s (from a)."""
+def _fit_edge(points: np.ndarray, a: np.ndarray, tangent: np.ndarray, normal: np.ndarray, quadratic: bool):
+    """Line or quadratic e(s) = c0 + c1 s (+ c2 s^2) of the normal offset e against arc position s (from a).
+
+    The quadratic term (lens distortion bending a long edge) is only fitted when ``quadratic``: on a
+    short edge it is not measurable and its extrapolation to the corners would add error."""
     s = (points - a) @ tangent
     e = (points - a) @ normal
     keep = np.ones(len(s), bool)
@@ -44,7 +62,7 @@ def _fit_edge(points: np.ndarray, a: np.ndarray, tangent: np.ndarray, normal: np
     for _ in range(2):
         if keep.sum() < 5:
             return None
-        coef = np.polyfit(s[keep], e[keep], 2 if keep.sum() >= 8 else 1)
+        coef = np.polyfit(s[keep], e[keep], 2 if quadratic and keep.sum() >= 8 else 1)
         if len(coef) == 2:
             coef = np.r_[0.0, coef]
         res = e - np.polyval(coef, s)
@@ -53,29 +71,38 @@ def _fit_edge(points: np.ndarray, a: np.ndarray, tangent: np.ndarray, normal: np
     return coef
 
 
-def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray:
+def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray | None:
     """Refined corners (4, 2) px of a marker ``quad`` (ArUco order) whose outer edges are dark-inside,
     bright-outside; ``bits`` across the marker including its border (4x4 dictionary: 6).
 
-    Returns the input unchanged when an edge cannot be measured (too small, too blurred)."""
+    Returns None when an edge cannot be measured (too short, too little contrast, or covered over
+    more than two thirds of its length): such a marker's corners are not trustworthy."""
     img = gray if gray.dtype == np.float32 else gray.astype(np.float32)
     q = np.asarray(quad, dtype=np.float64).reshape(4, 2)
     centre = q.mean(axis=0)
-    edges = []
+    frames, profiles = [], []
     for k in range(4):
         a, b = q[k], q[(k + 1) % 4]
         length = float(np.linalg.norm(b - a))
         if length < 12:
-            return q
+            return None
         tangent = (b - a) / length
         normal = np.array([-tangent[1], tangent[0]])
         if normal @ ((a + b) / 2 - centre) < 0:
             normal = -normal
         half = float(np.clip(0.35 * length / bits, 1.0, 4.0))
-        pts = _edge_points(img, a, b, normal, half, int(np.clip(length / 2, 10, 80)))
-        coef = _fit_edge(pts, a, tangent, normal) if len(pts) >= 5 else None
+        frames.append((a, tangent, normal, length))
+        profiles.append(_edge_profiles(img, a, b, normal, half, int(np.clip(length / 2, 10, 80))))
+    ink = float(np.median(np.concatenate([p[:, :2].ravel() for _, _, p in profiles])))
+    paper = float(np.median(np.concatenate([p[:, -3:].ravel() for _, _, p in profiles])))
+    if paper - ink < 20:
+        return None
+    edges = []
+    for (a, tangent, normal, length), (base, offs, prof) in zip(frames, profiles):
+        pts = _edge_points(base, offs, prof, normal, ink, paper)
+        coef = _fit_edge(pts, a, tangent, normal, length > QUADRATIC_EDGE_PX) if len(pts) >= max(5, len(base) // 3) else None
         if coef is None:
-            return q
+            return None
         edges.append((a, tangent, normal, coef))
     out = np.empty((4, 2))
     for k in range(4):
@@ -91,10 +118,10 @@ def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray
             (p1, d1), (p2, d2) = lines
             m = np.array([d1, -d2]).T
             if abs(np.linalg.det(m)) < 1e-9:
-                return q
+                return None
             u = np.linalg.solve(m, p2 - p1)
             p = p1 + u[0] * d1
         out[k] = p
     if np.abs(out - q).max() > 3.0:
-        return q
+        return None
     return out

@@ -46,11 +46,11 @@ def test_markers_identified_with_correct_ids_and_corners(saddle_session, truth_o
             # every id found is a real plate marker at the place the truth projects it to
             uv, _ = cv2.projectPoints(plate.markers[mid], np.array(v["rvec"]), np.array(v["t"]), K, dist)
             e = np.linalg.norm(corners - uv.reshape(4, 2), axis=1)
-            assert e.max() < 1.5, (v["frame"], mid, e)
+            assert e.max() < 0.5, (v["frame"], mid, e)
             errs += list(e)
     errs = np.asarray(errs)
     print(f"marker corners: mean {errs.mean():.3f} median {np.median(errs):.3f} max {errs.max():.3f} px (1536x1024)")
-    assert errs.mean() < 0.2
+    assert errs.mean() < 0.08
 
 
 def test_dot_centroids_within_0_05_px(saddle_session, truth_of) -> None:
@@ -133,3 +133,39 @@ def test_no_coded_targets_visible_is_a_capture_error() -> None:
     assert found == {}
     with pytest.raises(CaptureError, match=r"view_007.png: no coded targets"):
         require_markers("view_007.png", found)
+
+
+def _inside(poly: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Points strictly inside a convex polygon given counter-clockwise or clockwise."""
+    signs = []
+    for k in range(len(poly)):
+        (x0, y0), (x1, y1) = poly[k], poly[(k + 1) % len(poly)]
+        signs.append((x1 - x0) * (y - y0) - (y1 - y0) * (x - x0) > 0)
+    return np.logical_and.reduce(signs) | np.logical_and.reduce([~q for q in signs])
+
+
+def _square_image(corners: np.ndarray, size: tuple[int, int], ss: int = 8) -> np.ndarray:
+    """A black quadrilateral on white paper on grey: exact coverage sampled at ss x ss points per pixel."""
+    w, h = size
+    ys, xs = np.mgrid[0:h * ss, 0:w * ss]
+    x = (xs + 0.5) / ss - 0.5
+    y = (ys + 0.5) / ss - 0.5
+    c = corners.mean(axis=0)
+    big = np.full(x.shape, 120.0)
+    big[_inside((corners - c) * 1.5 + c, x, y)] = 235.0
+    big[_inside(corners, x, y)] = 20.0
+    img = big.reshape(h, ss, w, ss).mean(axis=(1, 3)).astype(np.float32)
+    return cv2.GaussianBlur(img, (0, 0), 0.7)
+
+
+def test_edge_refinement_of_l_corners() -> None:
+    from cellctl.photogrammetry.marker_edges import refine_quad
+
+    true = np.array([[61.3, 40.7], [139.2, 52.1], [128.6, 131.9], [50.4, 118.3]])
+    img = _square_image(true, (200, 180)).astype(np.float32)
+    start = true + np.random.default_rng(0).uniform(-0.8, 0.8, true.shape)
+    got = refine_quad(img, refine_quad(img, start))
+    assert got is not None and np.abs(got - true).max() < 0.05
+    # cover most of one edge's surroundings with something dark: the corners are refused, not biased
+    img[40:140, 120:200] = 90
+    assert refine_quad(img, start) is None
