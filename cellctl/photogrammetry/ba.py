@@ -22,7 +22,8 @@ from threadpoolctl import threadpool_limits
 from cellctl.errors import GeometryError
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, ProjectionModel
 from cellctl.photogrammetry.robust import loss_terms
-from cellctl.photogrammetry.schur import (SchurStructure, camera_pair_blocks, per_camera_gram,
+from cellctl.photogrammetry.schur import (SchurStructure, by_camera, by_point, camera_pair_blocks, from_camera,
+                                          per_camera_gram,
                                           scatter_blocks, subtract_pairs, sum_by_runs)
 
 _DIAG_MIN, _DIAG_MAX = 1e-6, 1e32
@@ -49,7 +50,13 @@ class BAProblem:
 
     def sorted_by_point(self) -> tuple["BAProblem", np.ndarray]:
         """The same problem with its observations sorted by point, and the permutation used."""
-        order = np.argsort(self.obs_pt, kind="stable")
+        return self._permuted(np.argsort(self.obs_pt, kind="stable"))
+
+    def sorted_by_camera(self) -> tuple["BAProblem", np.ndarray]:
+        """The same problem with its observations sorted by camera, then point."""
+        return self._permuted(np.lexsort((np.asarray(self.obs_pt), np.asarray(self.obs_cam))))
+
+    def _permuted(self, order: np.ndarray) -> tuple["BAProblem", np.ndarray]:
         sig = None if self.obs_sigma is None else np.asarray(self.obs_sigma, float)[order]
         return replace(self, obs_cam=np.asarray(self.obs_cam)[order], obs_pt=np.asarray(self.obs_pt)[order],
                        uv=np.asarray(self.uv, float)[order], obs_sigma=sig), order
@@ -202,8 +209,8 @@ class _Solver:
         n = st.n_reduced
         m = a.shape[2]
         # per camera: U_c = A_c^T A_c and g_c = A_c^T r_c over its stacked (2 n_c, m) rows
-        ac = a[st.cam_order].reshape(-1, m)
-        rc = r[st.cam_order].reshape(-1)
+        ac = by_camera(st, a).reshape(-1, m)
+        rc = by_camera(st, r).reshape(-1)
         bnd = st.cam_bounds
         u_cam = np.empty((len(st.cam_ids), m, m))
         g_cam = np.empty((len(st.cam_ids), m))
@@ -225,7 +232,7 @@ class _Solver:
         npt = len(pts)
         v = np.zeros((npt, 3, 3))
         gp = np.zeros((npt, 3))
-        sums = sum_by_runs(per_obs, st.pt_starts)
+        sums = sum_by_runs(by_point(st, per_obs), st.pt_starts)
         v[st.pt_ids[:, None], _TRI_I, _TRI_J] = sums[:, :6]
         v[st.pt_ids[:, None], _TRI_J, _TRI_I] = sums[:, :6]
         gp[st.pt_ids] = sums[:, 6:]
@@ -258,7 +265,7 @@ class _Solver:
         # rhs = -g + W V^-1 gp, with W V^-1 gp = sum_o A_o^T J_o (V^-1 gp)_p
         zp = _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), lin.gp))
         e = np.einsum("nij,nj->ni", jx, zp[st.obs_pt])
-        ec = e[st.cam_order].reshape(-1)
+        ec = by_camera(st, e).reshape(-1)
         bnd = st.cam_bounds
         m = a.shape[2]
         rhs_cam = np.empty((len(st.cam_ids), m))
@@ -281,11 +288,10 @@ class _Solver:
         e = np.empty(2 * len(st.obs_pt))
         for i, c in enumerate(st.cam_ids):
             np.matmul(lin.ac[2 * bnd[i]:2 * bnd[i + 1]], dc[st.cam_cols[c]], out=e[2 * bnd[i]:2 * bnd[i + 1]])
-        eo = np.empty((len(st.obs_pt), 2))
-        eo[st.cam_order] = e.reshape(-1, 2)
+        eo = from_camera(st, e.reshape(-1, 2))
         q = lin.jx[:, 0, :] * eo[:, 0, None] + lin.jx[:, 1, :] * eo[:, 1, None]
         acc = np.zeros_like(lin.gp)
-        acc[st.pt_ids] = sum_by_runs(q, st.pt_starts)
+        acc[st.pt_ids] = sum_by_runs(by_point(st, q), st.pt_starts)
         return _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), -lin.gp - acc))
 
     def solve_step(self, lin: "_Lin", lam: float):
@@ -325,7 +331,7 @@ def _solve(prob: BAProblem, opts: BAOptions) -> BAResult:
     if len(prob.uv) == 0:
         raise GeometryError("bundle adjustment: no observations")
     t0 = time.perf_counter()
-    sp, order = prob.sorted_by_point()
+    sp, order = prob.sorted_by_camera()
     solver = _Solver(sp, opts)
     cams = np.array(prob.cams, float)
     pts = np.array(prob.points, float)

@@ -50,16 +50,17 @@ def _point_pairs(starts: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np
 
 @dataclass
 class SchurStructure:
-    """Index bookkeeping for one problem; observations must be sorted by point index."""
+    """Index bookkeeping for one problem (observations in any order; sorted by camera is fastest)."""
 
     n_reduced: int            # size of the reduced (camera-side) system
     cam_cols: np.ndarray      # (ncam, m) columns of each camera's parameters in the reduced system
     obs_cam: np.ndarray       # (nobs,) camera of each observation
-    obs_pt: np.ndarray        # (nobs,) point of each observation (sorted)
-    pt_starts: np.ndarray     # start of each observed point's run of observations
+    obs_pt: np.ndarray        # (nobs,) point of each observation
+    pt_order: np.ndarray | None   # observations ordered by point (None: already so)
+    pt_starts: np.ndarray     # start of each observed point's run in point order
     pt_ids: np.ndarray        # the observed points, in run order
-    cam_order: np.ndarray     # observations ordered by camera
-    cam_bounds: list[int]     # run boundaries in cam_order (len = len(cam_ids) + 1)
+    cam_order: np.ndarray | None  # observations ordered by camera (None: already so)
+    cam_bounds: list[int]     # run boundaries in camera order (len = len(cam_ids) + 1)
     cam_ids: list[int]        # cameras of those runs
     pair_a: np.ndarray        # observation pairs (a, b) of one point, a's camera < b's camera
     pair_b: np.ndarray        # (or the same camera twice, then both orders), sorted by camera pair
@@ -70,14 +71,16 @@ class SchurStructure:
     @classmethod
     def build(cls, obs_cam: np.ndarray, obs_pt: np.ndarray, n_cams: int, cam_cols: np.ndarray,
               n_reduced: int) -> "SchurStructure":
-        """Structure for observations ``(obs_cam, obs_pt)`` (sorted by point)."""
-        if len(obs_pt) > 1 and np.any(np.diff(obs_pt) < 0):
-            raise ValueError("observations must be sorted by point")
-        pt_starts = runs(obs_pt)
+        """Structure for observations ``(obs_cam, obs_pt)``."""
+        n = len(obs_pt)
+        pt_order = np.argsort(obs_pt, kind="stable")
+        sorted_pt = obs_pt[pt_order]
+        pt_starts = runs(sorted_pt)
         cam_order = np.argsort(obs_cam, kind="stable")
         cam_starts = runs(obs_cam[cam_order])
-        counts = np.diff(np.r_[pt_starts, len(obs_pt)])
+        counts = np.diff(np.r_[pt_starts, n])
         pa, pb = _point_pairs(pt_starts, counts)
+        pa, pb = pt_order[pa], pt_order[pb]
         ca, cb = obs_cam[pa], obs_cam[pb]
         keep = ca <= cb
         pa, pb, ca, cb = pa[keep], pb[keep], ca[keep], cb[keep]
@@ -86,10 +89,31 @@ class SchurStructure:
         pa, pb, key = pa[order], pb[order], key[order]
         starts = runs(key)
         pair_cams = np.stack([key[starts] // n_cams, key[starts] % n_cams], -1)
-        return cls(n_reduced, cam_cols, obs_cam, obs_pt, pt_starts, obs_pt[pt_starts], cam_order,
+        ident = np.arange(n)
+        return cls(n_reduced, cam_cols, obs_cam, obs_pt, None if np.array_equal(pt_order, ident) else pt_order,
+                   pt_starts, sorted_pt[pt_starts], None if np.array_equal(cam_order, ident) else cam_order,
                    np.r_[cam_starts, len(cam_order)].tolist(), obs_cam[cam_order][cam_starts].tolist(),
                    pa, pb, np.r_[starts, len(pa)].tolist(), pair_cams,
                    np.r_[runs(pair_cams[:, 0]), len(pair_cams)].tolist())
+
+
+def by_point(st: SchurStructure, x: np.ndarray) -> np.ndarray:
+    """Per-observation rows of ``x`` in point order."""
+    return x if st.pt_order is None else x[st.pt_order]
+
+
+def by_camera(st: SchurStructure, x: np.ndarray) -> np.ndarray:
+    """Per-observation rows of ``x`` in camera order."""
+    return x if st.cam_order is None else x[st.cam_order]
+
+
+def from_camera(st: SchurStructure, xc: np.ndarray) -> np.ndarray:
+    """Rows in camera order back to observation order."""
+    if st.cam_order is None:
+        return xc
+    out = np.empty_like(xc)
+    out[st.cam_order] = xc
+    return out
 
 
 def scatter_blocks(out: np.ndarray, rows: np.ndarray, cols: np.ndarray, blocks: np.ndarray) -> None:
@@ -108,7 +132,7 @@ def per_camera_gram(st: SchurStructure, x: np.ndarray) -> np.ndarray:
     """``sum_o X_o^T X_o`` per camera run (ncams_seen, m, m) for ``x`` (nobs, k, m) in point order."""
     m = x.shape[2]
     k = x.shape[1]
-    xc = x[st.cam_order].reshape(-1, m)
+    xc = by_camera(st, x).reshape(-1, m)
     b = st.cam_bounds
     out = np.empty((len(st.cam_ids), m, m))
     for i in range(len(out)):
