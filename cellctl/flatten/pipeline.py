@@ -131,6 +131,17 @@ def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = 
     return fl
 
 
+def _densify(loop: np.ndarray, step: float) -> np.ndarray:
+    """Closed polygon (k, 2) mm with points added so no segment is longer than ``step`` mm."""
+    out = []
+    nxt = np.roll(loop, -1, axis=0)
+    for a, b in zip(loop, nxt):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        t = np.arange(n)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.vstack(out)
+
+
 def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.ndarray) -> np.ndarray:
     """Bilinear map of parameter points (k, 2) mm into the developed grid (n_u, n_v, 2) mm."""
     fu = np.clip((points_uv[:, 0] - u[0]) / (u[-1] - u[0]) * (len(u) - 1), 0, len(u) - 1 - 1e-9)
@@ -160,8 +171,10 @@ def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[i
     surf = fit_bspline(v)
     grid, u, w = surf.sample_grid(*shape)
     fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain)
-    # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly
-    uv = surf.frame.to_plane(v[boundary])[:, :2]
+    # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly;
+    # between the outer points the outline runs straight in the parameter plane, sampled at half a
+    # grid cell so that its developed (curved) image is followed, not cut short by chords
+    uv = _densify(surf.frame.to_plane(v[boundary])[:, :2], 0.5 * min(u[1] - u[0], w[1] - w[0]))
     fl.outline = _map_uv(uv, u, w, fl.flat.reshape(shape[0], shape[1], 2))
     fl.fit = {"rms_mm": surf.rms, "max_residual_mm": surf.max_residual, "n_coef": list(surf.coef.shape),
               "data_vertices": int(len(v)), "data_faces": int(len(f))}

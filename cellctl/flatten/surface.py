@@ -102,11 +102,24 @@ def delaunay_mesh(points: np.ndarray, max_edge_factor: float = 3.0) -> tuple[np.
     return p[keepv], remap[f], frame
 
 
+#: a boundary triangle whose angle opposite the boundary edge exceeds this (rad) is a hull sliver
+SLIVER_ANGLE = np.radians(160.0)
+
+
 def _peel_boundary(f: np.ndarray, uv: np.ndarray, max_edge_factor: float) -> np.ndarray:
     """Drop, from the outside in, triangles whose boundary edge is longer than the threshold, so the
-    outline follows the outer points instead of their convex hull (no interior holes are made)."""
+    outline follows the outer points instead of their convex hull, and hull slivers (a boundary edge
+    bridging points that are nearly in line, e.g. a noisy straight row of dots); no interior holes
+    are made."""
     el = np.stack([np.linalg.norm(uv[f[:, a]] - uv[f[:, b]], axis=1) for a, b in ((0, 1), (1, 2), (2, 0))], 1)
     limit = max_edge_factor * float(np.median(el))
+    # angle opposite each edge (0,1) -> corner 2, (1,2) -> corner 0, (2,0) -> corner 1
+    opp = np.empty_like(el)
+    for k, (a, b, c) in enumerate(((2, 0, 1), (0, 1, 2), (1, 2, 0))):
+        d1 = uv[f[:, b]] - uv[f[:, a]]
+        d2 = uv[f[:, c]] - uv[f[:, a]]
+        opp[:, k] = np.arctan2(np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]), np.einsum("ij,ij->i", d1, d2))
+    bad_edge = (el > limit) | (opp > SLIVER_ANGLE)
     alive = np.ones(len(f), bool)
     while True:
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
@@ -116,7 +129,7 @@ def _peel_boundary(f: np.ndarray, uv: np.ndarray, max_edge_factor: float) -> np.
         uniq, inv, cnt = np.unique(code[live], return_inverse=True, return_counts=True)
         on_boundary = np.zeros(len(code), bool)
         on_boundary[np.flatnonzero(live)] = cnt[inv] == 1
-        long_b = (on_boundary & (el.T.ravel() > limit)).reshape(3, -1).any(0)
+        long_b = (on_boundary & bad_edge.T.ravel()).reshape(3, -1).any(0)
         if not long_b.any():
             break
         alive &= ~long_b
