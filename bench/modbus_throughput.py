@@ -4,8 +4,9 @@ byte pacing, against the RTU frame-time limit computed from the frame sizes.
 The limit: every request and reply the stream needed (FC16 block writes, FC03 status reads, FC06
 commands) costs its bytes at 10 bits a byte (8N1) plus the Modbus inter-frame silence t3.5 (1.75 ms
 above 19200 baud, Modbus over Serial Line 2.5.1.1); the line can carry no more blocks per second than
-``blocks / sum(frame times)``. The ratio measured/limit is what byte pacing, the client's end-of-frame
-detection and the server's turnaround cost. The simulator runs at a large time scale so execution is
+``blocks / sum(frame times)``. The simulated line (``simulators.modbus.line``) delivers bytes at the
+baud rate, is half-duplex and holds each frame until t3.5 after the previous one, so the ratio
+measured/limit is what the software turnaround (server, client, scheduling) costs beyond the silences. The simulator runs at a large time scale so execution is
 never the bottleneck. Run: ``.venv/bin/python bench/modbus_throughput.py [--blocks N] [--runs R]``.
 """
 
@@ -14,6 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
+import subprocess
 import statistics
 import sys
 import tempfile
@@ -26,7 +29,6 @@ sys.path.insert(0, str(ROOT))
 from cellctl.modbus_profiles import MotionBlock, load_regmap  # noqa: E402
 from drivers.modbus.link import ModbusLink  # noqa: E402
 from drivers.modbus.streamer import ModbusStreamer  # noqa: E402
-from simulators.modbus.server import ModbusCutterSimulator, SimConfig  # noqa: E402
 
 BAUD = 115200
 
@@ -62,10 +64,16 @@ def blocks(n: int) -> list[MotionBlock]:
 
 def run_once(mode: str, n: int, tmp: Path) -> dict:
     rmap = load_regmap()
-    cfg = SimConfig(tcp=("127.0.0.1", 0), time_scale=200.0) if mode == "tcp" else \
-        SimConfig(rtu=str(tmp / "bench-rtu"), baud=BAUD, pace=True, time_scale=200.0)
-    with ModbusCutterSimulator(cfg) as sim:
-        link = ModbusLink(sim.url)
+    where = ["--tcp", "127.0.0.1:0"] if mode == "tcp" else ["--rtu", str(tmp / "bench-rtu"), "--baud", str(BAUD)]
+    # the controller is another process, as on a real cell (and so does not share this one's GIL)
+    sim = subprocess.Popen([sys.executable, "-m", "cellctl.cli", "sim", "modbus", *where, "--time-scale", "200"],
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert sim.stdout is not None
+        url = sim.stdout.readline().strip()
+        if not url:
+            raise RuntimeError("the Modbus simulator did not start")
+        link = ModbusLink(url)
         s = ModbusStreamer(link, rmap, blocks(n), poll=0.0)
         origin = s.begin(job_id=1)
         s.open_job(origin)
@@ -87,6 +95,9 @@ def run_once(mode: str, n: int, tmp: Path) -> dict:
         dt = time.perf_counter() - t0
         retries = link.counters.timeouts + link.counters.busy
         link.close()
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.wait(20)
     limit = n / line_time(BAUD, frames)
     return {"blocks_per_s": n / dt, "seconds": dt, "writes": sum(1 for f in frames if f[0] > 8),
             "status_reads": sum(1 for f in frames if f[0] == 8 and f[1] > 8), "retries": retries,
@@ -96,7 +107,7 @@ def run_once(mode: str, n: int, tmp: Path) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--blocks", type=int, default=600)
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=5)
     args = ap.parse_args()
     out: dict = {"blocks": args.blocks, "runs": args.runs, "baud": BAUD, "cpus": os.cpu_count(),
                  "load_average_before": os.getloadavg()[0]}
@@ -115,7 +126,7 @@ def main() -> int:
                     pure.blocks_per_write / line_time(BAUD, [(req, rep)]), 1)
     out["load_average_after"] = os.getloadavg()[0]
     print(f"load average {out['load_average_before']:.1f} -> {out['load_average_after']:.1f} on {os.cpu_count()} CPUs "
-          "(pacing and the client's end-of-frame polling lose time on a loaded machine)")
+          "(scheduling delays on a loaded machine cost RTU turnaround time)")
     print(f"TCP loopback: {out['tcp']['median_blocks_per_s']:.0f} blocks/s (median of {args.runs}, "
           f"{args.blocks} blocks each)")
     r = out["rtu"]
