@@ -12,8 +12,9 @@ What is known after each kind of crash (docs/grbl.md "Resume policy"):
   were dropped; the tool stopped somewhere inside one line. After the operator unlocks (``$X``)
   or homes, the machine position is searched on the program path, forward from a lower bound
   (the line acknowledged at the last journalled status report, less ``lookback`` lines that may
-  have sat in the planner); the first line whose path holds the position is re-run from its
-  start, reached by the re-entry moves: up to safe Z, across, down at the plunge feed.
+  have sat in the planner); the line whose path passes closest to the position (within ``tol``;
+  near-ties to the earliest) is re-run from its start, reached by the re-entry moves: up to safe
+  Z, across, down at the plunge feed.
 - Nothing matches: no automatic resume (the operator may name the line with ``resume_from``).
 
 Pure: program lines, the journal summary and the controller's position in; a :class:`ResumePlan` out.
@@ -68,8 +69,13 @@ def _dist(a: Vec3, b: Vec3) -> float:
     return sum((a[i] - b[i]) ** 2 for i in range(3)) ** 0.5
 
 
-def _on_path(p: Vec3, path: list[Vec3], tol: float) -> bool:
-    return any(_dist_point_segment(p, path[i], path[i + 1]) <= tol for i in range(len(path) - 1))
+#: positions in status reports carry 3 decimals: distances closer than this are a tie, mm
+ROUNDING_MM = 0.002
+
+
+def _path_dist(p: Vec3, path: list[Vec3]) -> float:
+    """Distance (mm) from ``p`` to the polyline ``path``."""
+    return min(_dist_point_segment(p, path[i], path[i + 1]) for i in range(len(path) - 1))
 
 
 def _segment(line: int, start: Vec3, blocks: list[Block], arc_tol: float) -> _Seg:
@@ -133,15 +139,20 @@ def plan_resume(program: Iterable[ProgramLine], summary: JournalSummary, mpos: V
         if _dist(mpos, last_seg.start) <= tol:
             return _build(last_seg, last_before, mpos, safe_z, z_max, plunge_feed, tol,
                           f"line {sent} was not executed (machine at its start)")
-    # controller reset: first line from the lower bound whose path holds the position
+    # controller reset: the line from the lower bound whose path passes closest to the position
+    # (within tol); a line whose end is the position is done. Near-ties (within the 0.001 mm of a
+    # status report's rounding) go to the earliest line: re-cut rather than skip.
+    best: tuple[float, _Seg, Interpreter] | None = None
     for seg, before in segs:
-        if not seg.motion:
-            continue
-        if _dist(mpos, seg.end) <= tol:
-            continue      # finished this one; the next motion line starts here
-        if _on_path(mpos, seg.path, tol):
-            return _build(seg, before, mpos, safe_z, z_max, plunge_feed, tol,
-                          f"machine stopped inside line {seg.line}; re-running it from its start")
+        if not seg.motion or _dist(mpos, seg.end) <= tol:
+            continue      # no motion, or finished: the next motion line starts here
+        d = _path_dist(mpos, seg.path)
+        if d <= tol and (best is None or d < best[0] - ROUNDING_MM):
+            best = (d, seg, before)
+    if best is not None:
+        _d, seg, before = best
+        return _build(seg, before, mpos, safe_z, z_max, plunge_feed, tol,
+                      f"machine stopped inside line {seg.line}; re-running it from its start")
     raise JournalError(f"machine position {tuple(round(v, 3) for v in mpos)} is not on the program path "
                        f"between lines {lo} and {sent}; home the machine and resume with --resume-from LINE")
 

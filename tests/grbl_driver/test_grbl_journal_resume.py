@@ -106,3 +106,20 @@ def test_finished_job_has_nothing_to_resume(tmp_path) -> None:
     s = journal(tmp_path, sent=13, acked=13, ended="finished")
     with pytest.raises(JournalError, match="already finished"):
         plan(s, ends()[13])
+
+
+def test_near_a_reversal_the_closest_line_wins_not_the_first_within_tolerance(tmp_path) -> None:
+    """Zigzag lines meet at sharp vertices; 1 mm past one, the previous line is still within 0.02 mm."""
+    prog = ["G21G90G94", "G1F1000"] + [f"G1X{150 if i % 2 else 0}Y{i * 0.5}" for i in range(1, 12)]
+    pls = list(clean_program(prog))
+    j = JobJournal(tmp_path, header={"sha256": "x"}, interpreter=Interpreter())
+    for pl in pls:
+        j.on_sent(pl)
+        j.on_ack(pl, True, None)
+    j.close()
+    s = read_journal(tmp_path)
+    # line 5 runs (150, 1.5) -> (0, 2.0); 1 mm along it from its start:
+    x = 150 - 1.0
+    y = 1.5 + 0.5 * (1.0 / 150)
+    p = plan_resume(pls, s, (x, y, 0.0), wcs={}, safe_z=5.0, z_max=0.0, plunge_feed=200.0)
+    assert p.start_line == 5
