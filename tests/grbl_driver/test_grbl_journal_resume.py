@@ -118,8 +118,8 @@ def test_near_a_reversal_the_closest_line_wins_not_the_first_within_tolerance(tm
         j.on_ack(pl, True, None)
     j.close()
     s = read_journal(tmp_path)
-    # line 5 runs (150, 1.5) -> (0, 2.0); 1 mm along it from its start:
+    # line 6 runs (150, 1.5) -> (0, 2.0), right after line 5 came up to (150, 1.5); 1 mm along line 6:
     x = 150 - 1.0
     y = 1.5 + 0.5 * (1.0 / 150)
     p = plan_resume(pls, s, (x, y, 0.0), wcs={}, safe_z=5.0, z_max=0.0, plunge_feed=200.0)
-    assert p.start_line == 5
+    assert p.start_line == 6          # the first line within 0.02 mm would have been line 5 (a full re-cut)
