@@ -54,6 +54,8 @@ def load_geometry(path: str | Path) -> Loaded:
         if len(meshes) != 1:
             raise GeometryError(f"{p}: holds {len(meshes)} meshes; expected exactly one")
         geom = meshes[0]
+    if isinstance(geom, trimesh.Trimesh) and p.suffix.lower() == ".stl":
+        geom.merge_vertices()          # STL stores every triangle's corners apart: weld them
     verts = getattr(geom, "vertices", None)
     if verts is None or len(verts) == 0:
         raise GeometryError(f"{p}: no vertices")

@@ -172,3 +172,12 @@ def test_mesh_with_grid_is_refitted_and_developed_strip_by_strip(tmp_path: Path)
     b = check_disk(g.vertices, g.faces())
     length3d = _perimeter(g.vertices[b])
     assert abs(_perimeter(loops[0]) - length3d) < 0.01 * length3d
+
+
+def test_stl_input_is_welded_before_flattening(tmp_path: Path) -> None:
+    g = cone_patch(np.radians(30), 200.0, 300.0, 1.0, 12, 8)
+    write_mesh(tmp_path / "cone.stl", g.vertices, g.faces())
+    rc = main(["flatten", str(tmp_path / "cone.stl"), "-o", str(tmp_path / "c.dxf"), "--report", str(tmp_path / "c.json")])
+    assert rc == 0
+    rep = json.loads((tmp_path / "c.json").read_text())
+    assert rep["vertices"] == 12 * 8 and rep["final"]["dist_max"] < 1e-3
