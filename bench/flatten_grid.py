@@ -1,6 +1,7 @@
 """Benchmark: flattening isoparametric grids of sphere and saddle patches (40x40, 200x200).
 
-Prints and writes bench/results/flatten_grid.json: wall time (median of repeats), peak traced memory,
+Prints and writes bench/results/flatten_grid.json: wall time (median of repeats), peak memory (resident
+set growth of a fresh process, which includes SuperLU's C allocations, and Python-traced peak),
 final distortion (Table-2 figures). With libigl installed (``pip install libigl``, the ``bench``
 extra), runs libigl's ARAP (100 iterations, free boundary with dynamic regularisation, harmonic
 start: libigl tutorial 503) on the same meshes in the
@@ -40,6 +41,35 @@ SHAPES = {
 }
 
 
+_RSS_SNIPPET = """
+import resource, sys
+sys.path.insert(0, {root!r})
+sys.argv = ["x"]
+import numpy as np
+from bench_shapes import SHAPES
+grid = SHAPES[{name!r}]({size})
+if {run}:
+    from cellctl.flatten.pipeline import flatten_grid
+    flatten_grid(grid)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def peak_rss_mb(name: str, size: int) -> float:
+    """Peak resident memory (MB) of flattening in a fresh process, minus the same process without
+    the flattening (imports and the grid only); includes SuperLU's C allocations."""
+    import subprocess
+
+    root = str(Path(__file__).resolve().parents[1])
+    vals = []
+    for run in (True, False):
+        code = _RSS_SNIPPET.format(root=root, name=name, size=size, run=run).replace(
+            "from bench_shapes import SHAPES", "from bench.flatten_grid import SHAPES")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
+        vals.append(int(out.stdout.strip().splitlines()[-1]))
+    return (vals[0] - vals[1]) / 1024.0
+
+
 def edge_error(energy: Energy, x: np.ndarray) -> tuple[float, float]:
     d = np.abs(energy.distance_strain(x)) * 100
     return float(d.mean()), float(d.max())
@@ -64,7 +94,7 @@ def run_ours(grid, repeats: int) -> dict:
     tracemalloc.stop()
     mean, mx = edge_error(fl.energy, fl.flat)
     last = fl.solve.rows[-1]
-    return {"seconds_median": statistics.median(times), "seconds_all": times, "peak_mb": peak / 2**20,
+    return {"seconds_median": statistics.median(times), "seconds_all": times, "peak_traced_mb": peak / 2**20,
             "iterations": last.iteration, "edge_err_mean_pct": mean, "edge_err_max_pct": mx,
             "angle_mean_pct": last.angle_mean, "angle_max_pct": last.angle_max, "total": last.total,
             "flipped": flips(fl.energy, fl.flat), "initial": fl.solve.rows[0].as_dict()}
@@ -105,13 +135,15 @@ def main() -> int:
             grid = make(size)
             repeats = 5 if size == 40 else 3
             ours = run_ours(grid, repeats)
+            ours["peak_rss_mb"] = peak_rss_mb(name, size)
             row = {"shape": name, "grid": f"{size}x{size}", "ours": ours}
             energy = Energy.build(grid.vertices, grid.faces(), grid.corner_angles())
             if igl is not None:
                 row["igl_arap100"] = run_igl(grid, energy, repeats)
                 row["time_ratio_ours_over_igl"] = ours["seconds_median"] / row["igl_arap100"]["seconds_median"]
             results.append(row)
-            line = (f"{name:9s} {size:3d}x{size:<3d} ours {ours['seconds_median']:7.3f} s  peak {ours['peak_mb']:7.1f} MB  "
+            line = (f"{name:9s} {size:3d}x{size:<3d} ours {ours['seconds_median']:7.3f} s  peak RSS {ours['peak_rss_mb']:6.1f} MB "
+                    f"(traced {ours['peak_traced_mb']:6.1f})  "
                     f"edge err mean {ours['edge_err_mean_pct']:.4f} % max {ours['edge_err_max_pct']:.4f} %  "
                     f"angle mean {ours['angle_mean_pct']:.4f} %  flips {ours['flipped']}")
             if "igl_arap100" in row:
