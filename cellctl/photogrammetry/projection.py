@@ -26,10 +26,33 @@ from cellctl.photogrammetry.rotation import rotation_jacobian_factors, rotation_
 INTRINSIC_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
 
+def _camera_runs(cam_idx: np.ndarray) -> list[tuple[int, int, int]] | None:
+    """(camera, start, end) of each run when ``cam_idx`` is sorted, else None."""
+    if len(cam_idx) == 0 or np.any(cam_idx[1:] < cam_idx[:-1]):
+        return None
+    starts = np.flatnonzero(np.r_[True, cam_idx[1:] != cam_idx[:-1]])
+    ends = np.r_[starts[1:], len(cam_idx)]
+    return list(zip(cam_idx[starts].tolist(), starts.tolist(), ends.tolist()))
+
+
+def _per_camera(rows: np.ndarray, mats: np.ndarray, runs: list[tuple[int, int, int]]) -> np.ndarray:
+    """``rows[i] @ mats[camera of i]`` for rows (N, k, 3) grouped in camera runs: one GEMM a camera."""
+    out = np.empty(rows.shape[:-1] + (mats.shape[2],))
+    k = rows.shape[1] if rows.ndim == 3 else 1
+    flat = rows.reshape(-1, 3)
+    oflat = out.reshape(-1, mats.shape[2])
+    for c, lo, hi in runs:
+        np.matmul(flat[k * lo:k * hi], mats[c], out=oflat[k * lo:k * hi])
+    return out
+
+
 def _transform(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Camera-frame points ``R X + t`` (N, 3) for observations of cameras ``cam_idx``."""
-    r = rotation_matrices(cams[:, :3])[cam_idx]
-    return np.einsum("nij,nj->ni", r, x) + cams[cam_idx, 3:6]
+    rmat = rotation_matrices(cams[:, :3])
+    runs = _camera_runs(cam_idx)
+    if runs is not None:
+        return _per_camera(x, np.swapaxes(rmat, 1, 2), runs) + cams[cam_idx, 3:6]
+    return np.einsum("nij,nj->ni", rmat[cam_idx], x) + cams[cam_idx, 3:6]
 
 
 def _cross_rows(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -39,22 +62,30 @@ def _cross_rows(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.stack([qy * vz - qz * vy, qz * vx - qx * vz, qx * vy - qy * vx], -1)
 
 
-def _transform_jac(cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
-    """``P = R X + t`` (N,3), ``R X`` (N,3), the rotation-derivative factors C (N,3,3) and R (N,3,3).
+class _Frames:
+    """Camera-frame points of the observations and what the chain rule needs of their cameras."""
 
-    ``dP/dw = -[R X]x C`` (see :func:`rotation_jacobian_factors`), ``dP/dX = R``.
-    """
-    rmat = rotation_matrices(cams[:, :3])
-    fac = rotation_jacobian_factors(cams[:, :3], rmat)
-    r = rmat[cam_idx]
-    rx = np.einsum("nij,nj->ni", r, x)
-    return rx + cams[cam_idx, 3:6], rx, fac[cam_idx], r
+    def __init__(self, cams: np.ndarray, cam_idx: np.ndarray, x: np.ndarray) -> None:
+        self.rmat = rotation_matrices(cams[:, :3])
+        self.fac = rotation_jacobian_factors(cams[:, :3], self.rmat)   # dP/dw = -[R X]x C
+        self.runs = _camera_runs(cam_idx)
+        self.cam_idx = cam_idx
+        if self.runs is not None:
+            self.rx = _per_camera(x, np.swapaxes(self.rmat, 1, 2), self.runs)
+        else:
+            self.rx = np.einsum("nij,nj->ni", self.rmat[cam_idx], x)
+        self.p = self.rx + cams[cam_idx, 3:6]
 
+    def times(self, rows: np.ndarray, mats: np.ndarray) -> np.ndarray:
+        """``rows[i] @ mats[camera of i]`` for rows (N, 2, 3)."""
+        if self.runs is not None:
+            return _per_camera(rows, mats, self.runs)
+        return rows @ mats[self.cam_idx]
 
-def _chain(duv_dp: np.ndarray, rx: np.ndarray, fac: np.ndarray, r: np.ndarray):
-    """(duv/dw, duv/dX) from duv/dP (N,2,3): ``duv/dw = duv/dP (-[RX]x) C``, ``duv/dX = duv/dP R``."""
-    # v^T (-[q]x) = (q x v)^T for each row v of duv/dP
-    return _cross_rows(rx, duv_dp) @ fac, duv_dp @ r
+    def chain(self, duv_dp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(duv/dw, duv/dX) from duv/dP (N,2,3): ``duv/dw = duv/dP (-[RX]x) C``, ``duv/dX = duv/dP R``."""
+        # v^T (-[q]x) = (q x v)^T for each row v of duv/dP
+        return self.times(_cross_rows(self.rx, duv_dp), self.fac), self.times(duv_dp, self.rmat)
 
 
 @dataclass(frozen=True)
@@ -76,7 +107,8 @@ class BalModel:
     def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
         """(uv (N,2), J_cam (N,2,9), J_point (N,2,3), J_intr (N,2,0))."""
         n = len(cam_idx)
-        p, rx, fac, r = _transform_jac(cams, cam_idx, x)
+        fr = _Frames(cams, cam_idx, x)
+        p = fr.p
         iz = 1.0 / p[:, 2]
         q = -p[:, :2] * iz[:, None]
         c = cams[cam_idx]
@@ -99,8 +131,7 @@ class BalModel:
         duv_dp[:, 0, 2] = h * q0
         duv_dp[:, 1, 2] = h * q1
         jc = np.empty((n, 2, 9))
-        np.matmul(_cross_rows(rx, duv_dp), fac, out=jc[:, :, 0:3])  # duv/dw = duv/dP (-[RX]x) C
-        jx = duv_dp @ r
+        jc[:, :, 0:3], jx = fr.chain(duv_dp)
         jc[:, :, 3:6] = duv_dp
         jc[:, :, 6] = q * d[:, None]
         jc[:, :, 7] = q * (f * r2)[:, None]
@@ -134,7 +165,8 @@ class BrownModel:
     def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
         """(uv (N,2), J_cam (N,2,6), J_point (N,2,3), J_intr (N,2,9))."""
         n = len(cam_idx)
-        p, rx, fac, r = _transform_jac(cams, cam_idx, x)
+        fr = _Frames(cams, cam_idx, x)
+        p = fr.p
         iz = 1.0 / p[:, 2]
         xy = p[:, :2] * iz[:, None]
         fx, fy = intr[0], intr[1]
@@ -154,7 +186,7 @@ class BrownModel:
         dxy_dp[:, :, 2] = -xy * iz[:, None]
         duv_dp = dd @ dxy_dp
         jc = np.empty((n, 2, 6))
-        jc[:, :, 0:3], jx = _chain(duv_dp, rx, fac, r)
+        jc[:, :, 0:3], jx = fr.chain(duv_dp)
         jc[:, :, 3:6] = duv_dp
         ji = np.zeros((n, 2, 9))
         ji[:, 0, 0] = xd

@@ -77,3 +77,16 @@ def test_jacobians_match_finite_differences(model, scene):
             num_i = numeric(lambda k, i=i: model.project(cams, k, cam_idx[i:i + 1], x[i:i + 1])[0],
                             intr.copy(), 1e-7)
             assert np.allclose(ji[i], num_i, rtol=1e-5, atol=1e-5 * np.abs(num_i).max()), f"intrinsics, obs {i}"
+
+
+@pytest.mark.parametrize("model", [BrownModel(), BalModel()], ids=["brown", "bal"])
+def test_observation_order_does_not_matter(model, scene):
+    cams = scene.cams if isinstance(model, BrownModel) else np.hstack([scene.cams, np.tile([500.0, -0.1, 0.02], (len(scene.cams), 1))])
+    intr = scene.intrinsics if isinstance(model, BrownModel) else np.zeros(0)
+    x = scene.points[scene.obs_pt]
+    ordered = model.jacobians(cams, intr, scene.obs_cam, x)      # sorted by camera: one GEMM a camera
+    perm = np.random.default_rng(0).permutation(len(x))
+    shuffled = model.jacobians(cams, intr, scene.obs_cam[perm], x[perm])   # gathered per observation
+    for a, b in zip(ordered, shuffled):
+        assert np.allclose(a[perm], b, rtol=1e-12, atol=1e-9)
+    assert np.allclose(model.project(cams, intr, scene.obs_cam[perm], x[perm]), ordered[0][perm])
