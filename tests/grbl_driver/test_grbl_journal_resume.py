@@ -123,3 +123,44 @@ def test_near_a_reversal_the_closest_line_wins_not_the_first_within_tolerance(tm
     y = 1.5 + 0.5 * (1.0 / 150)
     p = plan_resume(pls, s, (x, y, 0.0), wcs={}, safe_z=5.0, z_max=0.0, plunge_feed=200.0)
     assert p.start_line == 6          # the first line within 0.02 mm would have been line 5 (a full re-cut)
+
+
+def _replay_prelude(plan, wcs, mpos):
+    """Run the prelude on a freshly reset parser standing at ``mpos``: where does it leave the machine?"""
+    it = Interpreter(position=mpos, wcs=wcs)
+    for text in plan.prelude:
+        it.execute(text.replace(" ", ""), 0)
+    return it
+
+
+def test_prelude_restores_modal_state_offsets_and_position_exactly(tmp_path) -> None:
+    prog = ["G20G90G94", "G10L2P1X-100Y-100Z-10", "G92X1Y1", "G0Z0.2", "M4S800", "M8", "G1Z-0.04F10",
+            "G91", "G1X1Y0.5", "G1X1", "G1Y-0.5", "G1X-1", "G90", "G1X0Y0"]
+    pls = list(clean_program(prog))
+    ref = Interpreter()
+    before9 = None
+    for pl in pls:
+        if pl.source == 10:
+            before9 = ref.copy()
+        ref.execute(pl.text, pl.source)
+    assert before9 is not None
+    j = JobJournal(tmp_path, header={"sha256": "x"}, interpreter=Interpreter())
+    for pl in pls[:11]:
+        j.on_sent(pl)
+        j.on_ack(pl, True, None)
+    j.close()
+    s = read_journal(tmp_path)
+    start10 = before9.position
+    # stopped a third of the way along line 10 (G91 X1 inch)
+    mpos = (start10[0] + 25.4 / 3, start10[1], start10[2])
+    wcs = {"G54": (0.0, 0.0, 0.0)}
+    p = plan_resume(pls, s, mpos, wcs=wcs, safe_z=5.0, z_max=0.0, plunge_feed=200.0)
+    assert p.start_line == 10 and p.reentry
+    after = _replay_prelude(p, {"G54": before9.wcs["G54"]}, mpos)
+    assert after.state == before9.state                      # units G20, G91, M4 S800, M8, F10 ...
+    assert after.position == pytest.approx(start10, abs=1e-6)   # back at the start of line 10
+    assert after.wco() == pytest.approx(before9.wco(), abs=1e-6)  # G54 + G92 as before
+    # and the rest of the program then goes exactly where it went the first time
+    for pl in pls[9:]:
+        after.execute(pl.text, pl.source)
+    assert after.position == pytest.approx(ref.position, abs=1e-6)
