@@ -47,3 +47,8 @@ def write(name: str, data: dict[str, Any]) -> Path:
     path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
     print(f"-> {path.relative_to(ROOT)}")
     return path
+
+
+if __name__ == "__main__":
+    print("grbl_common.py is the shared helper of the GRBL benchmarks; run grbl_link_utilisation.py, "
+          "grbl_starvation.py, grbl_memory.py or grbl_hold_latency.py")
