@@ -59,3 +59,31 @@ def test_operator_soft_reset_mid_job_stops_and_nothing_runs_twice(sim_factory) -
         assert "reset" in snap.last_alarm.text.lower()
     k = assert_prefix_once(executed_blocks(sim.executed), expected_blocks(prog), partial_last=True)
     assert 0 < k < len(expected_blocks(prog))
+
+
+def test_grblhal_sized_rx_buffer_1024(sim_factory) -> None:
+    sim = sim_factory(time_scale=50.0, rx_buffer=1024)
+    prog = zigzag(1500)
+    with controller(sim.path, rx_size=1024) as ctl:
+        snap = run_job(ctl, prog)
+    assert snap.job == JOB_FINISHED and not snap.errors
+    assert sim.snapshot()["rx_dropped"] == 0
+    assert executed_blocks(sim.executed) == expected_blocks(prog)
+
+
+def test_window_larger_than_the_controller_buffer_is_caught_not_silent(sim_factory) -> None:
+    """Negative control for the test above: a sender that over-counts the RX buffer overfills it, Grbl
+    drops bytes, and the program does not run as written (mangled lines give error:N and halt the job;
+    some may run as different valid moves first — why the window must match the firmware's buffer)."""
+    sim = sim_factory(time_scale=50.0, rx_buffer=128)
+    prog = zigzag(1500)
+    with controller(sim.path, rx_size=512) as ctl:
+        snap = run_job(ctl, prog)
+    assert sim.snapshot()["rx_dropped"] > 0
+    assert snap.job != JOB_FINISHED or snap.errors
+    executed = executed_blocks(sim.executed)
+    expected = expected_blocks(prog)
+    ok = 0
+    while ok < len(executed) and executed[ok] == expected[ok]:
+        ok += 1
+    assert ok < len(expected)
