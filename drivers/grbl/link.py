@@ -176,14 +176,19 @@ class GrblLink:
         self.tracker.reset()
         return r.text
 
-    def query_status(self, timeout: float = 2.0) -> StatusReport:
-        """Send ``?`` and return the completed status report."""
-        self.send_realtime(RT.STATUS)
-        r = self.wait_for({Kind.STATUS}, timeout)
-        if r is None:
-            raise DeviceTimeout(f"{self.name}: no status report within {timeout:g} s")
-        assert self.tracker.last is not None
-        return self.tracker.last
+    def query_status(self, timeout: float = 2.0, every: float = 0.5) -> StatusReport:
+        """Send ``?`` (again every ``every`` s: one sent while the board boots is lost) and return
+        the completed status report."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.send_realtime(RT.STATUS)
+            left = deadline - time.monotonic()
+            r = self.wait_for({Kind.STATUS}, max(0.0, min(every, left)))
+            if r is not None:
+                assert self.tracker.last is not None
+                return self.tracker.last
+            if time.monotonic() >= deadline:
+                raise DeviceTimeout(f"{self.name}: no status report within {timeout:g} s")
 
     def settings(self, timeout: float = 5.0) -> dict[int, float]:
         """``$$``: the controller's settings, number -> value."""

@@ -62,3 +62,17 @@ def test_lost_link_raises_linklost_on_read_and_write(scripted) -> None:
             link.get(0.05)
     with pytest.raises(LinkLost):
         link.send_line("G0X0")
+
+
+def test_status_query_is_repeated_while_the_board_boots(scripted) -> None:
+    grbl, transport, link = scripted
+    real = grbl.status
+    calls = {"n": 0}
+
+    def booting() -> bytes:            # an Arduino resetting on port open: the first '?' is lost
+        calls["n"] += 1
+        return b"" if calls["n"] == 1 else real()
+    grbl.status = booting
+    st = link.query_status(timeout=3.0, every=0.2)
+    assert st.state == "Idle" and calls["n"] == 2
+    assert b"\x18" not in grbl.realtime                 # no reset was needed
