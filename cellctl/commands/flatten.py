@@ -10,17 +10,18 @@ import argparse
 import json
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from cellctl.errors import ConfigError, GeometryError
-from cellctl.flatten.distortion_map import render_png
-from cellctl.flatten.meshio import load_geometry, write_flat_obj
-from cellctl.flatten.metrics import DEFINITIONS, format_table
-from cellctl.flatten.pattern import Pattern, dxf_text
-from cellctl.flatten.pipeline import (DEFAULT_ANGLE_WEIGHT, Flattening, flatten_mesh, flatten_surface,
-                                      stretch_report, summary)
-from cellctl.flatten.solve import SolveOptions
-from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
-from cellctl.fsio import atomic_write_bytes, atomic_write_text
+
+if TYPE_CHECKING:
+    from cellctl.flatten.pipeline import Flattening
+
+# the stage's modules (numpy, scipy, trimesh, ezdxf) are imported in the handler, not here: the CLI
+# imports every command module to build its parser, and `cellctl profile` should not pay for them
+
+#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT (a test keeps them equal)
+DEFAULT_ANGLE_WEIGHT = 0.05
 
 log = logging.getLogger("cellctl.flatten")
 DEFAULT_POINTS_GRID = (40, 40)
@@ -84,8 +85,14 @@ def _check_outputs(args: argparse.Namespace) -> None:
         raise ConfigError("--max-iter must be >= 0")
 
 
-def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
+def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
+    from cellctl.flatten.meshio import load_geometry
+    from cellctl.flatten.metrics import DEFINITIONS
+    from cellctl.flatten.pipeline import flatten_mesh, flatten_surface, stretch_report, summary
+    from cellctl.flatten.solve import SolveOptions
+    from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
+
     loaded = load_geometry(args.input)
     opts = SolveOptions(max_iter=args.max_iter)
     name = str(loaded.path)
@@ -132,6 +139,13 @@ def compute(args: argparse.Namespace) -> tuple[Flattening, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cellctl.flatten.distortion_map import render_png
+    from cellctl.flatten.meshio import write_flat_obj
+    from cellctl.flatten.metrics import format_table
+    from cellctl.flatten.pattern import Pattern, dxf_text
+    from cellctl.flatten.pipeline import summary
+    from cellctl.fsio import atomic_write_bytes, atomic_write_text
+
     _check_outputs(args)
     fl, report = compute(args)
     pattern = Pattern(fl.outline, [], fl.marks, fl.grain)

@@ -8,10 +8,6 @@ import argparse
 import json
 
 from cellctl.errors import ConfigError, GeometryError
-from cellctl.flatten.bspline import fit_bspline
-from cellctl.flatten.meshio import load_geometry, write_mesh
-from cellctl.flatten.surface import MIN_POINTS, delaunay_mesh, drop_plate_points, smooth_mesh
-from cellctl.flatten.topology import check_disk
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cellctl.commands.flatten import parse_grid
+    from cellctl.flatten.bspline import fit_bspline
+    from cellctl.flatten.meshio import load_geometry, write_mesh
+    from cellctl.flatten.surface import MIN_POINTS, delaunay_mesh, drop_plate_points, smooth_mesh
+    from cellctl.flatten.topology import check_disk
 
     if bool(args.grid) != bool(args.grid_out):
         raise ConfigError("--grid and --grid-out go together")

@@ -181,3 +181,18 @@ def test_stl_input_is_welded_before_flattening(tmp_path: Path) -> None:
     assert rc == 0
     rep = json.loads((tmp_path / "c.json").read_text())
     assert rep["vertices"] == 12 * 8 and rep["final"]["dist_max"] < 1e-3
+
+
+def test_command_modules_import_light_and_agree_with_the_stage() -> None:
+    import subprocess
+    import sys
+
+    from cellctl.commands import flatten as cmd
+    from cellctl.flatten import pipeline
+
+    assert cmd.DEFAULT_ANGLE_WEIGHT == pipeline.DEFAULT_ANGLE_WEIGHT
+    # building the CLI parser must not drag the stage's heavy libraries in
+    code = ("import sys, cellctl.commands.flatten, cellctl.commands.model; "
+            "print(any(m in sys.modules for m in ('scipy', 'trimesh', 'ezdxf')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
