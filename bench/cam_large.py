@@ -24,8 +24,10 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"
 
 BARE = """
-import sys, time, resource, ezdxf
-t = time.perf_counter(); doc = ezdxf.readfile(sys.argv[1]); n = len(doc.modelspace())
+import sys, time, resource
+t = time.perf_counter()
+import ezdxf
+doc = ezdxf.readfile(sys.argv[1]); n = len(doc.modelspace())
 dt = time.perf_counter() - t
 print(dt, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, n)
 """
@@ -137,8 +139,9 @@ def main() -> int:
         "estimated_time_s": rep["estimated_time_s"], "plan_seconds_last": round(rep["plan_seconds"], 3),
         "pipeline_with_estimate_s": round(timed[0][0], 3) if timed else None,
         "pipeline_with_estimate_peak_mb": round(timed[0][1], 1) if timed else None,
-        "note": "pipeline = cellctl cam --no-estimate end to end in a fresh process (imports, read, chain, nest, "
-                "order, leads, G-code, report); the estimate (shared cellctl.motion planner) is timed separately",
+        "note": "both timed in a fresh process from before their imports: bare = import ezdxf + readfile; "
+                "pipeline = cellctl cam --no-estimate end to end (imports, read, chain, nest, order, leads, "
+                "G-code, preview-free report); the estimate (shared cellctl.motion planner) is timed separately",
     }
     if timed:
         print(f"with the cut-time estimate (cellctl.motion): {timed[0][0]:.1f} s, peak {timed[0][1]:.0f} MB")

@@ -89,17 +89,28 @@ def _points_per_segment(seg: Segments, tol: float) -> np.ndarray:
 
 
 def nest(contours: list[Contour]) -> list[Part]:
-    """Set role/parent/depth/part of each contour by true containment; return the parts (outer + holes)."""
+    """Set role/parent/depth/part of each contour by true containment; return the parts (outer + holes).
+
+    Contours that cross each other are not nested: each is cut as its own part.
+    """
     n = len(contours)
     if n == 0:
         return []
     polys = np.array([c.polygon for c in contours], dtype=object)
     areas = np.array([c.area for c in contours])
     tree = STRtree(polys)
-    inner, outer = tree.query(polys, predicate="within")
+    inner, outer = tree.query(polys)  # pairs whose bounding boxes meet
     # a contour inside another of (nearly) equal area is a duplicate outline, not a hole
     ok = (inner != outer) & (areas[outer] > areas[inner] * (1 + 1e-9))
     inner, outer = inner[ok], outer[ok]
+    # true containment, cheaply: a contour can only lie inside another if one of its points does
+    # (one vectorised point-in-polygon test), and then it must be covered by it (GEOS)
+    probe = np.array([c.seg.start[0] for c in contours])
+    inside = shapely.contains_xy(polys[outer], probe[inner, 0], probe[inner, 1])
+    inner, outer = inner[inside], outer[inside]
+    if len(inner):  # the point test is only a filter: keep the pairs where the whole contour is covered
+        covered = shapely.covered_by(polys[inner], polys[outer])
+        inner, outer = inner[covered], outer[covered]
     depth = np.bincount(inner, minlength=n)
     parent = np.full(n, -1)
     if len(inner):

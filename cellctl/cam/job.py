@@ -22,7 +22,7 @@ from cellctl.cam.ordering import Item, nearest_neighbour, plan_tour, travel_leng
 from cellctl.cam.post import CutSettings, Program, emit_program, program_stats
 from cellctl.cam.segments import Segments, bounds
 from cellctl.cam.tolerances import Tolerances
-from cellctl.cam.toolpath import Cut, add_leads, add_leads_batch, add_tabs, candidates, oriented, rotate_to
+from cellctl.cam.toolpath import Cut, add_leads, add_leads_batch, add_tabs, candidates_many, oriented, rotate_to
 from cellctl.errors import ConfigError, GeometryError
 from cellctl.profile import CUTTER_MODES, MachineProfile, load_profile
 
@@ -154,6 +154,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         first_cut_of.setdefault(oc, k)
     items = []
     with_vertices = opt.lead == "none"  # a tangent lead wants the middle of a segment, not a corner
+    closed_cands = iter(candidates_many([c.path for c in cuts if c.role != "open"], with_vertices))
     for k, cut in enumerate(cuts):
         oc = owner_contour[k]
         after = -1
@@ -162,7 +163,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         if cut.role == "open":
             items.append(Item(np.array([cut.path.start[0], cut.path.end[-1]]), False, -1))
         else:
-            items.append(Item(candidates(cut.path, vertices=with_vertices), True, after))
+            items.append(Item(next(closed_cands), True, after))
     start = np.asarray(mark_end, dtype=float)
     if opt.optimise:
         tour = plan_tour(items, mark_end, budget_s=min(1.0, 0.2 + 5e-5 * len(items)))

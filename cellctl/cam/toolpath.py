@@ -47,6 +47,18 @@ def candidates(seg: Segments, vertices: bool = True) -> np.ndarray:
     return np.vstack([seg.start, mids]) if vertices else mids
 
 
+def candidates_many(paths: list[Segments], vertices: bool = True) -> list[np.ndarray]:
+    """:func:`candidates` of many paths in one vectorised pass."""
+    if not paths:
+        return []
+    allseg = Segments.concat(paths)
+    mids = _mid_vec(allseg)
+    cuts = np.cumsum([len(p) for p in paths])[:-1]
+    if vertices:
+        return [np.vstack([s, m]) for s, m in zip(np.split(allseg.start, cuts), np.split(mids, cuts))]
+    return np.split(mids, cuts)
+
+
 def _mid_vec(seg: Segments) -> np.ndarray:
     chord = seg.end - seg.start
     mid = 0.5 * (seg.start + seg.end)
@@ -62,7 +74,7 @@ def rotate_to(seg: Segments, cand: int) -> Segments:
     if cand < n:
         return seg.take((np.arange(n) + cand) % n)
     k = cand - n
-    m = _mid_vec(seg.take(np.array([k])))[0]
+    m = point_at(seg.start[k], seg.end[k], float(seg.bulge[k]), 0.5)
     b1, b2 = split_bulge(float(seg.bulge[k]), 0.5)
     rest = (np.arange(1, n) + k) % n  # segments after k, wrapping round to the one before it
     start = np.vstack([m[None], seg.start[rest], seg.start[k:k + 1]])
@@ -252,4 +264,4 @@ def split_at_lengths(seg: Segments, marks: list[float]) -> list[Segments]:
     return pieces
 
 
-__all__ = ["Cut", "oriented", "candidates", "rotate_to", "add_leads", "add_tabs", "split_at_lengths"]
+__all__ = ["Cut", "oriented", "candidates", "candidates_many", "rotate_to", "add_leads", "add_tabs", "split_at_lengths"]
