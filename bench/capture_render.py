@@ -35,10 +35,10 @@ def main() -> int:
     res = tuple(int(v) for v in args.resolution.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         truth = simulate(out, SimSettings(scene=args.scene, views=args.views, resolution=res, calib_views=0,
                                           spurious=args.spurious))
-        render_s = time.perf_counter() - t0
+        render_s, render_cpu = time.perf_counter() - t0, time.process_time() - c0
         plate = load_plate(out / "plate.json")
         t_read, t_mk, t_dot, errs, corner_errs = [], [], [], [], []
         missed = extra = wrong_ids = 0
@@ -68,6 +68,7 @@ def main() -> int:
     result = {
         "scene": args.scene, "views": args.views, "resolution": list(res), "spurious": args.spurious,
         "render_total_s": round(render_s, 2), "render_per_view_s": round(render_s / args.views, 3),
+        "render_cpu_s": round(render_cpu, 2), "load_average_1min": round(__import__("os").getloadavg()[0], 2),
         "read_median_s": round(float(np.median(t_read)), 4),
         "detect_markers_median_s": round(float(np.median(t_mk)), 4),
         "detect_dots_median_s": round(float(np.median(t_dot)), 4),

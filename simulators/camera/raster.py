@@ -82,12 +82,6 @@ def plane_hits(centre: np.ndarray, d: tuple[np.ndarray, np.ndarray, np.ndarray])
     return np.float32(centre[0]) + s * dx, np.float32(centre[1]) + s * dy, s
 
 
-def sample_texture(texture: np.ndarray, tu: np.ndarray, tv: np.ndarray, border: float) -> np.ndarray:
-    """Bilinear samples of ``texture`` at texel coordinates (tu, tv); ``border`` outside."""
-    return cv2.remap(texture, tu.astype(np.float32), tv.astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=float(border))
-
-
 def rasterise_ids(camera: CameraModel, pose: Pose, verts: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Triangle-id buffer (h, w) int32 (-1 = empty) of the mesh, nearest triangle wins (painter's order)."""
     w, h = camera.image_size

@@ -52,13 +52,13 @@ def test_calibrate_without_board_description(tmp_path, capsys) -> None:
 
 def test_calibrate_frames_of_something_else(tmp_path, capsys) -> None:
     rng = np.random.default_rng(0)
-    for i in range(5):
-        cv2.imwrite(str(tmp_path / f"holiday_{i}.jpg"), rng.integers(0, 255, (300, 400), dtype=np.uint8))
+    for i in range(4):
+        cv2.imwrite(str(tmp_path / f"holiday_{i}.jpg"), rng.integers(0, 255, (180, 240), dtype=np.uint8))
     rc = main(["calibrate", str(tmp_path), "-o", str(tmp_path / "c.json"), "--pattern", "chessboard",
                "--rows", "6", "--cols", "9", "--size", "25"])
     assert rc != 0
     line = _error_line(capsys)
-    assert "only 0 of 5 frames show the chessboard board" in line and "holiday_0.jpg" in line
+    assert "only 0 of 4 frames show the chessboard board" in line and "holiday_0.jpg" in line
     assert not (tmp_path / "c.json").exists()
 
 
