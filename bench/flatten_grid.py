@@ -42,32 +42,35 @@ SHAPES = {
 
 
 _RSS_SNIPPET = """
-import resource, sys
+import sys
 sys.path.insert(0, {root!r})
-sys.argv = ["x"]
-import numpy as np
-from bench_shapes import SHAPES
+from bench.flatten_grid import SHAPES
+from cellctl.flatten.pipeline import flatten_grid
+
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key):
+            return int(line.split()[1])
+
 grid = SHAPES[{name!r}]({size})
-if {run}:
-    from cellctl.flatten.pipeline import flatten_grid
-    flatten_grid(grid)
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+flatten_grid(SHAPES[{name!r}](8))                 # warm the code paths
+with open("/proc/self/clear_refs", "w") as fh:    # reset the peak (VmHWM) to the current RSS
+    fh.write("5")
+before = status("VmRSS:")
+flatten_grid(grid)
+print(status("VmHWM:") - before)
 """
 
 
 def peak_rss_mb(name: str, size: int) -> float:
-    """Peak resident memory (MB) of flattening in a fresh process, minus the same process without
-    the flattening (imports and the grid only); includes SuperLU's C allocations."""
+    """Peak resident-memory growth (MB) while flattening, in a fresh process (Linux /proc: the peak
+    is reset just before the run); unlike tracemalloc it includes SuperLU's C allocations."""
     import subprocess
 
     root = str(Path(__file__).resolve().parents[1])
-    vals = []
-    for run in (True, False):
-        code = _RSS_SNIPPET.format(root=root, name=name, size=size, run=run).replace(
-            "from bench_shapes import SHAPES", "from bench.flatten_grid import SHAPES")
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
-        vals.append(int(out.stdout.strip().splitlines()[-1]))
-    return (vals[0] - vals[1]) / 1024.0
+    code = _RSS_SNIPPET.format(root=root, name=name, size=size)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
+    return int(out.stdout.strip().splitlines()[-1]) / 1024.0
 
 
 def edge_error(energy: Energy, x: np.ndarray) -> tuple[float, float]:
