@@ -76,6 +76,9 @@ def _check_complete(path: Path) -> list[str]:
         if not tail.rstrip(b"\0").endswith(b"EOF"):
             raise DxfError(f"{path}: truncated binary DXF: no EOF marker at the end")
         return []
+    first = head.lstrip(b"\xef\xbb\xbf").split(b"\n", 1)[0].strip()
+    if not first.lstrip(b"-").isdigit():
+        raise DxfError(f"{path}: not a DXF file: the first line is not a group code")
     last = [ln.strip() for ln in tail.replace(b"\r", b"").split(b"\n") if ln.strip()]
     if last and last[-1].upper() == b"EOF":
         return []

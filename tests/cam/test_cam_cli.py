@@ -85,7 +85,7 @@ def _bad_files(tmp_path, h):
 
 
 EXPECT = {
-    "garbage": "garbage.dxf: truncated DXF",
+    "garbage": "garbage.dxf: not a DXF file: the first line is not a group code",
     "truncated": "truncated.dxf: truncated DXF",
     "empty": "empty.dxf: empty drawing: no cuttable entities on the selected layers (found 1 TEXT)",
     "open": "open.dxf: no closed contour: 1 open chain(s); the first ends open at (10.000, 10.000) mm at LINE #",
