@@ -165,12 +165,12 @@ class _Solver:
             self.prior_w = None
 
     # -- cost ---------------------------------------------------------------------------
-    def residuals(self, cams, pts, intr) -> np.ndarray:
+    def residuals(self, cams: np.ndarray, pts: np.ndarray, intr: np.ndarray) -> np.ndarray:
         """Unweighted reprojection errors (nobs, 2) px."""
         p = self.p
         return p.model.project(cams, intr, p.obs_cam, pts[p.obs_pt]) - p.uv
 
-    def cost(self, cams, pts, intr, r: np.ndarray | None = None) -> float:
+    def cost(self, cams: np.ndarray, pts: np.ndarray, intr: np.ndarray, r: np.ndarray | None = None) -> float:
         """1/2 sum rho(|r / sigma|^2) (+ the priors); ``r`` the residuals if already known."""
         if r is None:
             r = self.residuals(cams, pts, intr)
@@ -184,12 +184,12 @@ class _Solver:
         return c
 
     # -- linearisation -------------------------------------------------------------------
-    def evaluate(self, cams, pts, intr) -> tuple[float, tuple]:
+    def evaluate(self, cams: np.ndarray, pts: np.ndarray, intr: np.ndarray) -> tuple[float, tuple]:
         """Cost and the Jacobians at a point (for a step that will probably be accepted)."""
         jac = self.p.model.jacobians(cams, intr, self.p.obs_cam, pts[self.p.obs_pt])
         return self.cost(cams, pts, intr, jac[0] - self.p.uv), jac
 
-    def linearise(self, cams, pts, intr, jac: tuple | None = None) -> "_Lin":
+    def linearise(self, cams: np.ndarray, pts: np.ndarray, intr: np.ndarray, jac: tuple | None = None) -> "_Lin":
         """Weighted Jacobians and the undamped blocks U (dense), g, V, gp."""
         p, st = self.p, self.st
         uv, jc, jx, ji = jac if jac is not None else p.model.jacobians(cams, intr, p.obs_cam, pts[p.obs_pt])
@@ -244,7 +244,7 @@ class _Solver:
         gp[self.frozen_pt] = 0.0
         return _Lin(a, jx, ac, u, g, v, gp, fixed_cols)
 
-    def reduce(self, lin: "_Lin", lam: float):
+    def reduce(self, lin: "_Lin", lam: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Damped reduced system: (S, rhs, L (npt,3,3) with V^-1 = L L^T, Z (nobs,3,m), diagonals)."""
         st = self.st
         du = np.clip(np.diag(lin.u), _DIAG_MIN, _DIAG_MAX)
@@ -294,7 +294,7 @@ class _Solver:
         acc[st.pt_ids] = sum_by_runs(by_point(st, q), st.pt_starts)
         return _mat_vec(ell, _mat_vec(np.swapaxes(ell, 1, 2), -lin.gp - acc))
 
-    def solve_step(self, lin: "_Lin", lam: float):
+    def solve_step(self, lin: "_Lin", lam: float) -> tuple[np.ndarray, np.ndarray, float] | None:
         """Damped step (dc, dp) and the model's predicted decrease, or None if not solvable."""
         try:
             s, rhs, ell, _, du, dv = self.reduce(lin, lam)
@@ -308,7 +308,9 @@ class _Solver:
         pred = 0.5 * (lam * (dc @ (du * dc) + np.sum(dv * dp * dp)) - lin.g @ dc - np.sum(lin.gp * dp))
         return dc, dp, pred
 
-    def apply(self, cams, pts, intr, dc, dp):
+    def apply(self, cams: np.ndarray, pts: np.ndarray, intr: np.ndarray, dc: np.ndarray,
+              dp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Parameters after the step (dc on cameras and refined intrinsics, dp on points)."""
         ncam, nc = cams.shape
         new_cams = cams + dc[: ncam * nc].reshape(ncam, nc)
         new_intr = intr.copy()

@@ -104,7 +104,8 @@ class BalModel:
         d = 1.0 + r2 * (c[:, 7] + c[:, 8] * r2)
         return q * (c[:, 6] * d)[:, None]
 
-    def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
+    def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray,
+                  x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(uv (N,2), J_cam (N,2,9), J_point (N,2,3), J_intr (N,2,0))."""
         n = len(cam_idx)
         fr = _Frames(cams, cam_idx, x)
@@ -147,7 +148,7 @@ class BrownModel:
     n_intrinsics: int = 9
 
     @staticmethod
-    def _distort(xy: np.ndarray, k: np.ndarray):
+    def _distort(xy: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, ...]:
         x, y = xy[:, 0], xy[:, 1]
         k1, k2, p1, p2, k3 = k[4], k[5], k[6], k[7], k[8]
         r2 = x * x + y * y
@@ -162,7 +163,8 @@ class BrownModel:
         _, _, _, _, xd, yd = self._distort(p[:, :2] / p[:, 2:3], intr)
         return np.stack([intr[0] * xd + intr[2], intr[1] * yd + intr[3]], -1)
 
-    def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray, x: np.ndarray):
+    def jacobians(self, cams: np.ndarray, intr: np.ndarray, cam_idx: np.ndarray,
+                  x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(uv (N,2), J_cam (N,2,6), J_point (N,2,3), J_intr (N,2,9))."""
         n = len(cam_idx)
         fr = _Frames(cams, cam_idx, x)

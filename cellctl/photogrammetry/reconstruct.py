@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl.errors import CaptureError, GeometryError
-from cellctl.photogrammetry.ba import BAOptions, BAProblem, solve
+from cellctl.photogrammetry.ba import BAOptions, BAProblem, BAResult, solve
 from cellctl.photogrammetry.precision import point_precision
 from cellctl.photogrammetry.camera_model import CameraModel
-from cellctl.photogrammetry.matching import MatchSettings, ViewDots, match_dots
+from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, BrownModel
@@ -169,8 +169,15 @@ def _rodrigues(rvec: np.ndarray) -> np.ndarray:
     return rotation_matrices(np.asarray(rvec, float).reshape(1, 3))[0]
 
 
-def _adjust(poses, tracks, dot_uv, cv, cp, cuv, ctrl_xyz, cam, s: ReconSettings, stats: dict):
-    """Bundle adjustment with outlier rejection and re-estimated observation precisions."""
+def _adjust(poses: list[ViewPose], tracks: Tracks, dot_uv: np.ndarray, cv: np.ndarray, cp: np.ndarray,
+            cuv: np.ndarray, ctrl_xyz: np.ndarray, cam: CameraModel, s: ReconSettings,
+            stats: dict) -> tuple[BAResult, np.ndarray, np.ndarray, BAProblem, tuple[float, float]]:
+    """Bundle adjustment with outlier rejection and re-estimated observation precisions.
+
+    dot_uv (N, 2) px: the tracks' observations; cv, cp, cuv: control observations (view, control
+    point, px); ctrl_xyz (M, 3) mm. Returns the final result, the kept dot and control masks, the
+    final problem and the estimated precisions (dot, control) px.
+    """
     n = tracks.n_points
     cams = np.array([np.r_[p.rvec, p.tvec] for p in poses])
     pts = np.vstack([tracks.points, ctrl_xyz])
