@@ -190,12 +190,15 @@ def _plane_background(patch: np.ndarray, ring: np.ndarray, noise: float) -> np.n
 
 def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
     """Every bright blob with its measurements and whether it passes ``params`` as a dot."""
-    img = as_gray(gray).astype(np.float32)
+    raw = as_gray(gray)
+    img = raw.astype(np.float32)
     h, w = img.shape
-    smooth = cv2.GaussianBlur(img, (0, 0), 1.0)
+    # segmentation only: 8-bit frames stay 8-bit here (several times faster), others float
+    seg = raw if raw.dtype == np.uint8 else img
+    smooth = cv2.GaussianBlur(seg, (0, 0), 1.0)
     k = int(params.background_px) | 1
     opened = cv2.morphologyEx(smooth, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
-    tophat = smooth - opened
+    tophat = cv2.subtract(smooth, opened)
     thr = params.threshold if params.threshold is not None else 0.5 * params.min_contrast
     binary = (tophat > thr).astype(np.uint8)
     allowed = None
@@ -218,7 +221,7 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
         if allowed is not None and not allowed[ya:yb, xa:xb][comp].all():
             continue
         blob = _measure(img[ya:yb, xa:xb].astype(np.float64), comp, labels[ya:yb, xa:xb], noise, params,
-                        opened[ya:yb, xa:xb])
+                        opened[ya:yb, xa:xb].astype(np.float64))
         if blob is not None:
             blobs.append(Blob(blob.x + xa, blob.y + ya, blob.area, blob.contrast, blob.elongation, blob.fill,
                               blob.accepted, blob.reason))
