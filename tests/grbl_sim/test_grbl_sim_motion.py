@@ -129,7 +129,8 @@ def test_feed_hold_and_resume(grbl_sim, connect):
     for _ in range(2):                                  # +10 % twice (one flag per pass, as the firmware's bits)
         c.write(bytes([0x91]))
         time.sleep(0.05)
-    assert "|Ov:120,100,100" in c.status()
+    # a report that carries WCO defers Ov to the next one (report.c), so look at two
+    assert any("|Ov:120,100,100" in c.status() for _ in range(2))
     assert _wait_state(c, "Idle", 30)
     ex = sim.executed
     assert len(ex) == 1 and ex[0]["end"] == pytest.approx([-30, 0, 0]) and "partial" not in ex[0]
