@@ -87,6 +87,8 @@ class MachineProfile:
     safe_z: float = 5.0
     kinematics: Kinematics = field(default_factory=Kinematics)
     cutter: Cutter = field(default_factory=Cutter)
+    #: optional ``[spindle]`` table, e.g. ``vfd = "rtu:///dev/ttyUSB1?baud=19200&id=2"`` (read by drivers.modbus)
+    spindle: dict[str, Any] = field(default_factory=dict)
     source: str = "<built-in>"
 
     def to_machine(self, work_point: tuple[float, float, float] | list[float]) -> tuple[float, float, float]:
@@ -136,7 +138,7 @@ def _pair(value: Any, what: str) -> tuple[float, float]:
 def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachineProfile:
     """Build a profile from parsed TOML; missing keys take the defaults, unknown ones are errors."""
     base = MachineProfile()
-    known = {"machine", "envelope", "work", "kinematics", "cutter"}
+    known = {"machine", "envelope", "work", "kinematics", "cutter", "spindle"}
     unknown = set(data) - known
     if unknown:
         raise ConfigError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}")
@@ -170,6 +172,7 @@ def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachinePr
             safe_z=float(w.get("safe_z", base.safe_z)),
             kinematics=kin,
             cutter=cut,
+            spindle=dict(data.get("spindle", {})),
             source=source,
         )
     except TypeError as err:  # unknown key in [cutter]
