@@ -113,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         if summary.header.get("sha256") != checksum:
             raise JournalError(f"{args.journal}: journal is for another program (checksum differs from {prog})")
 
+    sys.setswitchinterval(0.001)   # the reader and controller threads hand over within 1 ms (default 5 ms)
     machine = GrblMachine(port, baud, rx_size=rx, status_timeout=args.status_timeout)
     ctl = MachineController(machine)
     t0 = time.monotonic()

@@ -14,6 +14,7 @@ Policies (docs/grbl.md):
 from __future__ import annotations
 
 import logging
+import re
 import time
 from collections import deque
 from collections.abc import Callable
@@ -39,6 +40,14 @@ def error_text(code: int | None) -> str:
 
 #: s from a hold/resume to the status query that confirms it
 STATUS_AFTER_INTENT_S = 0.01
+_DWELL = re.compile(r"G0*4(?![\d.])")
+
+
+def _waits_while_idle(text: str) -> bool:
+    """Lines Grbl answers only after a while with its state Idle/Home: a dwell (G4) or homing ($H)."""
+    return text.startswith("$H") or bool(_DWELL.search(text))
+
+
 def _flush(observer: object) -> None:
     """Observers without ``flush`` (an older or a UI-side observer) are fine."""
     fn = getattr(observer, "flush", None)
@@ -94,6 +103,9 @@ class GrblMachine(MachineBackend):
         self._finishing = False
         self._ovr = OverrideStepper()
         self._status_due: float | None = None
+        #: monotonic s: first program byte written / last program line answered (streaming interval)
+        self.stream_t0: float | None = None
+        self.stream_t1: float | None = None
 
     # ------------------------------------------------------------ connection
     def connect(self) -> None:
@@ -166,6 +178,7 @@ class GrblMachine(MachineBackend):
         self._job_state = JOB_RUNNING
         self._job_t0 = time.monotonic()
         self._job_t1 = None
+        self.stream_t0 = None
         self._errors, self._alarms, self._events = [], [], []
         self._alarm = None
         self._finishing = False
@@ -227,6 +240,8 @@ class GrblMachine(MachineBackend):
             if obs is not None:
                 _flush(obs)             # write-ahead: the journal has the S records before the wire has the bytes
             link.send_lines(burst)      # one write: fewer syscalls; never more than the RX window
+            if self.stream_t0 is None:
+                self.stream_t0 = time.monotonic()
 
     def _send_command(self) -> None:
         if self._command_out is not None or not self._commands or self.link is None:
@@ -301,6 +316,7 @@ class GrblMachine(MachineBackend):
         if s is not None and not s.window.is_empty():
             ack = s.on_response(ok, r.code)
             self._last_ack_t = now
+            self.stream_t1 = time.monotonic()
             self._idle_reports = 0
             if self._job is not None and self._job.observer is not None:
                 self._job.observer.on_ack(ack.line, ok, r.code)
@@ -404,15 +420,17 @@ class GrblMachine(MachineBackend):
             return
         # lost ok: controller idle, sender blocked or done, nothing answered for a while
         oldest = s.window.oldest()
-        if (oldest is not None and self._idle_since is not None and s.next_line() is None
-                and now - self._idle_since >= self.lost_ok_s and now - self._last_ack_t >= self.lost_ok_s
-                and not oldest.text.startswith(("G4", "$H"))):
+        if (oldest is not None and self._idle_reports >= 2 and s.next_line() is None
+                and now - self._last_ack_t >= self.lost_ok_s and not _waits_while_idle(oldest.text)):
+            # >= 2 Idle reports *received* since the last answer: the controller is alive and idle
             ack = s.recover_lost_ack()
             if ack is not None:
-                msg = f"no ok for line {ack.line.source} (controller idle {now - self._idle_since:.1f} s): ok lost"
+                msg = (f"no ok for line {ack.line.source} (controller idle, nothing answered for "
+                       f"{now - self._last_ack_t:.1f} s): ok lost")
                 self._events.append(msg)
                 log.warning("%s", msg)
                 self._last_ack_t = now
+                self._idle_reports = 0
                 if self._job is not None and self._job.observer is not None:
                     self._job.observer.on_ack(ack.line, True, None)
 
