@@ -165,3 +165,27 @@ def test_rearm_reconnects_after_link_lost_and_a_new_job_runs() -> None:
         assert second.lines == ["G0X1", "G0X2"] and first.lines == []
     finally:
         c.close()
+
+
+def test_a_long_dwell_is_not_mistaken_for_a_lost_ok(scripted) -> None:
+    import threading
+    grbl, transport, link = scripted
+
+    def release() -> None:
+        grbl.hold_acks = False
+        transport.push(grbl.release())
+
+    def hook(line: str) -> bytes | None:
+        if line == "N5G4P2":        # Grbl answers a dwell only after it (Idle meanwhile); lines behind it wait
+            grbl.hold_acks = True
+            threading.Timer(2.0, release).start()
+        return None
+    grbl.hook = hook
+    c = make(link)                  # lost_ok_s = 0.5 s
+    try:
+        c.start(job(["G1X1F100", "N5G4P2", "G1X2"])).result(5)
+        snap = c.wait(lambda s: s.job == JOB_FINISHED, TIMEOUT)
+        assert "lost" not in snap.message and snap.lines_acked == 3
+        assert not any("ok lost" in e for e in c.backend.events)
+    finally:
+        c.close()
