@@ -190,14 +190,22 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     d = world_rays(rays, pose)
     px, py, s = plane_hits(centre, d)
     tu, tv = scene.texture.texel(px, py)
-    tu = np.where(s > 0, tu, -10).astype(np.float32)
-    albedo = scene.texture.sample(tu, tv) / np.float32(255.0)
+    tu = np.where(s > 0, tu, np.float32(-10))
+    ldir = np.asarray(lighting.key_dir, float) / np.linalg.norm(lighting.key_dir)
+    # the plate (n = +z): radiance = albedo * (ambient + key * L_z), plus the dots below
+    plate_light = np.float32(lighting.ambient + lighting.key * max(ldir[2], 0.0))
+    img = scene.texture.sample(tu, tv)  # grey levels = 255 * albedo
+    img *= plate_light
     pts = np.zeros((h, w, 3), np.float32)
     pts[..., 0] = px
     pts[..., 1] = py
-    nz = np.ones((h, w), np.float32)
-    ndotl = np.full((h, w), lighting.key_dir[2] / np.linalg.norm(lighting.key_dir), np.float32)
     what = np.zeros((h, w), np.int8)
+    x0, x1, y0, y1 = scene.dots.footprint
+    pad = scene.dots.radius * 3
+    lit_r, lit_c = np.nonzero((px > x0 - pad) & (px < x1 + pad) & (py > y0 - pad) & (py < y1 + pad) & (s > 0))
+    if len(lit_r):
+        dots = scene.dots.intensity(px[lit_r, lit_c], py[lit_r, lit_c])
+        img[lit_r, lit_c] *= 1 + np.float32(lighting.projector) * dots / plate_light
 
     ids = rasterise_ids(cam, pose, scene.verts, scene.tris)
     rows, cols = np.nonzero(ids >= 0)
@@ -217,21 +225,14 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     keep = sv > 0
     rows, cols, hit, surf, tri = rows[keep], cols[keep], hit[keep], surf[keep], tri[keep]
     pts[rows, cols] = hit
-    nrm = np.where(surf[:, None], scene.surface.normal(hit[:, 0], hit[:, 1]), scene.normals[tri])
-    ldir = np.asarray(lighting.key_dir, float) / np.linalg.norm(lighting.key_dir)
-    albedo[rows, cols] = OBJECT_ALBEDO
-    nz[rows, cols] = np.maximum(nrm[:, 2], 0)
-    ndotl[rows, cols] = nrm @ ldir
     what[rows, cols] = np.where(surf, 1, 2)
-
-    x0, x1, y0, y1 = scene.dots.footprint
-    pad = scene.dots.radius * 3
-    lit = (pts[..., 0] > x0 - pad) & (pts[..., 0] < x1 + pad) & (pts[..., 1] > y0 - pad) & (pts[..., 1] < y1 + pad)
-    lit &= what != 2
-    dot_light = np.zeros((h, w), np.float32)
-    dot_light[lit] = scene.dots.intensity(pts[..., 0][lit], pts[..., 1][lit])
-    radiance = albedo * (lighting.ambient + lighting.key * np.maximum(ndotl, 0) + lighting.projector * nz * dot_light)
-    img = radiance * np.float32(255.0)
+    # the object: Lambert key light and ambient; the projector (straight down) on the surface only
+    nrm = np.where(surf[:, None], scene.surface.normal(hit[:, 0], hit[:, 1]), scene.normals[tri])
+    shade = lighting.ambient + lighting.key * np.maximum(nrm @ ldir, 0)
+    in_fp = surf & (hit[:, 0] > x0 - pad) & (hit[:, 0] < x1 + pad) & (hit[:, 1] > y0 - pad) & (hit[:, 1] < y1 + pad)
+    if in_fp.any():
+        shade[in_fp] += lighting.projector * np.maximum(nrm[in_fp, 2], 0) * scene.dots.intensity(hit[in_fp, 0], hit[in_fp, 1])
+    img[rows, cols] = (255.0 * OBJECT_ALBEDO) * shade
     blobs = draw_spurious(img, spurious, rng, avoid_uv, blob_radius_px) if spurious > 0 else []
     if optics.vignetting:
         img *= 1 - np.float32(optics.vignetting) * rays.radius2()

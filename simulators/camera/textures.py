@@ -50,23 +50,27 @@ class Texture:
         levels of the pyramid are blended linearly in log2(footprint) (trilinear mip-mapping), so
         strongly foreshortened parts of a plane are not aliased.
         """
-        du_x, du_y = np.gradient(tu, axis=1), np.gradient(tu, axis=0)
-        dv_x, dv_y = np.gradient(tv, axis=1), np.gradient(tv, axis=0)
-        foot = np.maximum(np.hypot(du_x, dv_x), np.hypot(du_y, dv_y))
+        h, w = tu.shape
+        step = 4 if min(h, w) >= 64 else 1
+        su, sv = tu[::step, ::step], tv[::step, ::step]
+        du_x, du_y = np.gradient(su, axis=1), np.gradient(su, axis=0)
+        dv_x, dv_y = np.gradient(sv, axis=1), np.gradient(sv, axis=0)
+        foot = np.maximum(np.hypot(du_x, dv_x), np.hypot(du_y, dv_y)) / np.float32(step)
         levels = self.levels()
-        lod = np.clip(np.log2(np.maximum(foot, 1.0)), 0, len(levels) - 1).astype(np.float32)
+        lod_small = np.clip(np.log2(np.maximum(foot, 1.0)), 0, len(levels) - 1).astype(np.float32)
+        lod = cv2.resize(lod_small, (w, h), interpolation=cv2.INTER_NEAREST) if step > 1 else lod_small
         out = np.zeros(tu.shape, np.float32)
-        top = int(np.ceil(float(lod.max()))) if lod.size else 0
-        for k in range(top + 1):
-            wk = np.clip(1.0 - np.abs(lod - k), 0, None)
-            if not wk.any():
+        for k in range(int(np.ceil(float(lod_small.max()))) + 1 if lod.size else 1):
+            wk = 1.0 - np.abs(lod - np.float32(k))
+            np.maximum(wk, 0, out=wk)
+            rows = np.nonzero(wk.any(axis=1))[0]
+            if not len(rows):
                 continue
+            r0, r1 = int(rows[0]), int(rows[-1]) + 1
             scale = np.float32(2.0**-k)  # cv2.pyrDown keeps the even texels: level-k texel i is texel i*2^k
-            mu = tu * scale
-            mv = tv * scale
-            samp = cv2.remap(levels[k], mu.astype(np.float32), mv.astype(np.float32), cv2.INTER_LINEAR,
+            samp = cv2.remap(levels[k], tu[r0:r1] * scale, tv[r0:r1] * scale, cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_CONSTANT, borderValue=float(self.border))
-            out += wk * samp
+            out[r0:r1] += wk[r0:r1] * samp
         return out
 
 
