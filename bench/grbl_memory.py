@@ -64,6 +64,8 @@ def main() -> None:
             wall = time.perf_counter() - t0
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
         import json
+        if not (Path(tmp) / "report.json").exists():
+            raise SystemExit(f"cellctl stream failed (exit {child.returncode}) without a report:\n{err[-2000:]}")
         rep = json.loads((Path(tmp) / "report.json").read_text())
         journal_mb = (Path(tmp) / "journal" / "journal.log").stat().st_size / 1e6
     ok = child.returncode == 0 and rep["lines_acked"] == args.lines
