@@ -79,6 +79,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
         val = getattr(args, opt)
         if val and Path(val).suffix.lower() != suffix:
             raise ConfigError(f"--{opt.replace('_', '-')} {val}: expected a {suffix} file")
+    if args.grid:
+        parse_grid(args.grid)                     # refuse a bad option before any work is done
+    if args.stretch_limit:
+        parse_percent(args.stretch_limit)
     if args.angle_weight < 0:
         raise ConfigError("--angle-weight must be >= 0")
     if args.max_iter < 0:

@@ -139,6 +139,9 @@ def test_bad_options_are_refused(tmp_path: Path, capsys, write_ply, make_cap) ->
     assert "--grid" in capsys.readouterr().err
     assert main(["flatten", str(tmp_path / "pts.ply"), "-o", str(tmp_path / "p.svg")]) != 0
     assert ".dxf" in capsys.readouterr().err
+    assert main(["flatten", str(tmp_path / "missing.ply"), "-o", str(tmp_path / "p.dxf"),
+                 "--stretch-limit", "lots"]) != 0         # the option is refused before the input is read
+    assert "--stretch-limit" in capsys.readouterr().err
 
 
 def test_model_command_writes_mesh_and_grid(tmp_path: Path, capsys, write_ply, make_cap) -> None:
