@@ -115,7 +115,8 @@ def main() -> int:
         print(f"vs truth: {tr['matched']} matched, {tr['unmatched_reconstructed']} unmatched, {tr['missing']} missing;"
               f" error mean {e['mean_3d']:.4f} mm, max {e['max_3d']:.4f} mm; RMS residual {report['rms_px']:.4f} px")
     name = "recon_scene" + ("" if args.scene == "saddle" and not args.spurious else f"_{args.scene}") \
-        + (f"_sp{args.spurious:g}" if args.spurious else "") + ("_calibrated" if args.calibrate else "")
+        + (f"_sp{args.spurious:g}" if args.spurious else "") + ("_calibrated" if args.calibrate else "") \
+        + ("_refined" if refine else "")
     path = ROOT / "bench/results" / f"{name}.json"
     atomic_write_text(path, json.dumps(res, indent=1) + "\n")
     print(f"wrote {path}")
