@@ -99,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--resume needs --journal DIR")
     if args.resume_from and not args.resume:
         raise ConfigError("--resume-from needs --resume")
-    if args.check and (args.journal or args.resume):
-        raise ConfigError("--check moves nothing: it cannot be journalled or resumed (drop --journal/--resume)")
+    if args.check and args.resume:
+        raise ConfigError("--check moves nothing: there is nothing to resume (drop --resume)")
     profile = load_profile(args.machine)
     port = args.port or profile.port
     baud = args.baud or profile.baud
@@ -112,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
         summary = read_journal(args.journal)
         if summary.header.get("sha256") != checksum:
             raise JournalError(f"{args.journal}: journal is for another program (checksum differs from {prog})")
+        if summary.header.get("check"):
+            raise JournalError(f"{args.journal}: journal of a --check run (nothing moved); stream the job afresh")
 
     sys.setswitchinterval(0.001)   # the reader and controller threads hand over within 1 ms (default 5 ms)
     machine = GrblMachine(port, baud, rx_size=rx, status_timeout=args.status_timeout)
@@ -162,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
             if plan is None:
                 interp.g92 = g92
             header = {"program": str(prog.resolve()), "sha256": checksum, "lines_total": total, "wcs": wcs,
+                      "check": bool(args.check),
                       "g92": g92, "start_position": mpos, "started": time.time(), "port": port}
             journal = JobJournal(args.journal, header=None if plan else header, interpreter=interp,
                                  append=plan is not None)

@@ -168,3 +168,14 @@ def test_cli_link_lost_keeps_report_and_journal(sim_factory, tmp_path) -> None:
     assert data["job_state"] == "link lost" and 0 < data["lines_acked"] <= 500 - 3   # 3 handshake lines
     s = read_journal(tmp_path / "j")
     assert s.ended == "link lost" and s.last_acked == data["last_line"] and s.last_sent >= s.last_acked
+
+
+def test_check_run_journal_cannot_be_resumed(sim_factory, tmp_path) -> None:
+    sim = sim_factory(time_scale=50.0)
+    f = tmp_path / "p.nc"
+    f.write_text("\n".join(zigzag(50)) + "\n")
+    r = cellctl_stream(str(f), "--port", sim.path, "--check", "--journal", str(tmp_path / "j"))
+    assert r.returncode == 0, r.stderr
+    r = cellctl_stream(str(f), "--port", sim.path, "--journal", str(tmp_path / "j"), "--resume")
+    assert r.returncode != 0 and "--check run" in r.stderr
+    assert sim.executed == []
