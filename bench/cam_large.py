@@ -133,6 +133,7 @@ def main() -> int:
         "bare_readfile_s_median": round(bare_s, 3), "bare_readfile_peak_mb": round(max(b[1] for b in bare), 1),
         "pipeline_s_median": round(full_s, 3), "pipeline_peak_mb": round(peak, 1),
         "ratio_pipeline_to_read": round(full_s / bare_s, 3),
+        "ratio_paired_median": round(statistics.median(f[0] / b[0] for f, b in zip(full, bare)), 3),
         "target_ratio": 2.0, "target_peak_mb": 1024,
         "runs_bare_s": [round(b[0], 3) for b in bare], "runs_pipeline_s": [round(f[0], 3) for f in full],
         "parts": rep["parts"], "holes": rep["holes"], "gcode_lines": rep["gcode_lines"],
@@ -146,7 +147,8 @@ def main() -> int:
     if timed:
         print(f"with the cut-time estimate (cellctl.motion): {timed[0][0]:.1f} s, peak {timed[0][1]:.0f} MB")
     print(f"{count} entities ({size_mb:.1f} MB): bare ezdxf.readfile {bare_s:.2f} s (median), "
-          f"cellctl cam {full_s:.2f} s (median) = {full_s / bare_s:.2f}x the bare read (target <= 2x); "
+          f"cellctl cam {full_s:.2f} s (median) = {full_s / bare_s:.2f}x the bare read (median of the "
+          f"side-by-side pairs {statistics.median(f[0] / b[0] for f, b in zip(full, bare)):.2f}x; target <= 2x); "
           f"peak {peak:.0f} MB (target < 1024 MB)")
     (RESULTS / "cam_large.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0

@@ -6,19 +6,24 @@ No planner lives here: when ``cellctl.motion`` is not available the estimate is 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from cellctl.gcode import Block, Interpreter, clean_line
 from cellctl.profile import MachineProfile
 
 
-def program_blocks(text: str, prof: MachineProfile) -> list[Block]:
+def iter_blocks(text: str, prof: MachineProfile) -> Iterator[Block]:
     """Blocks (machine mm) of a program run from the work origin at safe Z with G54 = the profile's origin."""
     interp = Interpreter(position=prof.to_machine((0.0, 0.0, prof.safe_z)), wcs={"G54": prof.work_origin})
-    blocks: list[Block] = []
     for n, raw in enumerate(text.splitlines(), start=1):
         line = clean_line(raw)
         if line:
-            blocks.extend(interp.execute(line, n))
-    return blocks
+            yield from interp.execute(line, n)
+
+
+def program_blocks(text: str, prof: MachineProfile) -> list[Block]:
+    """:func:`iter_blocks` as a list."""
+    return list(iter_blocks(text, prof))
 
 
 def estimate_seconds(text: str, prof: MachineProfile) -> float | None:
@@ -27,7 +32,7 @@ def estimate_seconds(text: str, prof: MachineProfile) -> float | None:
         from cellctl.motion import estimate_time
     except ImportError:
         return None
-    return float(estimate_time(program_blocks(text, prof), prof.kinematics))
+    return float(estimate_time(iter_blocks(text, prof), prof.kinematics))
 
 
-__all__ = ["program_blocks", "estimate_seconds"]
+__all__ = ["iter_blocks", "program_blocks", "estimate_seconds"]

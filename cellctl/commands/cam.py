@@ -94,24 +94,29 @@ def run(args: argparse.Namespace) -> int:
     with _gc_paused():
         result = plan_job(args.dxf, prof, opt)
         text = result.gcode
-        est = None if args.no_estimate else estimate_seconds(text, prof)
-    result.stats["estimated_time_s"] = est
-    result.stats["plan_seconds"] = time.perf_counter() - t0
-    # render everything before writing anything, then write each file atomically
-    svg = render_svg(result.program, str(args.dxf)) if args.preview else None
-    png = render_png(result.program) if (args.preview or args.png) else None
+        # render everything before writing anything, then write each file atomically
+        svg = render_svg(result.program, str(args.dxf)) if args.preview else None
+        png = render_png(result.program) if (args.preview or args.png) else None
+    stats, warnings = result.stats, result.warnings
+    del result  # the drawing and toolpaths are not needed for the estimate: free them first
+    est = None
+    if not args.no_estimate:
+        gc.collect()
+        est = estimate_seconds(text, prof)
+    stats["estimated_time_s"] = est
+    stats["plan_seconds"] = time.perf_counter() - t0
     atomic_write_text(args.output, text)
     if svg is not None:
         atomic_write_text(args.preview, svg)
     if png is not None:
         atomic_write_bytes(args.png or str(Path(args.preview).with_suffix(".png")), png)
     if args.report:
-        atomic_write_text(args.report, json.dumps(result.stats, indent=2, default=float) + "\n")
-    for w in result.warnings:
+        atomic_write_text(args.report, json.dumps(stats, indent=2, default=float) + "\n")
+    for w in warnings:
         log.warning("%s", w)
-    s = result.stats
+    s = stats
     eta = f", est. {est:.1f} s" if est is not None else ""
     print(f"{args.output}: {s['parts']} parts, {s['holes']} holes, {s['cuts']} cuts, "
           f"cut {s['cut_length_mm']:.1f} mm, travel {s['travel_length_mm']:.1f} mm, {s['pierces']} pierces{eta}"
-          + (f"; {len(result.warnings)} warnings (-v to list)" if result.warnings else ""))
+          + (f"; {len(warnings)} warnings (-v to list)" if warnings else ""))
     return 0
