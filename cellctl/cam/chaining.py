@@ -13,7 +13,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from cellctl.cam.segments import Segments, tangent_at_end, tangent_at_start
+from cellctl.cam.segments import Segments, arc_geometry, tangent_at_end, tangent_at_start
 from cellctl.cam.tolerances import Tolerances
 
 
@@ -125,6 +125,64 @@ def _trim_overlaps(seg: Segments, node_xy: np.ndarray, a: np.ndarray, b: np.ndar
         np.concatenate([b[kept], np.array(new_b, dtype=b.dtype)]), trimmed, removed
 
 
+def _trim_arc_overlaps(seg: Segments, node_xy: np.ndarray, a: np.ndarray, b: np.ndarray, tol: float
+                       ) -> tuple[Segments, np.ndarray, np.ndarray, int, float]:
+    """Arcs on one circle that overlap: cut into pieces between their end nodes, each piece kept once."""
+    arcs = np.nonzero(seg.bulge != 0)[0]
+    if len(arcs) < 2:
+        return seg, a, b, 0, 0.0
+    c, r = arc_geometry(node_xy[a[arcs]], node_xy[b[arcs]], seg.bulge[arcs])
+    key = np.stack([np.round(c[:, 0] / tol), np.round(c[:, 1] / tol), np.round(r / tol)], axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    multi = np.nonzero(counts[inv] > 1)[0]
+    if len(multi) == 0:
+        return seg, a, b, 0, 0.0
+    order = multi[np.argsort(inv[multi], kind="stable")]
+    groups = np.split(order, np.nonzero(np.diff(inv[order]))[0] + 1)
+    drop: list[int] = []
+    new = []  # (node from, node to, bulge, src)
+    groups_trimmed, removed = 0, 0.0
+    two_pi = 2 * np.pi
+    for g in groups:
+        idx = arcs[g]
+        cc, rr = c[g[0]], float(r[g[0]])
+        ccw = seg.bulge[idx] > 0
+        n0 = np.where(ccw, a[idx], b[idx])  # every arc as a counter-clockwise interval
+        n1 = np.where(ccw, b[idx], a[idx])
+        ang0 = np.arctan2(node_xy[n0, 1] - cc[1], node_xy[n0, 0] - cc[0]) % two_pi
+        span = np.abs(4 * np.arctan(seg.bulge[idx]))
+        nodes = np.unique(np.concatenate([n0, n1]))
+        nang = np.arctan2(node_xy[nodes, 1] - cc[1], node_xy[nodes, 0] - cc[0]) % two_pi
+        o = np.argsort(nang)
+        nodes, nang = nodes[o], nang[o]
+        nxt = np.roll(np.arange(len(nodes)), -1)
+        piece = (nang[nxt] - nang) % two_pi
+        piece[piece == 0] = two_pi
+        mid = (nang + piece / 2) % two_pi
+        cover = ((mid[:, None] - ang0[None, :]) % two_pi) < span[None, :]   # (pieces, arcs)
+        times = cover.sum(axis=1)
+        if times.max() <= 1:
+            continue
+        groups_trimmed += 1
+        removed += float(np.sum(np.maximum(times - 1, 0) * piece) * rr)
+        for k in np.nonzero(times > 0)[0].tolist():
+            owner = idx[int(np.argmax(cover[k]))]
+            new.append((nodes[k], nodes[nxt[k]], float(np.tan(piece[k] / 4)), seg.src[owner]))
+        drop.extend(idx.tolist())
+    if not drop:
+        return seg, a, b, 0, 0.0
+    keep = np.ones(len(seg), dtype=bool)
+    keep[drop] = False
+    kept = np.nonzero(keep)[0]
+    na = np.array([t[0] for t in new], dtype=a.dtype)
+    nb = np.array([t[1] for t in new], dtype=b.dtype)
+    extra = Segments(node_xy[na].reshape(-1, 2), node_xy[nb].reshape(-1, 2), np.array([t[2] for t in new]),
+                     np.array([t[3] for t in new], dtype=np.int64))
+    return (Segments.concat([seg.take(kept), extra]), np.concatenate([a[kept], na]),
+            np.concatenate([b[kept], nb]), groups_trimmed, removed)
+
+
 def _pick(cands: list[int], heading: np.ndarray, seg: Segments, ends: np.ndarray) -> int:
     """At a branch node take the continuation that turns least (cands are end ids 2*i+side)."""
     best, best_dot = cands[0], -2.0
@@ -150,6 +208,9 @@ def chain(seg: Segments, tol: Tolerances) -> tuple[list[Chain], ChainReport]:
     rep.exact_duplicates = int(len(seg) - len(keep) - np.count_nonzero(a == b))
     seg, a, b = seg.take(keep), a[keep], b[keep]
     seg, a, b, rep.overlaps, rep.overlap_length = _trim_overlaps(seg, node_xy, a, b, tol.duplicate)
+    seg, a, b, n_arc, len_arc = _trim_arc_overlaps(seg, node_xy, a, b, max(tol.duplicate, tol.gap))
+    rep.overlaps += n_arc
+    rep.overlap_length += len_arc
     # snap geometry onto the nodes so chains close exactly
     seg = Segments(node_xy[a], node_xy[b], seg.bulge, seg.src)
     n = len(seg)

@@ -308,3 +308,15 @@ def test_signed_area_and_flatten_agree():
     assert signed_area(c.reversed()) == pytest.approx(-math.pi * 49)
     pts = flatten(c, 0.001)
     assert np.abs(np.hypot(*(pts - [3, 4]).T) - 7).max() < 1e-9
+
+
+def test_overlapping_arcs_are_cut_once(tmp_path, h, table):
+    def build(doc):
+        msp = doc.modelspace()
+        msp.add_circle((50, 50), 20)
+        msp.add_arc((50, 50), 20, 0, 90)     # lies on the circle: cut it once
+        msp.add_arc((50, 50), 20, 300, 30)   # across 0 deg, overlapping both
+    res = plan_job(str(h.make_dxf(tmp_path / "arcs.dxf", build)), table, CamOptions(lead="none"))
+    assert res.stats["parts"] == 1 and res.stats["cuts"] == 1 and res.stats["open_contours"] == 0
+    assert res.stats["cut_length_mm"] == pytest.approx(2 * math.pi * 20, rel=1e-9)
+    assert res.stats["overlap_length_mm"] == pytest.approx(20 * math.radians(90 + 90), rel=1e-6)
