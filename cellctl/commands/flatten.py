@@ -20,8 +20,9 @@ if TYPE_CHECKING:
 # the stage's modules (numpy, scipy, trimesh, ezdxf) are imported in the handler, not here: the CLI
 # imports every command module to build its parser, and `cellctl profile` should not pay for them
 
-#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT (a test keeps them equal)
+#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal)
 DEFAULT_ANGLE_WEIGHT = 0.05
+DEFAULT_CURVE_WEIGHT = 0.1
 
 log = logging.getLogger("cellctl.flatten")
 DEFAULT_POINTS_GRID = (40, 40)
@@ -62,6 +63,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: report where exceeded")
     p.add_argument("--angle-weight", type=float, default=DEFAULT_ANGLE_WEIGHT,
                    help=f"weight of the angular term against the distance term (default {DEFAULT_ANGLE_WEIGHT})")
+    p.add_argument("--curve-weight", type=float, default=DEFAULT_CURVE_WEIGHT,
+                   help="grids: weight of each curve's turning angle (geodesic curvature), rad "
+                        f"(default {DEFAULT_CURVE_WEIGHT}; 0 to leave it out)")
     p.add_argument("--distance-term", choices=("relative", "log"),
                    help="distance residual: (l-L)/L or log(l/L) (default: relative for grids, log for meshes)")
     p.add_argument("--max-iter", type=int, default=30, help="energy minimisation iterations (default 30)")
@@ -83,8 +87,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         parse_grid(args.grid)                     # refuse a bad option before any work is done
     if args.stretch_limit:
         parse_percent(args.stretch_limit)
-    if args.angle_weight < 0:
-        raise ConfigError("--angle-weight must be >= 0")
+    if args.angle_weight < 0 or args.curve_weight < 0:
+        raise ConfigError("--angle-weight and --curve-weight must be >= 0")
     if args.max_iter < 0:
         raise ConfigError("--max-iter must be >= 0")
 
@@ -113,7 +117,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     if loaded.is_points or args.grid:
         shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
         fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
-                             log_strain=args.distance_term == "log")
+                             log_strain=args.distance_term == "log", curve_weight=args.curve_weight)
     else:
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
                           log_strain=(args.distance_term or "log") == "log")
@@ -125,6 +129,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         "vertices": int(len(fl.vertices)), "faces": int(len(fl.faces)),
         "edges": int(len(fl.energy.edges)), "angles": int(len(fl.energy.triples)),
         "angle_weight": args.angle_weight,
+        "curve_weight": args.curve_weight if fl.kind == "grid" else None,
         "distance_term": "log(l/L)" if fl.energy.log_strain else "(l-L)/L",
         "plate_points_dropped": dropped,
         "definitions": DEFINITIONS,

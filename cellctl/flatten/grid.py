@@ -80,3 +80,16 @@ class IsoGrid:
         """
         q = self.quads()
         return np.concatenate([q[:, [k, (k + 1) % 4, (k + 3) % 4]] for k in range(4)])
+
+    def curve_turns(self) -> np.ndarray:
+        """(T, 3) triples ``(o, a, b)`` at every interior node of every u- and v-curve: ``b`` the node
+        before ``o`` on the curve, ``a`` the node after it (for the geodesic-curvature term)."""
+        nu, nv = self.shape
+        out = []
+        if nu >= 3:
+            i, j = np.meshgrid(np.arange(1, nu - 1), np.arange(nv), indexing="ij")
+            out.append(np.stack([self.index(i, j), self.index(i + 1, j), self.index(i - 1, j)], -1).reshape(-1, 3))
+        if nv >= 3:
+            i, j = np.meshgrid(np.arange(nu), np.arange(1, nv - 1), indexing="ij")
+            out.append(np.stack([self.index(i, j), self.index(i, j + 1), self.index(i, j - 1)], -1).reshape(-1, 3))
+        return np.concatenate(out) if out else np.zeros((0, 3), dtype=np.int64)

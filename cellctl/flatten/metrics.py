@@ -19,6 +19,9 @@ DEFINITIONS = {
                                "v-isoparametric curves at every quad corner; general mesh: every triangle corner) "
                                "|a_2D - a_3D| / a_3D * 100, a_2D signed so a fold counts fully; mean and max"),
     "total_error": "mean distance deformation + mean angular distortion (percentage points), as in Table 2",
+    "curve_turn_error_deg": ("grids: per interior node of every u- and v-curve, |planar turning angle - turning "
+                             "angle of the chords projected on the tangent plane| in degrees (geodesic "
+                             "curvature preservation); mean and max"),
     "area_change_pct": "(area_2D - area_3D) / area_3D * 100 over the whole mesh",
 }
 
@@ -35,6 +38,8 @@ class DistortionRow:
     total: float
     cost: float
     flipped: int
+    turn_mean_deg: float = 0.0
+    turn_max_deg: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -44,15 +49,22 @@ def distortion_row(energy: Energy, x: np.ndarray, iteration: int) -> DistortionR
     """Table-2 figures for layout ``x`` (n, 2) mm against ``energy``'s 3D targets."""
     d = np.abs(energy.distance_strain(x)) * 100.0
     a = np.abs(energy.angle_error(x)) * 100.0
+    t = np.degrees(np.abs(energy.turn_error(x))) if len(energy.turns) else np.zeros(1)
     return DistortionRow(iteration, float(d.mean()), float(d.max()), float(a.mean()), float(a.max()),
-                         float(d.mean() + a.mean()), energy.cost(x), int(len(energy.flipped(x))))
+                         float(d.mean() + a.mean()), energy.cost(x), int(len(energy.flipped(x))),
+                         float(t.mean()), float(t.max()))
 
 
 def format_table(rows: list[DistortionRow]) -> str:
-    """The rows as a text table like the paper's Table 2."""
-    lines = ["iteration   dist mean %   dist max %   angle mean %   angle max %   total   flipped"]
+    """The rows as a text table like the paper's Table 2 (plus curve turning error where measured)."""
+    turns = any(r.turn_max_deg > 0 for r in rows)
+    head = "iteration   dist mean %   dist max %   angle mean %   angle max %   total   flipped"
+    lines = [head + ("   turn mean deg   turn max deg" if turns else "")]
     for r in rows:
         name = "initial" if r.iteration == 0 else str(r.iteration)
-        lines.append(f"{name:>9}   {r.dist_mean:11.4f}   {r.dist_max:10.4f}   {r.angle_mean:12.4f}   "
-                     f"{r.angle_max:11.4f}   {r.total:6.4f}   {r.flipped:7d}")
+        line = (f"{name:>9}   {r.dist_mean:11.4f}   {r.dist_max:10.4f}   {r.angle_mean:12.4f}   "
+                f"{r.angle_max:11.4f}   {r.total:6.4f}   {r.flipped:7d}")
+        if turns:
+            line += f"   {r.turn_mean_deg:13.4f}   {r.turn_max_deg:12.4f}"
+        lines.append(line)
     return "\n".join(lines)

@@ -26,6 +26,7 @@ from cellctl.flatten.surface import delaunay_mesh
 from cellctl.flatten.topology import check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
+DEFAULT_CURVE_WEIGHT = 0.1
 
 
 @dataclass
@@ -84,12 +85,17 @@ def grid_boundary(shape: tuple[int, int]) -> np.ndarray:
 
 
 def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
-                 options: SolveOptions = SolveOptions(), n_marks: int = 8, log_strain: bool = False) -> Flattening:
-    """Develop an isoparametric grid strip by strip, then minimise the energy."""
+                 options: SolveOptions = SolveOptions(), n_marks: int = 8, log_strain: bool = False,
+                 curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
+    """Develop an isoparametric grid strip by strip, then minimise the energy: distances, the angles
+    between the u- and v-curves at every node, and (weight ``curve_weight``) each curve's turning
+    angle at every node against its tangent-plane value (geodesic curvature)."""
     t0 = time.perf_counter()
     faces = grid.faces()
-    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain)
-    x0 = develop_grid(grid)
+    normals = grid.normals()
+    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain,
+                          turns=grid.curve_turns(), normals=normals.reshape(-1, 3), w_turn=curve_weight)
+    x0 = develop_grid(grid, normals)
     res = minimise(energy, x0, options, grid_nested_dissection(*grid.shape))
     nu, nv = grid.shape
     x = res.x
@@ -155,7 +161,8 @@ def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.n
 
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
                     angle_weight: float = DEFAULT_ANGLE_WEIGHT, options: SolveOptions = SolveOptions(),
-                    name: str = "points", log_strain: bool = False) -> Flattening:
+                    name: str = "points", log_strain: bool = False,
+                    curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
     """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.
 
     The B-spline is fitted to the points (or mesh vertices) themselves - its least squares is the
@@ -170,7 +177,7 @@ def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[i
     boundary = check_disk(v, f, name)
     surf = fit_bspline(v)
     grid, u, w = surf.sample_grid(*shape)
-    fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain)
+    fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain, curve_weight=curve_weight)
     # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly;
     # between the outer points the outline runs straight in the parameter plane, sampled at half a
     # grid cell so that its developed (curved) image is followed, not cut short by chords

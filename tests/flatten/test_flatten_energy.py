@@ -23,7 +23,9 @@ def _fd_jacobian(energy: Energy, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
 
 def test_grid_jacobian_matches_finite_differences() -> None:
     g = sphere_patch(1000.0, np.radians(30), np.radians(20), 6, 5)
-    e = Energy.build(g.vertices, g.faces(), g.corner_angles(), w_dist=1.3, w_angle=0.7)
+    e = Energy.build(g.vertices, g.faces(), g.corner_angles(), w_dist=1.3, w_angle=0.7,
+                     turns=g.curve_turns(), normals=g.normals().reshape(-1, 3), w_turn=0.9)
+    assert len(e.turns) == (6 - 2) * 5 + 6 * (5 - 2)
     rng = np.random.default_rng(0)
     x = develop_grid(g) + rng.normal(0, 2.0, (g.vertices.shape[0], 2))   # away from the optimum
     j = e.jacobian(x).toarray()
@@ -67,3 +69,16 @@ def test_log_strain_is_relative_strain_to_first_order() -> None:
     assert np.allclose(log.residuals(x), rel.residuals(x), atol=1e-8)
     squashed = np.array([[0, 0], [1.0, 0], [0, 100]], float)    # edge 0-1 collapsed to 1 %
     assert log.residuals(squashed)[0] ** 2 > 20 * rel.residuals(squashed)[0] ** 2
+
+
+def test_curve_turning_targets_are_the_geodesic_curvature() -> None:
+    # on a sphere, circles of latitude have geodesic curvature tan(lat)/R; the equator none
+    g = sphere_patch(1000.0, np.radians(40), np.radians(40), 21, 21)
+    e = Energy.build(g.vertices, g.faces(), g.corner_angles(), turns=g.curve_turns(),
+                     normals=g.normals().reshape(-1, 3), w_turn=1.0)
+    u_turns = e.turn_targets[: 19 * 21].reshape(19, 21)             # u-curves: constant latitude
+    lat = np.linspace(-np.radians(20), np.radians(20), 21)
+    ds = 1000.0 * np.cos(lat) * np.radians(2.0)                    # arc between nodes, mm
+    expected = np.tan(lat) / 1000.0 * ds                            # turning = kappa_g * ds (rad)
+    assert np.allclose(u_turns.mean(0)[1:-1], expected[1:-1], atol=2e-6)   # (edge rows: one-sided normals)
+    assert abs(u_turns[:, 10]).max() < 1e-9                         # the equator is a geodesic
