@@ -23,6 +23,9 @@ from cellctl.machine.snapshot import Job, MachineSnapshot
 
 log = logging.getLogger("cellctl.machine")
 
+#: s between snapshots while nothing is asked of the controller (a UI renders far slower)
+PUBLISH_EVERY_S = 0.005
+
 
 class MachineController:
     """Runs a :class:`MachineBackend` on its own thread; thread-safe."""
@@ -61,13 +64,16 @@ class MachineController:
         self.close()
 
     def _run(self) -> None:
+        last_pub = 0.0
         while not self._stop.is_set():
+            acted = False
             try:
                 while True:
                     try:
                         fn, fut = self._intents.get_nowait()
                     except queue.Empty:
                         break
+                    acted = True
                     if fut.set_running_or_notify_cancel():
                         try:
                             fut.set_result(fn())
@@ -84,7 +90,10 @@ class MachineController:
                 log.exception("machine controller loop failed")
                 self.fatal = err
                 self._on_lost(LinkLost(f"internal error in the controller loop: {type(err).__name__}: {err}"))
-            self._publish()
+            now = time.monotonic()
+            if acted or now - last_pub >= PUBLISH_EVERY_S:   # snapshots are cheap, but not free at 1 kHz
+                self._publish()
+                last_pub = now
 
     def _on_lost(self, err: LinkLost) -> None:
         handler = getattr(self.backend, "on_link_lost", None)
