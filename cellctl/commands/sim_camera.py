@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from cellctl.errors import ConfigError
 
@@ -32,7 +33,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calib-pattern", default="charuco", choices=("charuco", "chessboard", "circles", "acircles"))
     p.add_argument("--format", dest="fmt", default="png", choices=("png", "jpg"))
     p.add_argument("-o", "--output", required=True, help="folder to write frames, truth.json, plate.json into")
+    p.add_argument("--overwrite", action="store_true", help="replace a capture already in the output folder")
     p.set_defaults(func=run)
+
+
+def _clear_previous(out: Path, overwrite: bool) -> None:
+    """Refuse to mix two captures in one folder; with ``overwrite`` remove the old one's frames."""
+    old = [p for p in (out / "truth.json", *out.glob("view_*.*")) if p.is_file()] if out.is_dir() else []
+    if not old:
+        return
+    if not overwrite:
+        raise ConfigError(f"{out}: already holds a capture ({old[0].name}, {len(old)} files); "
+                          "choose another folder or give --overwrite")
+    for p in [*out.glob("view_*.*"), *(out / "calibration").glob("calib_*.*")]:
+        p.unlink()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--spurious {args.spurious}: give a fraction 0..1")
     if args.dot_pitch <= 4 * args.dot_radius or args.dot_radius <= 0:
         raise ConfigError(f"--dot-pitch {args.dot_pitch} mm must exceed 4x --dot-radius {args.dot_radius} mm")
+    _clear_previous(Path(args.output), args.overwrite)
     settings = SimSettings(scene=args.scene, views=args.views, seed=args.seed, spurious=args.spurious,
                            resolution=args.resolution, dot_pitch=args.dot_pitch, dot_radius=args.dot_radius,
                            calib_views=args.calib_views, calib_pattern=args.calib_pattern, fmt=args.fmt)

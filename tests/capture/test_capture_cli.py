@@ -15,9 +15,10 @@ from cellctl.cli import main
 def test_sim_camera_then_calibrate(tmp_path, capsys) -> None:
     out = tmp_path / "frames"
     rc = main(["sim", "camera", "--scene", "cone", "--views", "2", "--seed", "3", "--resolution", "1024x683",
-               "--calib-views", "6", "--spurious", "0.1", "-o", str(out)])
+               "--calib-views", "6", "--spurious", "0.1", "--format", "jpg", "-o", str(out)])
     assert rc == 0
     assert "2 views of cone" in capsys.readouterr().out
+    assert sorted(p.name for p in out.glob("view_*")) == ["view_000.jpg", "view_001.jpg"]
     truth = json.loads((out / "truth.json").read_text())
     assert truth["scene"] == "cone" and truth["developable"] and len(truth["views"]) == 2
     assert truth["image_size"] == [1024, 683] and all(v["spurious"] for v in truth["views"])
@@ -103,3 +104,15 @@ def test_sim_camera_bad_resolution(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["sim", "camera", "--resolution", "big", "-o", str(tmp_path / "x")])
     assert "WxH" in capsys.readouterr().err
+
+
+def test_sim_camera_will_not_mix_two_captures(tmp_path, capsys) -> None:
+    out = tmp_path / "frames"
+    common = ["sim", "camera", "--resolution", "320x214", "--calib-views", "0", "-o", str(out)]
+    assert main([*common, "--views", "3"]) == 0
+    assert main([*common, "--views", "2"]) == 2
+    assert "already holds a capture" in _error_line(capsys)
+    assert len(list(out.glob("view_*.png"))) == 3
+    assert main([*common, "--views", "2", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.glob("view_*.png")) == ["view_000.png", "view_001.png"]
+    assert len(json.loads((out / "truth.json").read_text())["views"]) == 2
