@@ -135,3 +135,21 @@ def test_noise_and_seed_reproducibility(tmp_path) -> None:
     ib = cv2.imread(str(tmp_path / "b" / "view_000.png"))
     assert np.array_equal(ia, ib) and a["views"][0]["t"] == b["views"][0]["t"]
     json.dumps(a)  # the truth document is plain JSON
+
+
+def test_network_is_convergent_at_about_a_metre() -> None:
+    """Every view of a 24-view session has partners whose rays meet its own at 40-90 deg."""
+    from simulators.camera.poses import convergent_poses
+
+    poses = convergent_poses(24, np.random.default_rng(0))
+    target = np.array([0.0, 0.0, 60.0])
+    dirs = np.array([(p.centre - target) / np.linalg.norm(p.centre - target) for p in poses])
+    dist = np.array([np.linalg.norm(p.centre - target) for p in poses])
+    assert np.all((dist > 900) & (dist < 1100))
+    ang = np.degrees(np.arccos(np.clip(dirs @ dirs.T, -1, 1)))
+    partners = ((ang >= 40) & (ang <= 90)).sum(axis=1)
+    assert partners.min() >= 6
+    # and every camera looks at the object: the target projects near the image centre
+    cam = default_camera((1536, 1024))
+    uv = np.array([cam.project(target[None], p.rvec, p.t)[0] for p in poses])
+    assert np.all(np.abs(uv - [768, 512]) < [200, 150])
