@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 #: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal)
 DEFAULT_ANGLE_WEIGHT = 0.05
-DEFAULT_CURVE_WEIGHT = 0.1
+DEFAULT_CURVE_WEIGHT = 0.0
 
 log = logging.getLogger("cellctl.flatten")
 DEFAULT_POINTS_GRID = (40, 40)
@@ -64,8 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--angle-weight", type=float, default=DEFAULT_ANGLE_WEIGHT,
                    help=f"weight of the angular term against the distance term (default {DEFAULT_ANGLE_WEIGHT})")
     p.add_argument("--curve-weight", type=float, default=DEFAULT_CURVE_WEIGHT,
-                   help="grids: weight of each curve's turning angle (geodesic curvature), rad "
-                        f"(default {DEFAULT_CURVE_WEIGHT}; 0 to leave it out)")
+                   help="grids: weight of each curve's turning-angle term (geodesic curvature, rad); "
+                        f"default {DEFAULT_CURVE_WEIGHT} = off, e.g. 0.1 (about 1.5x the time)")
     p.add_argument("--distance-term", choices=("relative", "log"),
                    help="distance residual: (l-L)/L or log(l/L) (default: relative for grids, log for meshes)")
     p.add_argument("--max-iter", type=int, default=30, help="energy minimisation iterations (default 30)")

@@ -26,7 +26,7 @@ from cellctl.flatten.surface import delaunay_mesh
 from cellctl.flatten.topology import check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
-DEFAULT_CURVE_WEIGHT = 0.1
+DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x the time)
 
 
 @dataclass
@@ -96,7 +96,7 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
     energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain,
                           turns=grid.curve_turns(), normals=normals.reshape(-1, 3), w_turn=curve_weight)
     x0 = develop_grid(grid, normals)
-    res = minimise(energy, x0, options, grid_nested_dissection(*grid.shape))
+    res = minimise(energy, x0, options, grid_nested_dissection(*grid.shape, width=2 if curve_weight > 0 else 1))
     nu, nv = grid.shape
     x = res.x
     xg = x.reshape(nu, nv, 2)

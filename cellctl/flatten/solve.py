@@ -86,12 +86,14 @@ class _LaggedSolver:
         return self._lu_solve(b)
 
 
-def grid_nested_dissection(n_u: int, n_v: int, leaf: int = 8) -> np.ndarray:
+def grid_nested_dissection(n_u: int, n_v: int, leaf: int = 8, width: int = 2) -> np.ndarray:
     """Nested-dissection elimination order of the 2 * n_u * n_v unknowns of a grid layout.
 
-    The grid is cut recursively across its longer side along one grid line (a separator: the energy
-    couples only nodes of one quad), the two halves ordered first and the separator last; both
-    coordinates of a node stay together. Less fill than minimum degree on large grids.
+    The grid is cut recursively across its longer side along ``width`` adjacent grid lines (a
+    separator: the edge and corner-angle terms couple only nodes of one quad, the curve-turning term
+    nodes two apart along a curve, so two lines separate the halves), the two halves ordered first
+    and the separator last; both coordinates of a node stay together. Less fill than minimum degree
+    on large grids.
     """
     idx = np.arange(n_u * n_v).reshape(n_u, n_v)
     parts: list[np.ndarray] = []
@@ -100,20 +102,22 @@ def grid_nested_dissection(n_u: int, n_v: int, leaf: int = 8) -> np.ndarray:
         i0, i1, j0, j1, emit_sep = stack.pop()
         if emit_sep:
             if i1 - i0 >= j1 - j0:
-                parts.append(idx[(i0 + i1) // 2, j0:j1].ravel())
+                m = (i0 + i1) // 2
+                parts.append(idx[m:m + width, j0:j1].ravel())
             else:
-                parts.append(idx[i0:i1, (j0 + j1) // 2].ravel())
+                m = (j0 + j1) // 2
+                parts.append(idx[i0:i1, m:m + width].ravel())
             continue
-        if (i1 - i0) * (j1 - j0) <= leaf * leaf or min(i1 - i0, j1 - j0) < 3:
+        if (i1 - i0) * (j1 - j0) <= leaf * leaf or min(i1 - i0, j1 - j0) < 2 * width + 1:
             parts.append(idx[i0:i1, j0:j1].ravel())
             continue
         stack.append((i0, i1, j0, j1, True))
         if i1 - i0 >= j1 - j0:
             m = (i0 + i1) // 2
-            stack += [(m + 1, i1, j0, j1, False), (i0, m, j0, j1, False)]
+            stack += [(m + width, i1, j0, j1, False), (i0, m, j0, j1, False)]
         else:
             m = (j0 + j1) // 2
-            stack += [(i0, i1, m + 1, j1, False), (i0, i1, j0, m, False)]
+            stack += [(i0, i1, m + width, j1, False), (i0, i1, j0, m, False)]
     nodes = np.concatenate(parts)
     return np.stack([2 * nodes, 2 * nodes + 1], 1).ravel()
 
