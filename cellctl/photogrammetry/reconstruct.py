@@ -4,8 +4,8 @@ Pure: takes detections (coded-target corners and dot centroids, px) and the came
 descriptions; returns a :class:`Model`. Steps: PnP pose per view from its coded targets;
 network check; dot matching across views (:mod:`matching`); linear triangulation; bundle
 adjustment over all views with the plate's marker centres as fixed control points (datum and
-scale, mm, base-plate frame) weighted by their measured precision; outlier rejection;
-per-point precision from the covariance.
+scale, mm, base-plate frame) weighted by their measured precision, with outlier rejection
+(:mod:`rejection`); per-point precision from the covariance.
 """
 
 from __future__ import annotations
@@ -17,13 +17,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl.errors import CaptureError, GeometryError
-from cellctl.photogrammetry.ba import BAOptions, BAProblem, BAResult, solve
+from cellctl.photogrammetry.ba import BAProblem, BAResult
 from cellctl.photogrammetry.precision import point_precision
 from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, BrownModel
+from cellctl.photogrammetry.rejection import RejectionSettings, solve_with_rejection
 from cellctl.photogrammetry.rotation import rotation_matrices
 
 log = logging.getLogger(__name__)
@@ -102,11 +103,6 @@ def orient_views(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     return poses, used, excluded
 
 
-def _robust_sigma(r: np.ndarray) -> float:
-    """Robust standard deviation of residual coordinates (1.4826 MAD about 0)."""
-    return float(1.4826 * np.median(np.abs(r))) if r.size else 0.0
-
-
 def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
                 settings: ReconSettings = ReconSettings()) -> Model:
     """Reconstruct the dots seen in ``dets``; CaptureError / GeometryError naming frames on bad input."""
@@ -179,51 +175,22 @@ def _adjust(poses: list[ViewPose], tracks: Tracks, dot_uv: np.ndarray, cv: np.nd
     final problem and the estimated precisions (dot, control) px.
     """
     n = tracks.n_points
+    nd = len(dot_uv)
     cams = np.array([np.r_[p.rvec, p.tvec] for p in poses])
     pts = np.vstack([tracks.points, ctrl_xyz])
     fixed = np.r_[np.zeros(n, bool), np.ones(len(ctrl_xyz), bool)]
-    intr = _intrinsics(cam)
-    keep_dot = np.ones(len(dot_uv), bool)
-    keep_ctrl = np.ones(len(cuv), bool)
-    sig_d, sig_c = s.sigma_dot_px, s.sigma_control_px
-    rejected = 0
-    result = prob = None
-    for rnd in range(s.rounds):
-        prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view[keep_dot], cv[keep_ctrl]],
-                         np.r_[tracks.obs_point[keep_dot], n + cp[keep_ctrl]], np.vstack([dot_uv[keep_dot], cuv[keep_ctrl]]),
-                         intrinsics=intr, refine=tuple(s.refine), fixed_points=fixed,
-                         obs_sigma=np.r_[np.full(int(keep_dot.sum()), sig_d), np.full(int(keep_ctrl.sum()), sig_c)])
-        result = solve(prob, BAOptions(loss="huber", loss_scale=3.0, max_iterations=60))
-        cams, pts, intr = result.cams, result.points, result.intrinsics
-        nd = int(keep_dot.sum())
-        rd, rc = result.residuals[:nd], result.residuals[nd:]
-        sig_d = max(_robust_sigma(rd), 1e-3)
-        sig_c = max(_robust_sigma(rc), 1e-3)
-        bad_d = np.linalg.norm(rd, axis=1) > max(s.reject_k * sig_d, s.reject_floor_px)
-        bad_c = np.linalg.norm(rc, axis=1) > max(s.reject_k * sig_c, s.reject_floor_px)
-        if not bad_d.any() and not bad_c.any():
-            break
-        idx_d = np.flatnonzero(keep_dot)
-        idx_c = np.flatnonzero(keep_ctrl)
-        keep_dot[idx_d[bad_d]] = False
-        keep_ctrl[idx_c[bad_c]] = False
-        rejected += int(bad_d.sum() + bad_c.sum())
-    # a dot whose observations mostly disagree (cut by an edge, partly hidden) has no single centre,
-    # and a point left with one observation is not determined: both leave the final adjustment
-    counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
-    unstable = (counts < s.keep_fraction * np.bincount(tracks.obs_point, minlength=n)) & (counts >= 2)
-    keep_dot &= (counts[tracks.obs_point] >= 2) & ~unstable[tracks.obs_point]
-    stats["dropped_unstable_points"] = int(unstable.sum())
-    # final, plain least squares on the kept observations with the estimated precisions
-    prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view[keep_dot], cv[keep_ctrl]],
-                     np.r_[tracks.obs_point[keep_dot], n + cp[keep_ctrl]], np.vstack([dot_uv[keep_dot], cuv[keep_ctrl]]),
-                     intrinsics=intr, refine=tuple(s.refine), fixed_points=fixed,
-                     obs_sigma=np.r_[np.full(int(keep_dot.sum()), sig_d), np.full(int(keep_ctrl.sum()), sig_c)])
-    result = solve(prob, BAOptions(loss="none", max_iterations=60))
-    stats.update({"rejected_observations": rejected, "ba_rounds": rnd + 1,
+    prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view, cv], np.r_[tracks.obs_point, n + cp],
+                     np.vstack([dot_uv, cuv]), intrinsics=_intrinsics(cam), refine=tuple(s.refine), fixed_points=fixed,
+                     obs_sigma=np.r_[np.full(nd, s.sigma_dot_px), np.full(len(cuv), s.sigma_control_px)])
+    groups = np.r_[np.zeros(nd, np.intp), np.ones(len(cuv), np.intp)]   # dots, control targets
+    out = solve_with_rejection(prob, groups, RejectionSettings(k=s.reject_k, floor_px=s.reject_floor_px,
+                                                               rounds=s.rounds, keep_fraction=s.keep_fraction))
+    result = out.result
+    stats.update({"rejected_observations": out.rejected, "ba_rounds": out.rounds,
+                  "dropped_unstable_points": out.unstable_points, "dropped_points": out.dropped_points,
                   "ba_final_cost": result.final_cost, "ba_termination": result.termination,
                   "intrinsics_refined": list(s.refine)})
-    return result, keep_dot, keep_ctrl, prob, (sig_d, sig_c)
+    return result, out.keep[:nd], out.keep[nd:], out.problem, (float(out.sigma[0]), float(out.sigma[1]))
 
 
 __all__ = ["ViewDetections", "ReconSettings", "Model", "reconstruct", "orient_views", "INTRINSIC_NAMES"]
