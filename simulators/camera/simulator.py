@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class SimSettings:
-    """scene name; views; seed; spurious: fraction of blobs per visible dot; resolution (w, h) px;
+    """scene name; views; seed; spurious: spurious blobs per frame as a fraction of the dots projecting into it; resolution (w, h) px;
     dot_pitch mm; dot_radius mm; calib_views (0: none); calib_pattern; fmt "png" | "jpg"."""
 
     scene: str = "saddle"
@@ -144,7 +144,9 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
         depth = np.linalg.norm(pose.centre - np.array([0.0, 0.0, 60.0]))
         r_px = camera.fx * settings.dot_radius / depth
         uv_all = camera.project(scene.dot_points, pose.rvec, pose.t)
-        n_blobs = int(round(settings.spurious * len(scene.dot_points) * 0.7))
+        w, h = camera.image_size
+        in_frame = (uv_all[:, 0] >= 0) & (uv_all[:, 0] < w) & (uv_all[:, 1] >= 0) & (uv_all[:, 1] < h)
+        n_blobs = int(round(settings.spurious * int(in_frame.sum())))  # F x the dots in this frame
         rendered = render_view(scene, rays, pose, rng, lighting, optics, spurious=n_blobs,
                                avoid_uv=uv_all, blob_radius_px=r_px)
         name = f"view_{i:03d}.{settings.fmt}"
