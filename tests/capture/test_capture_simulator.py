@@ -116,14 +116,33 @@ def test_spurious_blobs_are_recorded_and_drawn(spurious_session, truth_of) -> No
     truth = truth_of(spurious_session)
     for v in truth["views"]:
         blobs = v["spurious"]
-        assert len(blobs) >= 0.2 * len(truth["dots"])
-        kinds = {b["kind"] for b in blobs}
-        assert {"speck", "streak", "ring", "large", "faint"} <= kinds
-        img = cv2.imread(str(spurious_session / v["frame"]), cv2.IMREAD_GRAYSCALE).astype(float)
-        for b in blobs:
-            if b["kind"] in ("speck", "large"):
-                u, w = (int(round(c)) for c in b["uv"])
-                assert img[w, u] > np.median(img[w - 30:w + 31, u - 30:u + 31]) + 15
+        assert len(blobs) >= 0.2 * len(v["dots"]["ids"])
+        assert {"speck", "streak", "ring", "large", "faint"} <= {b["kind"] for b in blobs}
+    # drawn where recorded: the same noise-free view with and without blobs differs there
+    cam = default_camera((768, 512))
+    rays = RayMap.build(cam)
+    scene = build_scene("saddle", default_plate())
+    from simulators.camera.poses import look_at
+
+    pose = look_at(np.array([500.0, -500.0, 700.0]), np.array([0.0, 0.0, 60.0]))
+    quiet = Optics(0, 0, 0, 0)
+    uv = cam.project(scene.dot_points, pose.rvec, pose.t)
+    plain = render_view(scene, rays, pose, np.random.default_rng(0), optics=quiet).image.astype(float)
+    noisy = render_view(scene, rays, pose, np.random.default_rng(0), optics=quiet, spurious=12, avoid_uv=uv,
+                        blob_radius_px=4.0)
+    diff = noisy.image.astype(float) - plain
+    assert len(noisy.spurious) == 12
+    for b in noisy.spurious:
+        u, w = (int(round(c)) for c in b["uv"])
+        if b["kind"] in ("speck", "large", "streak"):
+            assert diff[w, u] > 30, b
+        elif b["kind"] == "faint":
+            assert 5 < diff[w, u] < 15, b
+    mask = np.zeros(diff.shape, bool)
+    for b in noisy.spurious:
+        u, w = (int(round(c)) for c in b["uv"])
+        mask[max(w - 25, 0):w + 26, max(u - 25, 0):u + 26] = True
+    assert np.abs(diff[~mask]).max() == 0  # nothing else changed
 
 
 def test_noise_and_seed_reproducibility(tmp_path) -> None:
