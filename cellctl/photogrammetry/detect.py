@@ -256,7 +256,7 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     level = float(patch[py, px])
     if level <= base:
         return None
-    n0, lab0 = cv2.connectedComponents((patch > base + 0.5 * (level - base)).astype(np.uint8), connectivity=8)
+    _, lab0 = cv2.connectedComponents((patch > base + 0.5 * (level - base)).astype(np.uint8), connectivity=8)
     spot0 = lab0 == lab0[py, px]
     if spot0[0, :].any() or spot0[-1, :].any() or spot0[:, 0].any() or spot0[:, -1].any():
         # the bright region runs out of the window: part of a larger bright area, not an isolated spot
@@ -284,7 +284,7 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     cx = float((wgt * xx).sum() / total)
     cy = float((wgt * yy).sum() / total)
     # shape from the half-maximum region around the peak
-    n_half, half_lab = cv2.connectedComponents((sig > 0.5 * peak).astype(np.uint8), connectivity=8)
+    _, half_lab = cv2.connectedComponents((sig > 0.5 * peak).astype(np.uint8), connectivity=8)
     half = half_lab == half_lab[py, px]
     if (half & ~core).any():
         return Blob(cx, cy, float(half.sum()), peak, 1.0, 0.0, False, "not isolated")

@@ -16,7 +16,6 @@ import cv2
 import numpy as np
 from scipy.special import erfc
 
-from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.plate import BasePlate
 from simulators.camera.raster import Pose, RayMap, plane_hits, rasterise_ids, triangle_planes, world_rays
 from simulators.camera.scenes import Surface, make_scene, mesh

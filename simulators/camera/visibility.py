@@ -23,7 +23,6 @@ def _seen(cam: CameraModel, pose: Pose, rendered: Rendered, pts: np.ndarray, tol
     uv = cam.project(pts, pose.rvec, pose.t)
     w, h = cam.image_size
     inside = (uv[:, 0] >= margin) & (uv[:, 1] >= margin) & (uv[:, 0] <= w - 1 - margin) & (uv[:, 1] <= h - 1 - margin)
-    ok = np.zeros(len(pts), bool)
     iu = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
     iv = np.clip(np.round(uv[:, 1]).astype(int), 0, h - 1)
     depth = (pts @ pose.R.T + pose.t)[:, 2]
