@@ -138,12 +138,32 @@ def _trim_arc_overlaps(seg: Segments, node_xy: np.ndarray, a: np.ndarray, b: np.
     multi = np.nonzero(counts[inv] > 1)[0]
     if len(multi) == 0:
         return seg, a, b, 0, 0.0
+    # vectorised filter: sorted by start angle, arcs on a circle overlap exactly when one ends after
+    # the next one (cyclically) starts
+    two_pi = 2 * np.pi
+    m_idx = arcs[multi]
+    ccw_m = seg.bulge[m_idx] > 0
+    s_node = np.where(ccw_m, a[m_idx], b[m_idx])
+    a0 = np.arctan2(node_xy[s_node, 1] - c[multi, 1], node_xy[s_node, 0] - c[multi, 0]) % two_pi
+    sp = np.abs(4 * np.arctan(seg.bulge[m_idx]))
+    o = np.lexsort((a0, inv[multi]))
+    grp, a0s, ends = inv[multi][o], a0[o], a0[o] + sp[o]
+    first = np.ones(len(o), dtype=bool)
+    first[1:] = grp[1:] != grp[:-1]
+    last = np.roll(first, -1)
+    nxt = np.roll(a0s, -1)
+    first_start = a0s[np.maximum.accumulate(np.where(first, np.arange(len(o)), 0))]
+    nxt = np.where(last, first_start + two_pi, nxt)
+    over = ends > nxt + tol / np.maximum(r[multi][o], tol)
+    hot = np.unique(grp[over])
+    multi = multi[np.isin(inv[multi], hot)]
+    if len(multi) == 0:
+        return seg, a, b, 0, 0.0
     order = multi[np.argsort(inv[multi], kind="stable")]
     groups = np.split(order, np.nonzero(np.diff(inv[order]))[0] + 1)
     drop: list[int] = []
     new = []  # (node from, node to, bulge, src)
     groups_trimmed, removed = 0, 0.0
-    two_pi = 2 * np.pi
     for g in groups:
         idx = arcs[g]
         cc, rr = c[g[0]], float(r[g[0]])
