@@ -6,17 +6,21 @@ No planner lives here: when ``cellctl.motion`` is not available the estimate is 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 
 from cellctl.gcode import Block, Interpreter, clean_line
 from cellctl.profile import MachineProfile
+
+_G64 = re.compile(r"G64(?:P[-+0-9.]+)?")
 
 
 def iter_blocks(text: str, prof: MachineProfile) -> Iterator[Block]:
     """Blocks (machine mm) of a program run from the work origin at safe Z with G54 = the profile's origin."""
     interp = Interpreter(position=prof.to_machine((0.0, 0.0, prof.safe_z)), wcs={"G54": prof.work_origin})
     for n, raw in enumerate(text.splitlines(), start=1):
-        line = clean_line(raw)
+        # LinuxCNC's path blending (G64 P) has no Grbl equivalent and does not change the motion model
+        line = _G64.sub("", clean_line(raw))
         if line:
             yield from interp.execute(line, n)
 

@@ -22,7 +22,7 @@ from cellctl.cam.post import POSTS
 from cellctl.cam.preview import render_png, render_svg
 from cellctl.cam.estimate import estimate_seconds
 from cellctl.cam.tolerances import Tolerances
-from cellctl.errors import ConfigError
+from cellctl.errors import ConfigError, GcodeError
 from cellctl.fsio import atomic_write_bytes, atomic_write_text
 from cellctl.profile import CUTTER_MODES, load_profile
 
@@ -102,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
     est = None
     if not args.no_estimate:
         gc.collect()
-        est = estimate_seconds(text, prof)
+        try:
+            est = estimate_seconds(text, prof)
+        except GcodeError as err:  # our own output: a bug, but say where
+            raise GcodeError(f"{args.dxf}: cut-time estimate: the G-code did not re-read: {err}") from err
     stats["estimated_time_s"] = est
     stats["plan_seconds"] = time.perf_counter() - t0
     atomic_write_text(args.output, text)

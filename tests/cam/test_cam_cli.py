@@ -134,3 +134,14 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys, h, argv, text):
 def test_missing_file(tmp_path, capsys):
     code, _, err = run([tmp_path / "nope.dxf", "-o", tmp_path / "x.nc"], capsys)
     assert code != 0 and "nope.dxf: no such DXF file" in err
+
+
+@pytest.mark.parametrize("mode,post", [("laser", "linuxcnc"), ("plasma", "grbl"), ("router", "linuxcnc")])
+def test_every_mode_and_post_runs_end_to_end_with_an_estimate(tmp_path, capsys, h, mode, post):
+    code, stdout, err = run([h.DATA / "ez_custom_blocks.dxf", "-o", tmp_path / "x.nc", "--mode", mode, "--post",
+                             post, "--place", "lower-left", "--report", tmp_path / "r.json"], capsys)
+    assert code == 0, err
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["mode"] == mode and rep["post"] == post
+    if rep["estimated_time_s"] is not None:
+        assert rep["estimated_time_s"] > 0
