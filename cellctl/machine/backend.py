@@ -68,6 +68,9 @@ class MachineBackend(ABC):
     def rearm(self) -> None:
         """After a lost link: reconnect; nothing is sent before the operator calls this."""
 
+    def wake(self) -> None:
+        """Called from another thread when an intent is queued: cut short a wait in :meth:`service`."""
+
     def busy(self) -> bool:
         """True while a job or command still needs service (the controller keeps polling)."""
         return False

@@ -135,6 +135,7 @@ class MachineController:
                 fut.set_exception(err)
             return fut
         self._intents.put((fn, fut))
+        self.backend.wake()
         return fut
 
     def start(self, job: Job) -> Future[Any]:

@@ -196,6 +196,11 @@ class GrblMachine(MachineBackend):
         if self._job is not None and self._job.observer is not None:
             self._job.observer.on_end(state, message)
 
+    def wake(self) -> None:
+        link = self.link
+        if link is not None:
+            link.wake()
+
     def busy(self) -> bool:
         return self._job_state in (JOB_RUNNING, JOB_HOLD) or bool(self._commands) or self._command_out is not None
 
@@ -207,7 +212,7 @@ class GrblMachine(MachineBackend):
         link = self.link
         s = self._streamer
         blocked = s is not None and self._job_state == JOB_RUNNING and s.next_line() is None
-        r = link.get(0.01 if blocked or self._job_state != JOB_RUNNING else 0.0)
+        r = link.get(0.01 if blocked or self._job_state != JOB_RUNNING else 0.0, wakeable=True)
         while r is not None:
             self._handle(r, now)
             r = link.get(0.0)

@@ -23,6 +23,9 @@ log = logging.getLogger("cellctl.grbl.link")
 
 Vec3 = tuple[float, float, float]
 
+#: a marker in the response queue that only wakes the consumer
+_WAKE = Response(Kind.OTHER, "")
+
 
 class GrblLink:
     """Bytes to and from one Grbl 1.1 controller."""
@@ -68,17 +71,29 @@ class GrblLink:
                     log.debug("< %s", text)
                     self._q.put(parse_response(text))
 
-    def get(self, timeout: float) -> Response | None:
-        """The next response, or ``None`` after ``timeout`` s. Raises :class:`LinkLost` once the link is gone."""
-        try:
-            item = self._q.get(timeout=timeout) if timeout > 0 else self._q.get_nowait()
-        except queue.Empty:
-            return None
-        if item is None:
-            self._q.put(None)
-            assert self.lost is not None
-            raise self.lost
-        return item
+    def get(self, timeout: float, wakeable: bool = False) -> Response | None:
+        """The next response, or ``None`` after ``timeout`` s (or at once on :meth:`wake` when
+        ``wakeable``). Raises :class:`LinkLost` once the link is gone."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                item = self._q.get(timeout=left) if left > 0 else self._q.get_nowait()
+            except queue.Empty:
+                return None
+            if item is None:
+                self._q.put(None)
+                assert self.lost is not None
+                raise self.lost
+            if item is _WAKE:
+                if wakeable:
+                    return None
+                continue
+            return item
+
+    def wake(self) -> None:
+        """Make a waiting :meth:`get` return now (an operator intent is queued)."""
+        self._q.put(_WAKE)
 
     def drain(self) -> list[Response]:
         """Everything received so far, without waiting."""
