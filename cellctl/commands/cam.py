@@ -115,11 +115,14 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_bytes(args.png or str(Path(args.preview).with_suffix(".png")), png)
     if args.report:
         atomic_write_text(args.report, json.dumps(stats, indent=2, default=float) + "\n")
-    for w in warnings:
+    for w in warnings[:10]:
         log.warning("%s", w)
+    if len(warnings) > 10:
+        log.warning("... %d more warnings%s", len(warnings) - 10, " in the report" if args.report else
+                    " (use --report to keep them all)")
     s = stats
     eta = f", est. {est:.1f} s" if est is not None else ""
     print(f"{args.output}: {s['parts']} parts, {s['holes']} holes, {s['cuts']} cuts, "
           f"cut {s['cut_length_mm']:.1f} mm, travel {s['travel_length_mm']:.1f} mm, {s['pierces']} pierces{eta}"
-          + (f"; {len(warnings)} warnings (-v to list)" if warnings else ""))
+          + (f"; {len(warnings)} warnings" if warnings else ""))
     return 0
