@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from cellctl.cam import PLACEMENTS
 from cellctl.cam.chaining import chain
 from cellctl.cam.contours import build_contours, nest
 from cellctl.cam.dxf_import import Drawing, load_drawing
@@ -27,7 +28,6 @@ from cellctl.errors import ConfigError, GeometryError
 from cellctl.profile import CUTTER_MODES, MachineProfile, load_profile
 
 log = logging.getLogger("cellctl.cam")
-PLACEMENTS = ("as-is", "lower-left", "center")
 
 
 @dataclass(frozen=True)

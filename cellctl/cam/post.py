@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cellctl.cam import POSTS
 from cellctl.cam.segments import Segments, Source, arc_geometry, bounds, lengths
 from cellctl.cam.toolpath import Cut, split_at_lengths
 from cellctl.errors import ConfigError, EnvelopeError
 from cellctl.profile import Envelope, MachineProfile
 
-POSTS = ("grbl", "linuxcnc")
 _UNSAFE = re.compile(r"[^A-Za-z0-9 _.,:/=+#*-]+")
 
 

@@ -16,12 +16,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from cellctl.cam.job import PLACEMENTS, CamOptions, plan_job
-from cellctl.cam.operations import parse_layer_ops
-from cellctl.cam.post import POSTS
-from cellctl.cam.preview import render_png, render_svg
-from cellctl.cam.estimate import estimate_seconds
-from cellctl.cam.tolerances import Tolerances
+from cellctl.cam import PLACEMENTS, POSTS
 from cellctl.errors import ConfigError, GcodeError
 from cellctl.fsio import atomic_write_bytes, atomic_write_text
 from cellctl.profile import CUTTER_MODES, load_profile
@@ -81,6 +76,12 @@ def _gc_paused() -> Iterator[None]:
 
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
+    from cellctl.cam.estimate import estimate_seconds
+    from cellctl.cam.job import CamOptions, plan_job
+    from cellctl.cam.operations import parse_layer_ops
+    from cellctl.cam.preview import render_png, render_svg
+    from cellctl.cam.tolerances import Tolerances
+
     prof = load_profile(args.machine)
     try:
         tol = Tolerances(gap=args.gap, chord=args.tolerance)
