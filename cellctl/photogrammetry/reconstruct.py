@@ -18,11 +18,11 @@ import numpy as np
 
 from cellctl.errors import CaptureError, GeometryError
 from cellctl.photogrammetry.ba import BAProblem, BAResult
-from cellctl.photogrammetry.precision import point_precision
 from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
+from cellctl.photogrammetry.precision import point_precision
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, BrownModel
 from cellctl.photogrammetry.rejection import RejectionSettings, solve_with_rejection
 from cellctl.photogrammetry.rotation import rotation_matrices
