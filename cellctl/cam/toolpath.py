@@ -74,7 +74,9 @@ def rotate_to(seg: Segments, cand: int) -> Segments:
     if cand < n:
         return seg.take((np.arange(n) + cand) % n)
     k = cand - n
-    m = point_at(seg.start[k], seg.end[k], float(seg.bulge[k]), 0.5)
+    (sx, sy), (ex, ey), bk = seg.start[k].tolist(), seg.end[k].tolist(), float(seg.bulge[k])
+    # the arc's midpoint: the chord's midpoint moved by the sagitta (d/2 * bulge) to the chord's right
+    m = np.array([0.5 * (sx + ex) + 0.5 * bk * (ey - sy), 0.5 * (sy + ey) - 0.5 * bk * (ex - sx)])
     b1, b2 = split_bulge(float(seg.bulge[k]), 0.5)
     rest = (np.arange(1, n) + k) % n  # segments after k, wrapping round to the one before it
     start = np.vstack([m[None], seg.start[rest], seg.start[k:k + 1]])
