@@ -22,6 +22,7 @@ from cellctl.errors import CaptureError, ConfigError
 from cellctl.fsio import atomic_write_text
 from cellctl.photogrammetry.camera_model import CameraModel, load_camera
 from cellctl.photogrammetry.detect import detect_dots, detect_markers, markers_mask
+from cellctl.photogrammetry.matching import MatchSettings
 from cellctl.photogrammetry.plate import BasePlate, default_plate, load_plate
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES
 from cellctl.photogrammetry.reconstruct import ReconSettings, ViewDetections, reconstruct
@@ -40,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--truth", metavar="truth.json", help="ground truth to compare with (default FRAMES/truth.json)")
     p.add_argument("--refine-intrinsics", default="", metavar="NAMES",
                    help=f"intrinsics to refine in the adjustment: 'all' or a comma list of {','.join(INTRINSIC_NAMES)}")
-    p.add_argument("--min-views", type=int, default=3, help="fewest oriented views (default 3)")
+    p.add_argument("--min-views", type=int, default=3,
+                   help="fewest oriented views, and views a dot must be matched in when below 3 (default 3)")
     p.add_argument("--jobs", type=int, default=1, help="processes detecting targets and dots (default 1)")
     p.set_defaults(func=run)
 
@@ -122,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         log.warning("%s: no plate.json; assuming the default base plate", folder)
         plate = default_plate()
-    settings = ReconSettings(min_views=args.min_views, refine=_refine(args.refine_intrinsics))
+    settings = ReconSettings(min_views=args.min_views, refine=_refine(args.refine_intrinsics),
+                             match=MatchSettings(min_views=min(3, args.min_views)))
     out = Path(args.output)
     try:
         out.mkdir(parents=True, exist_ok=True)

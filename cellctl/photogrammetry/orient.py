@@ -8,8 +8,8 @@
 * :func:`pose_from_markers` — world->camera pose (rvec rad, tvec mm) by PnP on the markers'
   corners (SQPnP, Levenberg-Marquardt refinement, markers that disagree dropped and the
   pose solved again).
-* :func:`check_network` — refuses networks that cannot fix 3D points: too few views, or all
-  camera centres on one line.
+* :func:`check_network` — refuses networks that cannot fix 3D points: too few views, all views
+  from one place, or (three or more views) all camera centres on one line.
 """
 
 from __future__ import annotations
@@ -102,17 +102,26 @@ def pose_from_markers(name: str, markers: dict[int, np.ndarray], plate: BasePlat
     return ViewPose(name, rvec.ravel(), tvec.ravel(), rms, int(keep.sum()))
 
 
-def check_network(poses: list[ViewPose], min_views: int = 3, line_ratio: float = 0.02) -> None:
+def check_network(poses: list[ViewPose], min_views: int = 3, line_ratio: float = 0.02,
+                  min_baseline: float = 0.05) -> None:
     """GeometryError / CaptureError when the oriented views cannot triangulate reliably.
 
-    Needs at least ``min_views`` views; refuses camera centres that lie on one line (the
-    second singular value of the centred centres below ``line_ratio`` of the first).
+    Needs at least ``min_views`` views; refuses camera centres that all coincide (the largest
+    baseline below ``min_baseline`` of the distance to the base plate's origin) and, with three
+    or more views, centres that lie on one line (the second singular value of the centred centres
+    below ``line_ratio`` of the first).
     """
     names = ", ".join(p.name for p in poses) or "none"
     if len(poses) < min_views:
         raise CaptureError(f"too few oriented views: {len(poses)} (need {min_views}; oriented: {names})")
     centres = np.array([p.centre for p in poses])
-    s = np.linalg.svd(centres - centres.mean(axis=0), compute_uv=False)
-    if s[0] <= 1e-9 or s[1] < line_ratio * s[0]:
+    reach = float(np.median(np.linalg.norm(centres, axis=1)))
+    spread = centres - centres.mean(axis=0)
+    s = np.linalg.svd(spread, compute_uv=False)
+    baseline = float(np.max(np.linalg.norm(centres[:, None] - centres[None], axis=2)))
+    if baseline < min_baseline * reach:
+        raise GeometryError(f"degenerate network: the views {names} are all taken from about one place "
+                            f"(largest baseline {baseline:.1f} mm at {reach:.0f} mm)")
+    if len(poses) >= 3 and s[1] < line_ratio * s[0]:
         raise GeometryError(f"degenerate network: the camera centres of {names} lie on one line "
                             f"(spread {s[1]:.1f} mm across vs {s[0]:.1f} mm along)")

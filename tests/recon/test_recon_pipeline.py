@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from cellctl.errors import CaptureError, GeometryError
-from cellctl.photogrammetry.matching import ViewDots, match_dots
+from cellctl.photogrammetry.matching import MatchSettings, ViewDots, match_dots
 from cellctl.photogrammetry.orient import marker_centres, pose_from_markers
 from cellctl.photogrammetry.reconstruct import ReconSettings, ViewDetections, reconstruct
 from cellctl.photogrammetry.rotation import rotation_matrices
@@ -138,3 +138,18 @@ def test_no_dots_at_all(make_cell):
     dets = [ViewDetections(d.name, d.markers, np.zeros((0, 2))) for d in cell.detections]
     with pytest.raises(GeometryError, match="no projected dot"):
         reconstruct(dets, cell.camera, cell.plate)
+
+
+def test_views_from_one_place_are_refused(make_cell):
+    cell = make_cell(n_views=1)
+    dets = [ViewDetections(f"view_{i:03d}.png", cell.detections[0].markers, cell.detections[0].dots) for i in range(4)]
+    with pytest.raises(GeometryError, match="about one place"):
+        reconstruct(dets, cell.camera, cell.plate)
+
+
+def test_two_views_are_enough_when_allowed(make_cell):
+    cell = make_cell(n_views=8, seed=6)
+    dets = [cell.detections[0], cell.detections[2]]                 # ~90 deg apart
+    model = reconstruct(dets, cell.camera, cell.plate, ReconSettings(min_views=2, match=MatchSettings(min_views=2)))
+    d, _ = errors(model, cell.dots)
+    assert len(model.points) >= 0.5 * len(cell.dots) and d.max() < 0.2
