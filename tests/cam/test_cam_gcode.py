@@ -219,3 +219,25 @@ def test_layer_operations_and_leads_inside_the_envelope(tmp_path, h):
     allp = np.vstack([r.points for r in runs])
     assert allp.min() >= 0.0 and allp.max() <= 200.0
     assert not any(np.hypot(*(r.points - [90, 20]).T).max() < 6 for r in runs)  # DIM ignored
+
+
+def test_placement_and_drawing_order(tmp_path, table, h):
+    from cellctl.cam.segments import bounds
+
+    def build(doc):
+        msp = doc.modelspace()
+        for x in (-500, -100, -300):
+            msp.add_circle((x, -50), 10)
+    path = h.make_dxf(tmp_path / "neg.dxf", build)
+    with pytest.raises(EnvelopeError):
+        plan_job(str(path), table, CamOptions())
+    centred = plan_job(str(path), table, CamOptions(place="center", lead="none"))
+    allb = np.array([bounds(c.path) for c in centred.cuts])
+    assert (allb[:, 0].min() + allb[:, 2].max()) / 2 == pytest.approx(600, abs=1e-6)
+    assert (allb[:, 1].min() + allb[:, 3].max()) / 2 == pytest.approx(600, abs=1e-6)
+    plain = plan_job(str(path), table, CamOptions(place="lower-left", lead="none", optimise=False))
+    # drawing order kept: circle centres in file order
+    centres = [round(float((bounds(c.path)[0] + bounds(c.path)[2]) / 2)) for c in plain.cuts]
+    assert centres == [15, 415, 215]
+    assert plain.stats["travel_length_mm"] >= plan_job(str(path), table, CamOptions(
+        place="lower-left", lead="none")).stats["travel_length_mm"]
