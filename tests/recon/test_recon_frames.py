@@ -158,3 +158,16 @@ def test_parallel_detection_gives_the_same_detections(frames, saddle_report, tmp
     one = json.loads((model / "detections.json").read_text())
     two = json.loads((tmp_path / "m" / "detections.json").read_text())
     assert one == two
+
+
+def test_without_truth_the_report_has_no_truth_section(frames, tmp_path, capsys):
+    d = tmp_path / "f"
+    d.mkdir()
+    for p in frames["saddle"].iterdir():
+        if p.name != "truth.json":
+            os.symlink(p, d / p.name)
+    code, rep = run_reconstruct(d, tmp_path / "m")
+    assert code == 0
+    assert "truth" not in rep and "table1_truth" not in rep
+    assert rep["points"] >= 50 and rep["rms_px"] <= 0.1
+    assert "vs truth" not in capsys.readouterr().out
