@@ -14,6 +14,7 @@ from cellctl.demo import PY, Step, cellctl
 PROFILES = resources.files("cellctl.profiles")
 TABLE = str(PROFILES.joinpath("knife-table.toml"))          # the demo's 1300 x 900 knife table
 TABLE_SETTINGS = str(PROFILES.joinpath("knife-table.grbl"))  # the same table as Grbl $ settings
+MODBUS_TABLE = str(PROFILES.joinpath("modbus_table.toml"))   # a 1500 x 1500 table behind a Modbus controller
 
 
 def _capture(out: Path) -> list[str]:
@@ -43,16 +44,19 @@ def _cam(out: Path) -> list[str]:
     return []
 
 
-def _expected_ends(program: Path, wco: tuple[float, float, float]) -> list[tuple[float, ...]]:
+Vec3 = tuple[float, float, float]
+
+
+def _expected_ends(program: Path, wco: Vec3, start: Vec3) -> list[Vec3]:
     """Machine-coordinate end points of the program's motion blocks (the ground truth to compare)."""
     from cellctl.gcode import Interpreter, clean_line
 
-    interp = Interpreter(position=wco, wcs={"G54": wco})  # the job starts at the work zero
+    interp = Interpreter(position=start, wcs={"G54": wco})
     ends = []
     for number, raw in enumerate(program.read_text().splitlines(), 1):
         line = clean_line(raw)
         if line:
-            ends += [tuple(round(c, 3) for c in b.end) for b in interp.execute(line, number)
+            ends += [b.end for b in interp.execute(line, number)
                      if b.kind in ("rapid", "line", "arc")]
     return ends
 
@@ -71,7 +75,9 @@ def _cut_grbl(out: Path) -> list[str]:
             time.sleep(0.05)
         if not tty.exists():
             raise SystemExit(f"demo: the GRBL simulator did not start: {sim.stderr.read() if sim.stderr else ''}")
-        origin = (-1290.0, -890.0, -70.0)  # where the operator puts the sheet's corner (the profile's work.origin)
+        from cellctl.profile import load_profile
+
+        origin = load_profile(TABLE).work_origin  # where the operator puts the sheet's corner
         cellctl("machine", "jog", "--port", str(tty), "--machine", TABLE, "-x", str(origin[0]), "-y", str(origin[1]),
                 "-z", str(origin[2]), "--feed", "12000")
         cellctl("machine", "zero", "--port", str(tty), "--machine", TABLE)
@@ -80,14 +86,45 @@ def _cut_grbl(out: Path) -> list[str]:
     finally:
         sim.send_signal(signal.SIGINT)
         sim.wait(timeout=10)
+    _compare(log, out / "pattern.nc", origin, start=origin)  # the operator jogged to the work zero
+    return []
+
+
+def _compare(log: Path, program: Path, origin: Vec3, start: Vec3) -> None:
+    """The simulator's executed-block log against the program's motion blocks (ground truth)."""
     executed = [json.loads(x) for x in log.read_text().splitlines() if x.strip()]
-    moves = [tuple(round(c, 3) for c in r["end"]) for r in executed if r["mode"] in ("G0", "G1", "G2", "G3")]
-    expected = _expected_ends(out / "pattern.nc", origin)
-    same = moves[-len(expected):] == expected
-    print(f"  simulator executed {len(executed)} blocks (1 jog + the job); the job's {len(expected)} motion blocks "
+    moves = [tuple(r["end"]) for r in executed if r["mode"] in ("G0", "G1", "G2", "G3")]
+    expected = _expected_ends(program, origin, start)
+    got = moves[-len(expected):]
+    # within 0.002 mm: a Modbus map carries positions as integer micrometres
+    same = len(got) == len(expected) and all(abs(a - b) <= 0.002 for g, e in zip(got, expected)
+                                             for a, b in zip(g, e))
+    print(f"  {log.name}: {len(executed)} blocks executed; the job's {len(expected)} motion blocks "
           f"{'match the program exactly' if same else 'DIFFER from the program'}")
     if not same:
         raise SystemExit(1)
+
+
+def _cut_modbus(out: Path) -> list[str]:
+    """Stream the same job to the Modbus cutter simulator (a real pymodbus server on 127.0.0.1)."""
+    log = out / "modbus-executed.jsonl"
+    sim = subprocess.Popen([PY, "-m", "cellctl.cli", "sim", "modbus", "--tcp", "127.0.0.1:0", "--machine",
+                            MODBUS_TABLE, "--time-scale", "20", "--executed-log", str(log)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = sim.stdout.readline().strip() if sim.stdout else ""
+        if not url.startswith("tcp://"):
+            raise SystemExit(f"demo: the Modbus simulator did not start: {url} {sim.stderr.read() if sim.stderr else ''}")
+        print(f"  Modbus cutter simulator (pid {sim.pid}) at {url}, 20x real time")
+        cellctl("stream", str(out / "pattern.nc"), "--modbus", url, "--machine", MODBUS_TABLE, "--quiet",
+                "--journal", str(out / "modbus-journal"), "--report", str(out / "modbus-stream.json"))
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=10)
+    from cellctl.profile import load_profile
+
+    # the cutter powers up at machine zero; its controller applies the profile's work origin
+    _compare(log, out / "pattern.nc", load_profile(MODBUS_TABLE).work_origin, start=(0.0, 0.0, 0.0))
     return []
 
 
@@ -100,4 +137,6 @@ STEPS = [
     Step("CAM: pattern to G-code", ("cam",), _cam, lambda o: [o / "pattern.nc", o / "pattern.svg", o / "cam.json"]),
     Step("cut: stream to the GRBL simulator", ("sim_grbl", "machine", "stream"), _cut_grbl,
          lambda o: [o / "stream.json", o / "grbl-executed.jsonl"]),
+    Step("cut: stream to the Modbus cutter simulator", ("sim_modbus", "stream"), _cut_modbus,
+         lambda o: [o / "modbus-stream.json", o / "modbus-executed.jsonl"]),
 ]

@@ -23,6 +23,7 @@ from cellctl.fsio import atomic_write_text
 from cellctl.gcode import Interpreter
 from cellctl.job.journal import JobJournal, read_journal
 from cellctl.job.resume import ResumePlan, plan_resume
+from cellctl.machine import MachineBackend
 from cellctl.machine import JOB_ENDED, JOB_FINISHED, JOB_LINK_LOST, Job, MachineController, MachineSnapshot
 from cellctl.machine.grbl import GrblMachine
 from cellctl.machine.preflight import FIRMWARE_LINE_RATE, PreflightReport, preflight
@@ -50,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--status-timeout", type=float, default=3.0, help="s without a status reply = link lost")
     p.add_argument("--no-estimate", action="store_true", help="skip the run-time estimate (faster pre-flight)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from drivers.modbus.job import add_arguments as add_modbus_arguments
+
+    add_modbus_arguments(p)   # --modbus URL, --profile REGMAP.toml: the same job to a Modbus cutter
     p.set_defaults(func=run)
 
 
@@ -91,7 +95,28 @@ def _report(path: str | None, data: dict[str, Any]) -> None:
         atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
+def _with_vfd(machine: GrblMachine, profile_path: str | None) -> MachineBackend:
+    """The GRBL machine, gated by a Modbus VFD when the machine profile's ``[spindle]`` names one:
+    M3/M4/M5 and S then drive the VFD and the stream waits until the spindle is at speed."""
+    if profile_path is None:
+        return machine
+    from drivers.modbus import ModbusLink, VfdSpindle, load_vfd_config
+    from drivers.modbus.spindle_gate import VfdGatedMachine
+
+    cfg = load_vfd_config(profile_path)
+    if cfg is None:
+        return machine
+    return VfdGatedMachine(machine, VfdSpindle(ModbusLink(cfg.url), cfg))
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.modbus:
+        from drivers.modbus.job import stream_modbus_file
+
+        if args.port or args.check or args.resume_from:
+            raise ConfigError("--modbus streams to a Modbus cutter: --port, --check and --resume-from are GRBL options")
+        return stream_modbus_file(args.file, args.modbus, args.profile, args.machine, args.journal, args.resume,
+                                  args.report, args.quiet)
     prog = Path(args.file)
     if not prog.is_file():
         raise ConfigError(f"{prog}: no such G-code file")
@@ -117,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
 
     sys.setswitchinterval(0.001)   # the reader and controller threads hand over within 1 ms (default 5 ms)
     machine = GrblMachine(port, baud, rx_size=rx, status_timeout=args.status_timeout)
-    ctl = MachineController(machine)
+    ctl = MachineController(_with_vfd(machine, args.machine))
     t0 = time.monotonic()
     ctl.open()
     report: dict[str, Any] = {"program": str(prog), "sha256": checksum, "port": port, "lines_total": total,

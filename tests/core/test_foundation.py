@@ -91,3 +91,14 @@ def test_cli_lists_every_command_and_imports_only_the_one_asked_for() -> None:
     assert out.strip() == "False"
     help_text = build_parser().format_help()
     assert all(name in help_text for name in command_modules())
+
+
+def test_atomic_write_gives_usual_permissions(tmp_path: Path) -> None:
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "job.nc", "G0 X0\n")
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "job.nc").stat().st_mode & 0o777 == 0o644
