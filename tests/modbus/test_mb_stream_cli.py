@@ -1,0 +1,189 @@
+"""``cellctl stream`` as a real subprocess: ``--modbus URL`` to the Modbus cutter simulator over TCP
+and RTU, and a GRBL job gated by a Modbus VFD named in the machine profile's ``[spindle]`` table.
+
+The simulators run in this process (loopback TCP, pty pairs); the CLI is ``python -m cellctl.cli``.
+Ground truth is :class:`cellctl.gcode.Interpreter` over the program. Lengths mm, times s.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from cellctl.gcode import Interpreter
+from cellctl.profile import load_profile
+from simulators.grbl.testing import running_simulator
+
+ROOT = Path(__file__).resolve().parents[2]
+TABLE = ROOT / "cellctl" / "profiles" / "modbus_table.toml"
+MOTION = {"G0", "G1", "G2", "G3"}
+
+# Work coordinates on the 1500 x 1500 table (G54 = its work origin): rapids, plunges, lines, both arc
+# directions, a full circle, a dwell, spindle and coolant changes.
+JOB = """\
+G21 G90 G94 G54
+G0 Z5
+G0 X100 Y100
+M3 S8000
+G1 Z-1 F600
+G1 X300 F4000
+G2 X340 Y140 I0 J40
+G1 Y300
+G3 X300 Y340 I-40 J0
+G1 X100
+G1 Y100
+G4 P0.2
+G0 Z5
+M8
+G0 X700 Y700
+G1 Z-1 F600
+G2 X700 Y700 I50 J0 F5000
+G0 Z5
+M5 M9
+G0 X10 Y10
+"""
+
+
+def cellctl(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cellctl.cli", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def truth(text: str, start: tuple[float, float, float]) -> list[tuple[int, str, tuple[float, float, float]]]:
+    """(line, G code, machine end) of every motion block, from the interpreter (G54 = the table's origin)."""
+    table = load_profile(TABLE)
+    interp = Interpreter(position=start, wcs={"G54": table.work_origin})
+    out = []
+    for n, line in enumerate(text.splitlines(), 1):
+        for b in interp.execute(line, n):
+            if b.is_motion:
+                out.append((b.line, b.mode, b.end))
+    return out
+
+
+def assert_log_matches(records: list[dict], expected: list, dwell_lines: list[int]) -> None:
+    moves = [r for r in records if r["mode"] in MOTION]
+    assert [(r["line"], r["mode"]) for r in moves] == [(n, m) for n, m, _ in expected]
+    for r, (_, _, end) in zip(moves, expected):
+        assert r["end"] == pytest.approx(end, abs=0.002), r      # the cutter's registers hold integer um
+    assert [r["line"] for r in records if r["mode"] == "G4"] == dwell_lines
+    for a, b in zip(records, records[1:]):
+        assert b["start"] == pytest.approx(a["end"], abs=1e-9), (a, b)
+
+
+@pytest.mark.parametrize("mode", ["tcp", "rtu"])
+def test_stream_modbus_cli(modbus_sim, tmp_path, mode: str) -> None:
+    sim = modbus_sim(mode, time_scale=100.0, machine=load_profile(TABLE))
+    url = sim.url if mode == "tcp" else sim.url.split("?")[0] + "?baud=115200&id=1"
+    prog, report = tmp_path / "job.nc", tmp_path / "R.json"
+    prog.write_text(JOB)
+    run = cellctl("stream", str(prog), "--modbus", url, "--machine", str(TABLE), "--report", str(report),
+                  "--quiet")
+    assert run.returncode == 0, run.stderr
+    start = tuple(sim.executed[0]["start"])
+    assert start == pytest.approx((0.0, 0.0, 0.0))                    # the cutter's power-up position
+    assert_log_matches(sim.executed, truth(JOB, start), dwell_lines=[12])
+    data = json.loads(report.read_text())
+    assert data["job_state"] == "finished" and data["controller"] == "modbus"
+    assert data["blocks_executed"] == data["blocks_total"] == sim.cutter.executed   # M3/M8/M5 M9 blocks too
+    assert data["lines_acked"] == data["lines_total"] == len([t for t in JOB.splitlines() if t.strip()])
+    assert sim.cutter.counters.rejected == 0
+    assert sim.cutter.spindle == 0 and sim.cutter.aux == 0              # M5 M9 ran last
+
+
+@pytest.mark.parametrize("extra,what", [(["--check"], "--check"), (["--port", "/dev/null"], "--port"),
+                                        (["--resume-from", "3"], "--resume-from")])
+def test_modbus_with_grbl_options_is_a_config_error(tmp_path, extra: list[str], what: str) -> None:
+    prog = tmp_path / "job.nc"
+    prog.write_text(JOB)
+    run = cellctl("stream", str(prog), "--modbus", "tcp://127.0.0.1:1", *extra, timeout=60)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0] and what in lines[0], run.stderr
+
+
+def test_modbus_missing_program_is_one_line(tmp_path) -> None:
+    report = tmp_path / "R.json"
+    run = cellctl("stream", str(tmp_path / "nope.nc"), "--modbus", "tcp://127.0.0.1:1", "--report", str(report),
+                  timeout=60)
+    assert run.returncode == 2
+    assert len(run.stderr.strip().splitlines()) == 1 and "nope.nc: no such G-code file" in run.stderr
+
+
+# --- a GRBL job gated by a Modbus VFD from the machine profile's [spindle] ---------------------------
+
+VFD_JOB = """G21 G91
+G1 X-4 F1200
+M3 S12000
+G1 X-4
+G1 Y-4
+S6000
+G1 Y-4
+M5
+G1 X4
+"""
+
+
+def _move_at(x: float, y: float) -> str:
+    """Which move of VFD_JOB the tool is in the middle of (machine mm), or "stopped" at a corner."""
+    if y == 0 and -8 < x < -4:
+        return "after M3 a"
+    if x == -8 and -4 < y < 0:
+        return "after M3 b"
+    if x == -8 and -8 < y < -4:
+        return "after S6000"
+    if y == -8 and -8 < x < -4:
+        return "after M5"
+    return "first" if y == 0 and -4 < x < 0 else "stopped"
+
+
+def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, tmp_path) -> None:
+    vfd_sim = modbus_sim("rtu", vfd_id=2, time_scale=1.0)          # ramp 200 Hz/s: 12,000 rpm in 1 s
+    vfd_url = vfd_sim.url.split("?")[0] + "?baud=115200&id=2&timeout=0.3"
+    machine = tmp_path / "vfd-machine.toml"
+    machine.write_text('[machine]\nname = "GRBL + Modbus VFD"\n\n[envelope]\nx = [-200.0, 0.0]\n'
+                       'y = [-200.0, 0.0]\nz = [-200.0, 0.0]\n\n'
+                       f'[spindle]\nvfd = "{vfd_url}"\ntolerance = 0.02\ntimeout = 30\n')
+    prog, report = tmp_path / "vfd.nc", tmp_path / "R.json"
+    prog.write_text(VFD_JOB)
+    samples: list[tuple[str, float]] = []                           # (which move is under way, VFD rpm)
+    with running_simulator(time_scale=20.0) as grbl:
+        stop = threading.Event()
+
+        def sample() -> None:
+            while not stop.is_set():
+                x, y, _ = grbl.snapshot().get("mpos", (0.0, 0.0, 0.0))
+                samples.append((_move_at(x, y), vfd_sim.vfd.rpm))
+                time.sleep(0.005)
+
+        t = threading.Thread(target=sample, daemon=True)
+        t.start()
+        try:
+            run = cellctl("stream", str(prog), "--port", grbl.path, "--machine", str(machine), "--report",
+                          str(report), "--quiet", "--no-estimate")
+        finally:
+            stop.set()
+            t.join(2)
+        executed = [tuple(r["end"][:2]) for r in grbl.executed if r["mode"] == "G1"]
+    assert run.returncode == 0, run.stderr
+    assert executed == [(-4, 0), (-8, 0), (-8, -4), (-8, -8), (-4, -8)]   # the sync lines add no motion
+    data = json.loads(report.read_text())
+    assert data["job_state"] == "finished" and "3 spindle changes" in data["message"], data
+    assert data["lines_acked"] == len(VFD_JOB.splitlines())
+    for move, rpm in samples:
+        if move in ("after M3 a", "after M3 b"):
+            assert rpm == pytest.approx(12000, rel=0.021), (move, rpm)
+        elif move == "after S6000":
+            assert rpm == pytest.approx(6000, rel=0.021), (move, rpm)
+        elif move == "after M5":
+            assert abs(rpm) <= 30, (move, rpm)
+    assert {m for m, _ in samples} >= {"after M3 a", "after M3 b", "after S6000", "after M5"}
+    assert [rpm for move, rpm in samples if move == "stopped" and 100 < rpm < 11000], \
+        "the stream never waited while the spindle ramped"
+    assert vfd_sim.vfd.rpm == 0                                     # M5: the VFD was told to stop
