@@ -116,6 +116,20 @@ def test_modbus_missing_program_is_one_line(tmp_path) -> None:
     assert len(run.stderr.strip().splitlines()) == 1 and "nope.nc: no such G-code file" in run.stderr
 
 
+def test_modbus_job_leaving_the_envelope_moves_nothing(modbus_sim, tmp_path) -> None:
+    sim = modbus_sim("tcp", time_scale=100.0, machine=load_profile(TABLE))
+    prog, report = tmp_path / "far.nc", tmp_path / "R.json"
+    prog.write_text("G21 G90 G54\nG0 Z5\nG1 X100 Y100 F3000\nG1 X2000\nG1 X50\n")   # X2000: 500 mm past X max
+    run = cellctl("stream", str(prog), "--modbus", sim.url, "--machine", str(TABLE), "--report", str(report),
+                  "--quiet")
+    assert run.returncode != 0
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "far.nc:4: move leaves the travel envelope" in lines[0], run.stderr
+    assert sim.cutter.counters.accepted == 0 and sim.executed == []
+    data = json.loads(report.read_text())
+    assert data["job_state"] == "not started" and "far.nc:4" in data["failure"]
+
+
 # --- a GRBL job gated by a Modbus VFD from the machine profile's [spindle] ---------------------------
 
 VFD_JOB = """G21 G91
