@@ -179,6 +179,8 @@ def _build(seg: _Seg, before: Interpreter, mpos: Vec3, safe_z: float, z_max: flo
             prelude.append(f"G53G0Z{fmt_num(up)}")
         prelude.append(f"G53G0X{fmt_num(target[0])}Y{fmt_num(target[1])}")
         prelude.extend(restore)
+        if state.feed_mode == "G93":
+            prelude.append("G94")   # the plunge's F is mm/min (inch/min); the restore after it sets G93 again
         scale = MM_PER_INCH if state.units == "G20" else 1.0
         if target[2] < up - tol:
             prelude.append(f"G53G1Z{fmt_num(target[2] / scale)}F{fmt_num(plunge / scale)}")
