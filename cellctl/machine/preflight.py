@@ -3,20 +3,26 @@
 One lazy pass over the program through :class:`cellctl.gcode.Interpreter` (Grbl semantics,
 machine coordinates in mm): every block end (and arc chord point) is checked against the travel
 envelope; the line rate each feed move demands (feed / segment length, lines/s) is compared with
-what the firmware can plan (~400 lines/s); the run time is estimated with
-:func:`cellctl.motion.estimate_time` (acceleration and look-ahead included) in chunks, which also
-gives time marks for the progress ETA. Constant memory whatever the program length.
+what the firmware can plan (~400 lines/s); the run time is estimated with the streaming
+:class:`cellctl.motion.Estimator` (acceleration and look-ahead included; planner state carries over,
+so the total equals :func:`cellctl.motion.estimate_time` over the whole program), which also gives
+time marks for the progress ETA every ``chunk`` blocks. Constant memory whatever the program length.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from cellctl.errors import GcodeError
-from cellctl.gcode import Block, Interpreter, arc_points
+from cellctl.gcode import Interpreter, arc_points
 from cellctl.profile import Envelope, Kinematics
 from drivers.grbl.program import ProgramLine
+
+if TYPE_CHECKING:
+    from cellctl.motion import Estimator
 
 Vec3 = tuple[float, float, float]
 
@@ -98,6 +104,14 @@ def _check_point(p: Vec3, env: Envelope, line: int, rep: PreflightReport, seen: 
             rep.envelope.append(LineIssue(line, ", ".join(bad)))
 
 
+def _mark(rep: PreflightReport, est: Estimator, recent: deque[tuple[int, int]], capacity: int) -> None:
+    """Time mark at the newest line all of whose moves are done: at most ``capacity`` moves stay buffered."""
+    done = est.moves - capacity
+    line = next((ln for queued, ln in reversed(recent) if queued <= done), None)
+    if line is not None and (not rep.time_marks or rep.time_marks[-1][0] < line):
+        rep.time_marks.append((line, est.elapsed))
+
+
 def preflight(lines: Iterable[ProgramLine], envelope: Envelope, kin: Kinematics,
               wcs: dict[str, Vec3] | None = None, g92: Vec3 | None = None, start: Vec3 = (0.0, 0.0, 0.0),
               max_line_rate: float = FIRMWARE_LINE_RATE, estimate: bool = True, chunk: int = 500,
@@ -106,16 +120,19 @@ def preflight(lines: Iterable[ProgramLine], envelope: Envelope, kin: Kinematics,
 
     ``wcs``/``g92``: the controller's work offsets (``$#``, machine mm); ``start``: its machine
     position (mm). ``interpreter`` may be given to continue from a known parser state (resume).
+    A time mark ``(line, s)`` is added every ``chunk`` blocks: ``line`` is the last line whose moves
+    have all left the estimator's planner buffer, ``s`` the time they take from the start.
     """
-    from cellctl.motion import estimate_time   # the shared kinematic model
+    from cellctl.motion import Estimator   # the shared kinematic model
 
     interp = interpreter or Interpreter(position=start, wcs=wcs)
     if g92 is not None and interpreter is None:
         interp.g92 = g92
     rep = PreflightReport()
     seen: set[int] = set()
-    pending: list[Block] = []
-    elapsed = 0.0
+    est = Estimator(kin)
+    recent: deque[tuple[int, int]] = deque(maxlen=kin.planner_blocks + 1)   # (moves queued after line, line)
+    since_mark = 0
     last_line = 0
     for pl in lines:
         rep.lines_total += 1
@@ -146,14 +163,16 @@ def preflight(lines: Iterable[ProgramLine], envelope: Envelope, kin: Kinematics,
                     if rate > rep.worst_rate:
                         rep.worst_rate, rep.worst_rate_line = rate, pl.source
         if estimate and blocks:
-            pending.extend(blocks)
-            if len(pending) >= chunk:
-                elapsed += estimate_time(pending, kin)
-                rep.time_marks.append((pl.source, elapsed))
-                pending = []
+            queued = est.moves
+            est.add(blocks)
+            if est.moves > queued:
+                recent.append((est.moves, pl.source))
+            since_mark += len(blocks)
+            if since_mark >= chunk:
+                since_mark = 0
+                _mark(rep, est, recent, kin.planner_blocks)
     if estimate:
-        if pending:
-            elapsed += estimate_time(pending, kin)
+        elapsed = est.finish()
         rep.estimate_s = elapsed
         if last_line and (not rep.time_marks or rep.time_marks[-1][0] < last_line):
             rep.time_marks.append((last_line, elapsed))
