@@ -8,6 +8,8 @@ Ground truth is :class:`cellctl.gcode.Interpreter` over the program. Lengths mm,
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -128,6 +130,32 @@ def test_modbus_job_leaving_the_envelope_moves_nothing(modbus_sim, tmp_path) -> 
     assert sim.cutter.counters.accepted == 0 and sim.executed == []
     data = json.loads(report.read_text())
     assert data["job_state"] == "not started" and "far.nc:4" in data["failure"]
+
+
+def test_kill_mid_job_then_cli_resume(modbus_sim, mbkit, tmp_path) -> None:
+    """SIGKILL ``cellctl stream --modbus --journal``; ``--resume`` finishes: every block once, in order."""
+    sim = modbus_sim("tcp", time_scale=40.0, machine=load_profile(TABLE))
+    text = "G21 G90 G94 G54\nG0 Z1\nG0 X5 Y5\nG1 Z-1 F600\n" + "".join(
+        f"G1 X{5 + (k % 2) * 3} Y{5 + 0.5 * (k + 1):.1f} F3000\n" for k in range(150)) + "G0 Z5\n"
+    prog, journal, report = tmp_path / "zz.nc", tmp_path / "job", tmp_path / "R.json"
+    prog.write_text(text)
+    base = [sys.executable, "-m", "cellctl.cli", "stream", str(prog), "--modbus", sim.url, "--machine", str(TABLE),
+            "--journal", str(journal), "--report", str(report), "--quiet"]
+    child = subprocess.Popen(base, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        mbkit.wait_until(lambda: sim.cutter.executed >= 40 or child.poll() is not None, 60, "40 blocks executed")
+        assert child.poll() is None, f"stream ended early: {child.communicate()}"
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.communicate(timeout=10)
+    expected = truth(text, (0.0, 0.0, 0.0))
+    assert sim.cutter.executed < len(expected) - 10, "the job was nearly done at the kill: make it longer"
+    run = subprocess.run([*base, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert_log_matches(sim.executed, expected, dwell_lines=[])       # every block once, in order
+    assert sim.cutter.counters.duplicates == 0 and sim.cutter.counters.rejected == 0
+    data = json.loads(report.read_text())
+    assert data["job_state"] == "finished" and "still has the job" in data["resume"]
 
 
 # --- a GRBL job gated by a Modbus VFD from the machine profile's [spindle] ---------------------------
