@@ -1,7 +1,7 @@
 """Stream a G-code file to a Modbus cutter with the job journal, ``--resume`` and a run report.
 
-This is what ``cellctl stream FILE --modbus URL`` runs (see docs/modbus.md for the hook in
-``cellctl/commands/stream.py``); until that hook exists it runs as
+This is what ``cellctl stream FILE --modbus URL`` runs (the hook is in
+``cellctl/commands/stream.py``); it also runs on its own as
 ``python -m drivers.modbus.job FILE --modbus URL [--profile MAP.toml] [--machine M.toml]
 [--journal DIR [--resume]] [--report FILE.json] [--quiet]``. Times s.
 """
