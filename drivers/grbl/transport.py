@@ -37,7 +37,8 @@ class SerialTransport:
     def __init__(self, url: str, baud: int = 115200, poll_s: float = 0.05, write_timeout_s: float = 10.0) -> None:
         self.name = url
         try:
-            self._ser = serial.serial_for_url(url, baudrate=baud, timeout=poll_s, write_timeout=write_timeout_s)
+            wt = None if url.lower().startswith("rfc2217://") else write_timeout_s  # pyserial: rfc2217 has no write_timeout
+            self._ser = serial.serial_for_url(url, baudrate=baud, timeout=poll_s, write_timeout=wt)
         except (serial.SerialException, OSError, ValueError) as err:
             raise DeviceError(f"{url}: cannot open port: {err}") from err
         self._closed = False
