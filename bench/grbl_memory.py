@@ -45,7 +45,7 @@ def main() -> None:
         with running_simulator(time_scale=1000.0, rx_buffer=args.rx_size) as sim:
             env = dict(os.environ, PYTHONPATH=str(ROOT))
             t0 = time.perf_counter()
-            child = subprocess.Popen([sys.executable, "-m", "cellctl.commands.stream", str(prog), "--port", sim.path,
+            child = subprocess.Popen([sys.executable, "-m", "cellctl.cli", "stream", str(prog), "--port", sim.path,
                                       "--check", "--no-estimate", "--rx-size", str(args.rx_size), "--journal",
                                       str(Path(tmp) / "journal"), "--report", str(Path(tmp) / "report.json"),
                                       "--quiet"], env=env, cwd=ROOT, stderr=subprocess.PIPE, text=True)

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 from cellctl import commands
 from cellctl.errors import CellError
-from cellctl.log import setup_logging
+from cellctl.log import setup_logging, teardown_logging
 
 log = logging.getLogger("cellctl")
 
@@ -66,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(requested_command(argv))
     args = parser.parse_args(argv)
-    setup_logging(args.verbose, args.log_file)
+    handlers = setup_logging(args.verbose, args.log_file)
     try:
         return int(args.func(args) or 0)
     except CellError as err:
@@ -86,6 +86,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"cellctl {args.command}: internal error: {type(err).__name__}: {err} (rerun with --traceback)",
               file=sys.stderr)
         return 70
+    finally:
+        teardown_logging(handlers)
 
 
 if __name__ == "__main__":

@@ -128,14 +128,13 @@ def fit_curve(fn: Curve, t0: float, t1: float, tol: float, src: int = 0) -> Segm
             stack.append((m, b, depth + 1))
             stack.append((a, m, depth + 1))
             continue
-        prev = a
         prev_p = pa
         for t in _chords(fn, a, b, tol):
             p = fn(np.array([t]))[0]
             out_s.append(prev_p)
             out_e.append(p)
             out_b.append(0.0)
-            prev, prev_p = t, p
+            prev_p = p
     if not out_b:
         return Segments.empty()
     seg = Segments(np.array(out_s), np.array(out_e), np.array(out_b), np.full(len(out_b), src, dtype=np.int64))

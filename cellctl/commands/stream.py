@@ -311,27 +311,3 @@ def _verdict(snap: MachineSnapshot, args: argparse.Namespace, report: dict[str, 
 
 
 __all__ = ["register", "run"]
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m cellctl.commands.stream ...``: the same command without loading every other subcommand."""
-    from cellctl.log import setup_logging
-
-    parser = argparse.ArgumentParser(prog="cellctl")
-    parser.add_argument("-v", "--verbose", action="count", default=0)
-    sub = parser.add_subparsers(dest="command")
-    register(sub)
-    args = parser.parse_args(["stream", *(sys.argv[1:] if argv is None else argv)])
-    setup_logging(args.verbose)
-    try:
-        return int(args.func(args) or 0)
-    except CellError as err:
-        print(f"cellctl stream: error: {err}", file=sys.stderr)
-        return err.exit_code
-    except KeyboardInterrupt:
-        print("cellctl stream: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,9 +1,8 @@
 """Stream a G-code file to a Modbus cutter with the job journal, ``--resume`` and a run report.
 
-This is what ``cellctl stream FILE --modbus URL`` runs (the hook is in
-``cellctl/commands/stream.py``); it also runs on its own as
-``python -m drivers.modbus.job FILE --modbus URL [--profile MAP.toml] [--machine M.toml]
-[--journal DIR [--resume]] [--report FILE.json] [--quiet]``. Times s.
+This is what ``cellctl stream FILE --modbus URL [--profile MAP.toml] [--machine M.toml]
+[--journal DIR [--resume]] [--report FILE.json] [--quiet]`` runs (the hook is in
+``cellctl/commands/stream.py``). Times s.
 """
 
 from __future__ import annotations
@@ -137,34 +136,3 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--modbus", metavar="URL", help="stream to a Modbus cutter: tcp://HOST:PORT or "
                                                   "rtu://PATH?baud=19200&parity=N&id=1")
     p.add_argument("--profile", metavar="FILE", help="Modbus register-map TOML (default: cellctl's default map)")
-
-
-def main(argv: list[str] | None = None) -> int:
-    from cellctl.log import setup_logging
-
-    p = argparse.ArgumentParser(prog="python -m drivers.modbus.job", description=__doc__.split("\n\n")[0])
-    p.add_argument("file")
-    add_arguments(p)
-    p.add_argument("--machine", help="machine profile TOML (envelope, work origin, kinematics)")
-    p.add_argument("--journal", metavar="DIR")
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--report", metavar="FILE.json")
-    p.add_argument("--quiet", action="store_true")
-    p.add_argument("-v", "--verbose", action="count", default=0)
-    args = p.parse_args(argv)
-    setup_logging(args.verbose)
-    if not args.modbus:
-        p.error("--modbus URL is required")
-    try:
-        return stream_modbus_file(args.file, args.modbus, args.profile, args.machine, args.journal, args.resume,
-                                  args.report, args.quiet)
-    except CellError as err:
-        print(f"cellctl stream: error: {err}", file=sys.stderr)
-        return err.exit_code
-    except KeyboardInterrupt:
-        print("cellctl stream: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -41,7 +41,7 @@ def test_cli_simulator_and_job_runner(tmp_path, mbkit, mode: str) -> None:
         prog = tmp_path / "job.nc"
         prog.write_text(mbkit.PROGRAM)
         report = tmp_path / "report.json"
-        run = subprocess.run([sys.executable, "-m", "drivers.modbus.job", str(prog), "--modbus", url,
+        run = subprocess.run([sys.executable, "-m", "cellctl.cli", "stream", str(prog), "--modbus", url,
                               "--report", str(report), "--quiet"], cwd=ROOT, capture_output=True, text=True,
                              timeout=120)
         assert run.returncode == 0, run.stderr
@@ -70,7 +70,7 @@ def test_cli_bad_arguments_are_one_line(capsys, args: list[str], message: str) -
 def test_job_runner_errors_are_one_line(tmp_path) -> None:
     prog = tmp_path / "bad.nc"
     prog.write_text("G0 X10\nG1 X20 Q3 F100\n")
-    p = subprocess.run([sys.executable, "-m", "drivers.modbus.job", str(prog), "--modbus", "tcp://127.0.0.1:9"],
+    p = subprocess.run([sys.executable, "-m", "cellctl.cli", "stream", str(prog), "--modbus", "tcp://127.0.0.1:9"],
                        cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert p.returncode != 0
     lines = p.stderr.strip().splitlines()

@@ -29,7 +29,7 @@ def zigzag(n: int) -> str:
 
 
 def streamer_process(prog: Path, url: str, journal: Path, report: Path, resume: bool = False) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "drivers.modbus.job", str(prog), "--modbus", url, "--journal", str(journal),
+    cmd = [sys.executable, "-m", "cellctl.cli", "stream", str(prog), "--modbus", url, "--journal", str(journal),
            "--report", str(report), "--quiet"] + (["--resume"] if resume else [])
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
