@@ -39,7 +39,7 @@ class SerialTransport:
         try:
             wt = None if url.lower().startswith("rfc2217://") else write_timeout_s  # pyserial: rfc2217 has no write_timeout
             self._ser = serial.serial_for_url(url, baudrate=baud, timeout=poll_s, write_timeout=wt)
-        except (serial.SerialException, OSError, ValueError) as err:
+        except (serial.SerialException, OSError, ValueError, NotImplementedError) as err:
             raise DeviceError(f"{url}: cannot open port: {err}") from err
         self._closed = False
 
