@@ -9,13 +9,12 @@ defaults are Grbl 1.1h's factory settings.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from cellctl.errors import ConfigError
+from cellctl.tomlfile import read_toml
 
 CUTTER_MODES = ("knife", "laser", "plasma", "router")
 CONTROLLERS = ("grbl", "modbus")
@@ -192,19 +191,7 @@ def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachinePr
 
 def load_profile(path: str | Path | None = None) -> MachineProfile:
     """Load a machine profile from a TOML file; ``None`` gives the built-in default profile."""
-    if path is None:
-        text = resources.files("cellctl.profiles").joinpath("default.toml").read_text()
-        source = "default profile"
-    else:
-        try:
-            text = Path(path).read_text()
-        except OSError as err:
-            raise ConfigError(f"{path}: cannot read machine profile: {err.strerror}") from err
-        source = str(path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{source}: not valid TOML: {err}") from err
+    data, source = read_toml(path, "machine profile", default="default.toml")
     return profile_from_dict(data, source)
 
 

@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import math
 import struct
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from cellctl.errors import ConfigError
+from cellctl.tomlfile import read_toml
 
 TYPES = {"u16": (1, "H"), "i16": (1, "h"), "u32": (2, "I"), "i32": (2, "i"), "f32": (2, "f")}
 BLOCK_KINDS = ("rapid", "line", "arc_cw", "arc_ccw", "dwell", "output")
@@ -348,17 +347,5 @@ def regmap_from_dict(data: dict[str, Any], source: str = "<dict>") -> RegisterMa
 
 def load_regmap(path: str | Path | None = None) -> RegisterMap:
     """Load a register-map profile (TOML); ``None`` gives the default map the simulator implements."""
-    if path is None:
-        text = resources.files("cellctl.profiles").joinpath("modbus_default.toml").read_text()
-        source = "default Modbus register map"
-    else:
-        try:
-            text = Path(path).read_text()
-        except OSError as err:
-            raise ConfigError(f"{path}: cannot read Modbus register map: {err.strerror}") from err
-        source = str(path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{source}: not valid TOML: {err}") from err
+    data, source = read_toml(path, "Modbus register map", default="modbus_default.toml")
     return regmap_from_dict(data, source)

@@ -8,11 +8,11 @@ Speeds in rpm (``rpm_per_hz`` converts: 60 for a 2-pole motor), times in s.
 from __future__ import annotations
 
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from cellctl.errors import ConfigError, DeviceTimeout
+from cellctl.tomlfile import read_toml
 from drivers.modbus.link import ModbusLink
 
 COIL_FORWARD, COIL_REVERSE, COIL_STOP = 0x49, 0x4A, 0x4B
@@ -32,12 +32,7 @@ class VfdConfig:
 
 def load_vfd_config(path: str | Path) -> VfdConfig | None:
     """The ``[spindle]`` table of a TOML file (``vfd = "rtu://...?id=2"``); None when it has none."""
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read spindle settings: {err.strerror}") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML: {err}") from err
+    data, _ = read_toml(path, "spindle settings")
     sec = data.get("spindle")
     if not sec or "vfd" not in sec:
         return None

@@ -110,10 +110,37 @@ def modbus_sim(tmp_path) -> Iterator[Callable[..., ModbusCutterSimulator]]:
             sim.stop()
 
 
+VFD_PROGRAM = """G21 G91
+G1 X-4 F1200
+M3 S12000
+G1 X-4
+G1 Y-4
+S6000
+G1 Y-4
+M5
+G1 X4
+"""
+
+
+def vfd_move_at(x: float, y: float) -> str:
+    """Which move of VFD_PROGRAM the tool is in the middle of (machine mm), or "stopped" at a corner."""
+    if y == 0 and -8 < x < -4:
+        return "after M3 a"
+    if x == -8 and -4 < y < 0:
+        return "after M3 b"
+    if x == -8 and -8 < y < -4:
+        return "after S6000"
+    if y == -8 and -8 < x < -4:
+        return "after M5"
+    return "first" if y == 0 and -4 < x < 0 else "stopped"
+
+
 class Kit:
     """The helpers above, handed to tests as the ``mbkit`` fixture (test modules cannot import conftest)."""
 
     PROGRAM = PROGRAM
+    VFD_PROGRAM = VFD_PROGRAM
+    vfd_move_at = staticmethod(vfd_move_at)
     program_lines = staticmethod(program_lines)
     make_program = staticmethod(make_program)
     expected_records = staticmethod(expected_records)

@@ -160,32 +160,8 @@ def test_kill_mid_job_then_cli_resume(modbus_sim, mbkit, tmp_path) -> None:
 
 # --- a GRBL job gated by a Modbus VFD from the machine profile's [spindle] ---------------------------
 
-VFD_JOB = """G21 G91
-G1 X-4 F1200
-M3 S12000
-G1 X-4
-G1 Y-4
-S6000
-G1 Y-4
-M5
-G1 X4
-"""
-
-
-def _move_at(x: float, y: float) -> str:
-    """Which move of VFD_JOB the tool is in the middle of (machine mm), or "stopped" at a corner."""
-    if y == 0 and -8 < x < -4:
-        return "after M3 a"
-    if x == -8 and -4 < y < 0:
-        return "after M3 b"
-    if x == -8 and -8 < y < -4:
-        return "after S6000"
-    if y == -8 and -8 < x < -4:
-        return "after M5"
-    return "first" if y == 0 and -4 < x < 0 else "stopped"
-
-
-def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, tmp_path) -> None:
+def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, mbkit, tmp_path) -> None:
+    VFD_PROGRAM, vfd_move_at = mbkit.VFD_PROGRAM, mbkit.vfd_move_at
     vfd_sim = modbus_sim("rtu", vfd_id=2, time_scale=1.0)          # ramp 200 Hz/s: 12,000 rpm in 1 s
     vfd_url = vfd_sim.url.split("?")[0] + "?baud=115200&id=2&timeout=0.3"
     machine = tmp_path / "vfd-machine.toml"
@@ -193,7 +169,7 @@ def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, tmp_path) ->
                        'y = [-200.0, 0.0]\nz = [-200.0, 0.0]\n\n'
                        f'[spindle]\nvfd = "{vfd_url}"\ntolerance = 0.02\ntimeout = 30\n')
     prog, report = tmp_path / "vfd.nc", tmp_path / "R.json"
-    prog.write_text(VFD_JOB)
+    prog.write_text(VFD_PROGRAM)
     samples: list[tuple[str, float]] = []                           # (which move is under way, VFD rpm)
     with running_simulator(time_scale=20.0) as grbl:
         stop = threading.Event()
@@ -201,7 +177,7 @@ def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, tmp_path) ->
         def sample() -> None:
             while not stop.is_set():
                 x, y, _ = grbl.snapshot().get("mpos", (0.0, 0.0, 0.0))
-                samples.append((_move_at(x, y), vfd_sim.vfd.rpm))
+                samples.append((vfd_move_at(x, y), vfd_sim.vfd.rpm))
                 time.sleep(0.005)
 
         t = threading.Thread(target=sample, daemon=True)
@@ -217,7 +193,7 @@ def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, tmp_path) ->
     assert executed == [(-4, 0), (-8, 0), (-8, -4), (-8, -8), (-4, -8)]   # the sync lines add no motion
     data = json.loads(report.read_text())
     assert data["job_state"] == "finished" and "3 spindle changes" in data["message"], data
-    assert data["lines_acked"] == len(VFD_JOB.splitlines())
+    assert data["lines_acked"] == len(VFD_PROGRAM.splitlines())
     for move, rpm in samples:
         if move in ("after M3 a", "after M3 b"):
             assert rpm == pytest.approx(12000, rel=0.021), (move, rpm)

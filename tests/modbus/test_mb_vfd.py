@@ -17,37 +17,13 @@ from drivers.modbus.spindle_gate import SYNC_LINE, SpindleSegments, VfdGatedMach
 from drivers.modbus.vfd import VfdConfig, VfdSpindle, load_vfd_config
 from simulators.grbl.testing import running_simulator
 
-PROGRAM = """G21 G91
-G1 X-4 F1200
-M3 S12000
-G1 X-4
-G1 Y-4
-S6000
-G1 Y-4
-M5
-G1 X4
-"""
-
-
-def _move_at(x: float, y: float) -> str:
-    """Which move of PROGRAM the tool is in the middle of (machine mm), or "stopped" at a corner."""
-    if y == 0 and -8 < x < -4:
-        return "after M3 a"
-    if x == -8 and -4 < y < 0:
-        return "after M3 b"
-    if x == -8 and -8 < y < -4:
-        return "after S6000"
-    if y == -8 and -8 < x < -4:
-        return "after M5"
-    return "first" if y == 0 and -4 < x < 0 else "stopped"
-
-
 def _lines(text: str) -> list[ProgramLine]:
     return [ProgramLine(t, n) for n, t in enumerate(text.splitlines(), 1) if t]
 
 
-def test_segments_cut_before_each_spindle_change() -> None:
-    segs = SpindleSegments(_lines(PROGRAM))
+def test_segments_cut_before_each_spindle_change(mbkit) -> None:
+    VFD_PROGRAM = mbkit.VFD_PROGRAM
+    segs = SpindleSegments(_lines(VFD_PROGRAM))
     got = []
     while not segs.exhausted:
         got.append([pl.text for pl in segs.segment()])
@@ -71,6 +47,7 @@ def test_spindle_settings_file(tmp_path) -> None:
 
 
 def test_grbl_job_waits_for_the_vfd_at_speed(modbus_sim, mbkit) -> None:
+    VFD_PROGRAM, vfd_move_at = mbkit.VFD_PROGRAM, mbkit.vfd_move_at
     vfd_sim = modbus_sim("rtu", vfd_id=2, time_scale=1.0)          # ramp 200 Hz/s: 12,000 rpm in 1 s
     url = vfd_sim.url.split("?")[0] + "?baud=115200&id=2&timeout=0.3"
     spindle = VfdSpindle(ModbusLink(url), VfdConfig(url, tolerance=0.02, timeout=20.0))
@@ -81,12 +58,12 @@ def test_grbl_job_waits_for_the_vfd_at_speed(modbus_sim, mbkit) -> None:
         def sample() -> None:
             while not stop.is_set():
                 x, y, _ = grbl.snapshot().get("mpos", (0.0, 0.0, 0.0))
-                samples.append((_move_at(x, y), vfd_sim.vfd.rpm))
+                samples.append((vfd_move_at(x, y), vfd_sim.vfd.rpm))
                 time.sleep(0.005)
 
         t = threading.Thread(target=sample, daemon=True)
         t.start()
-        lines = _lines(PROGRAM)
+        lines = _lines(VFD_PROGRAM)
         gate = VfdGatedMachine(GrblMachine(grbl.path), spindle)
         try:
             with MachineController(gate) as ctl:
