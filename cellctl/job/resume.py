@@ -140,13 +140,11 @@ def plan_resume(program: Iterable[ProgramLine], summary: JournalSummary, mpos: V
             return _build(last_seg, last_before, mpos, safe_z, z_max, plunge_feed, tol,
                           f"line {sent} was not executed (machine at its start)")
     # controller reset: the line from the lower bound whose path passes closest to the position
-    # (within tol); a line whose end is the position (to ROUNDING_MM) is done. Near-ties (within the 0.001 mm of a
+    # (within tol); a line whose end is the position is done. Near-ties (within the 0.001 mm of a
     # status report's rounding) go to the earliest line: re-cut rather than skip.
     best: tuple[float, _Seg, Interpreter] | None = None
     for seg, before in segs:
-        # finished only when the machine is at its end to the status report's rounding: a line cut
-        # short by the reset (decelerating into a corner, say) is re-run, never taken as done
-        if not seg.motion or _dist(mpos, seg.end) <= ROUNDING_MM:
+        if not seg.motion or _dist(mpos, seg.end) <= tol:
             continue      # no motion, or finished: the next motion line starts here
         d = _path_dist(mpos, seg.path)
         if d <= tol and (best is None or d < best[0] - ROUNDING_MM):

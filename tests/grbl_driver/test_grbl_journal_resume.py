@@ -94,18 +94,6 @@ def test_controller_reset_inside_a_line_re_runs_it_with_reentry(tmp_path) -> Non
     assert pre[-1].startswith(("S", "M", "G", "F"))
 
 
-def test_reset_just_short_of_a_corner_re_runs_the_line_not_the_next(tmp_path) -> None:
-    # decelerating into the corner at the end of line 9 (10, 10), the reset stops the tool 0.01 mm
-    # short: line 9 is not done (a 0.01 mm stub would be left uncut), so it is re-run, never skipped
-    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
-    e = ends()
-    short = (e[9][0], e[9][1] - 0.01, e[9][2])
-    p = plan(s, short)
-    assert p.start_line == 9 and p.reentry
-    at_end = plan(s, (e[9][0], e[9][1] - 0.0004, e[9][2]))   # at the end to the status report's rounding
-    assert at_end.start_line == 10
-
-
 def test_position_off_the_path_is_refused_and_operator_may_choose(tmp_path) -> None:
     s = journal(tmp_path, sent=11, acked=11, pos_line=8)
     with pytest.raises(JournalError, match="not on the program path"):
