@@ -40,9 +40,25 @@ def journal_acks(journal: Path) -> int:
         return 0
 
 
+#: the resume makes no re-entry move when the tool stands this close to the resume line's start (mm):
+#: the re-run line then starts where the tool stands, on its own path (docs/grbl.md)
+REENTRY_TOL_MM = 0.02
+
+
+def _snap(p: tuple, by_end: dict) -> tuple:
+    """An executed (start, end) whose start lies within REENTRY_TOL_MM of the expected start counts as it."""
+    start, end = p
+    want_start = by_end.get(end)
+    if want_start is not None and max(abs(a - b) for a, b in zip(start, want_start)) <= REENTRY_TOL_MM:
+        return (want_start, end)
+    return p
+
+
 def check_exactly_once(executed: list, expected: list, max_extra: int) -> list:
     want = Counter(expected)
     assert all(c == 1 for c in want.values()), "test program must have unique moves"
+    by_end = {e: s for s, e in expected}
+    executed = [_snap(p, by_end) for p in executed]
     got = Counter(p for p in executed if p in want)
     assert got == want, f"missing {sorted(set(want) - set(got))[:3]} twice {[p for p, c in got.items() if c > 1][:3]}"
     # program order is kept
@@ -106,7 +122,12 @@ def test_controller_reset_mid_job_then_unlock_and_resume_with_reentry(sim_factor
     assert r.returncode == 0, r.stderr
     data = json.loads(rep.read_text())
     assert data["job_state"] == "finished" and "re-running" in data["resume_reason"]
-    extra = check_exactly_once(executed_pairs(sim.executed), motion_pairs(prog), max_extra=4)
+    near = [r for r in sim.executed if r.get("partial")]
+    why = f"resume: {data['resume_reason']}; prelude {data['prelude']}; partial blocks {near}"
+    try:
+        extra = check_exactly_once(executed_pairs(sim.executed), motion_pairs(prog), max_extra=4)
+    except AssertionError as err:
+        raise AssertionError(f"{err}; {why}") from None
     if any(p.startswith("G53G0Z") for p in data["prelude"]):         # stopped inside a line: re-entry
         # the extras: the line cut short by the reset, and the re-entry moves (up, across, down)
         assert 3 <= len(extra) <= 4
