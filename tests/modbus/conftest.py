@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -135,12 +136,50 @@ def vfd_move_at(x: float, y: float) -> str:
     return "first" if y == 0 and -4 < x < 0 else "stopped"
 
 
+@contextlib.contextmanager
+def sample_vfd(grbl: Any, vfd_sim: Any, period: float = 0.005) -> Iterator[list[tuple[str, float]]]:
+    """While the block runs, sample (which VFD_PROGRAM move is under way, VFD rpm) every ``period`` s."""
+    samples: list[tuple[str, float]] = []
+    stop = threading.Event()
+
+    def sample() -> None:
+        while not stop.is_set():
+            x, y, _ = grbl.snapshot().get("mpos", (0.0, 0.0, 0.0))
+            samples.append((vfd_move_at(x, y), vfd_sim.vfd.rpm))
+            time.sleep(period)
+
+    t = threading.Thread(target=sample, daemon=True)
+    t.start()
+    try:
+        yield samples
+    finally:
+        stop.set()
+        t.join(2)
+
+
+def assert_spindle_gated(samples: list[tuple[str, float]]) -> None:
+    """The moves after M3 ran only at 12,000 rpm, after S6000 at 6,000, after M5 stopped; and the
+    stream was seen waiting while the spindle ramped."""
+    for move, rpm in samples:
+        if move in ("after M3 a", "after M3 b"):
+            assert rpm == pytest.approx(12000, rel=0.021), (move, rpm)
+        elif move == "after S6000":
+            assert rpm == pytest.approx(6000, rel=0.021), (move, rpm)
+        elif move == "after M5":
+            assert abs(rpm) <= 30, (move, rpm)
+    assert {m for m, _ in samples} >= {"after M3 a", "after M3 b", "after S6000", "after M5"}
+    assert [rpm for move, rpm in samples if move == "stopped" and 100 < rpm < 11000], \
+        "the stream never waited while the spindle ramped"
+
+
 class Kit:
     """The helpers above, handed to tests as the ``mbkit`` fixture (test modules cannot import conftest)."""
 
     PROGRAM = PROGRAM
     VFD_PROGRAM = VFD_PROGRAM
     vfd_move_at = staticmethod(vfd_move_at)
+    sample_vfd = staticmethod(sample_vfd)
+    assert_spindle_gated = staticmethod(assert_spindle_gated)
     program_lines = staticmethod(program_lines)
     make_program = staticmethod(make_program)
     expected_records = staticmethod(expected_records)

@@ -12,8 +12,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -161,7 +159,7 @@ def test_kill_mid_job_then_cli_resume(modbus_sim, mbkit, tmp_path) -> None:
 # --- a GRBL job gated by a Modbus VFD from the machine profile's [spindle] ---------------------------
 
 def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, mbkit, tmp_path) -> None:
-    VFD_PROGRAM, vfd_move_at = mbkit.VFD_PROGRAM, mbkit.vfd_move_at
+    VFD_PROGRAM = mbkit.VFD_PROGRAM
     vfd_sim = modbus_sim("rtu", vfd_id=2, time_scale=1.0)          # ramp 200 Hz/s: 12,000 rpm in 1 s
     vfd_url = vfd_sim.url.split("?")[0] + "?baud=115200&id=2&timeout=0.3"
     machine = tmp_path / "vfd-machine.toml"
@@ -170,38 +168,15 @@ def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, mbkit, tmp_p
                        f'[spindle]\nvfd = "{vfd_url}"\ntolerance = 0.02\ntimeout = 30\n')
     prog, report = tmp_path / "vfd.nc", tmp_path / "R.json"
     prog.write_text(VFD_PROGRAM)
-    samples: list[tuple[str, float]] = []                           # (which move is under way, VFD rpm)
     with running_simulator(time_scale=20.0) as grbl:
-        stop = threading.Event()
-
-        def sample() -> None:
-            while not stop.is_set():
-                x, y, _ = grbl.snapshot().get("mpos", (0.0, 0.0, 0.0))
-                samples.append((vfd_move_at(x, y), vfd_sim.vfd.rpm))
-                time.sleep(0.005)
-
-        t = threading.Thread(target=sample, daemon=True)
-        t.start()
-        try:
+        with mbkit.sample_vfd(grbl, vfd_sim) as samples:
             run = cellctl("stream", str(prog), "--port", grbl.path, "--machine", str(machine), "--report",
                           str(report), "--quiet", "--no-estimate")
-        finally:
-            stop.set()
-            t.join(2)
         executed = [tuple(r["end"][:2]) for r in grbl.executed if r["mode"] == "G1"]
     assert run.returncode == 0, run.stderr
     assert executed == [(-4, 0), (-8, 0), (-8, -4), (-8, -8), (-4, -8)]   # the sync lines add no motion
     data = json.loads(report.read_text())
     assert data["job_state"] == "finished" and "3 spindle changes" in data["message"], data
     assert data["lines_acked"] == len(VFD_PROGRAM.splitlines())
-    for move, rpm in samples:
-        if move in ("after M3 a", "after M3 b"):
-            assert rpm == pytest.approx(12000, rel=0.021), (move, rpm)
-        elif move == "after S6000":
-            assert rpm == pytest.approx(6000, rel=0.021), (move, rpm)
-        elif move == "after M5":
-            assert abs(rpm) <= 30, (move, rpm)
-    assert {m for m, _ in samples} >= {"after M3 a", "after M3 b", "after S6000", "after M5"}
-    assert [rpm for move, rpm in samples if move == "stopped" and 100 < rpm < 11000], \
-        "the stream never waited while the spindle ramped"
+    mbkit.assert_spindle_gated(samples)
     assert vfd_sim.vfd.rpm == 0                                     # M5: the VFD was told to stop

@@ -3,8 +3,6 @@ stream waits for the spindle to reach speed (GRBL simulator on a pty, VFD on an 
 
 from __future__ import annotations
 
-import threading
-import time
 
 import pytest
 
@@ -47,31 +45,16 @@ def test_spindle_settings_file(tmp_path) -> None:
 
 
 def test_grbl_job_waits_for_the_vfd_at_speed(modbus_sim, mbkit) -> None:
-    VFD_PROGRAM, vfd_move_at = mbkit.VFD_PROGRAM, mbkit.vfd_move_at
+    VFD_PROGRAM = mbkit.VFD_PROGRAM
     vfd_sim = modbus_sim("rtu", vfd_id=2, time_scale=1.0)          # ramp 200 Hz/s: 12,000 rpm in 1 s
     url = vfd_sim.url.split("?")[0] + "?baud=115200&id=2&timeout=0.3"
     spindle = VfdSpindle(ModbusLink(url), VfdConfig(url, tolerance=0.02, timeout=20.0))
-    samples: list[tuple[str, float]] = []                           # (which move is under way, VFD rpm)
     with running_simulator(time_scale=20.0) as grbl:
-        stop = threading.Event()
-
-        def sample() -> None:
-            while not stop.is_set():
-                x, y, _ = grbl.snapshot().get("mpos", (0.0, 0.0, 0.0))
-                samples.append((vfd_move_at(x, y), vfd_sim.vfd.rpm))
-                time.sleep(0.005)
-
-        t = threading.Thread(target=sample, daemon=True)
-        t.start()
         lines = _lines(VFD_PROGRAM)
         gate = VfdGatedMachine(GrblMachine(grbl.path), spindle)
-        try:
-            with MachineController(gate) as ctl:
-                ctl.start(Job(lines=lines, total=len(lines), name="vfd")).result(10)
-                snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=90)
-        finally:
-            stop.set()
-            t.join(2)
+        with mbkit.sample_vfd(grbl, vfd_sim) as samples, MachineController(gate) as ctl:
+            ctl.start(Job(lines=lines, total=len(lines), name="vfd")).result(10)
+            snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=90)
         executed = [tuple(r["end"][:2]) for r in grbl.executed if r["mode"] == "G1"]
     assert snap.job == JOB_FINISHED, snap.message
     assert executed == [(-4, 0), (-8, 0), (-8, -4), (-8, -8), (-4, -8)]   # the sync lines add no motion
@@ -79,17 +62,7 @@ def test_grbl_job_waits_for_the_vfd_at_speed(modbus_sim, mbkit) -> None:
     kinds = [e[0] for e in gate.spindle_events]
     assert kinds == ["segment", "spindle", "at speed", "segment", "spindle", "at speed", "segment",
                      "spindle", "at speed", "segment"]
-    # the moves after M3 ran only with the spindle at 12,000 rpm; after S6000 at 6,000; after M5 stopped
-    for move, rpm in samples:
-        if move in ("after M3 a", "after M3 b"):
-            assert rpm == pytest.approx(12000, rel=0.021), (move, rpm)
-        elif move == "after S6000":
-            assert rpm == pytest.approx(6000, rel=0.021), (move, rpm)
-        elif move == "after M5":
-            assert abs(rpm) <= 30, (move, rpm)
-    assert {m for m, _ in samples} >= {"after M3 a", "after M3 b", "after S6000", "after M5"}
-    spinning_up = [rpm for move, rpm in samples if move == "stopped" and 100 < rpm < 11000]
-    assert spinning_up, "the stream never waited while the spindle ramped"
+    mbkit.assert_spindle_gated(samples)
 
 
 def test_spindle_that_never_reaches_speed_times_out(modbus_sim) -> None:
