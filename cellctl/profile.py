@@ -73,6 +73,38 @@ class Cutter:
 
 
 @dataclass(frozen=True)
+class Material:
+    """The sheet the machine cuts. ``kerf`` mm (None: the cutter's), ``stretch_limit`` % (None: not
+    given), ``sheet`` (width, height) mm (None: the work area), ``sheet_origin`` the sheet's front-left
+    corner in work coordinates (mm)."""
+
+    kerf: float | None = None
+    stretch_limit: float | None = None
+    sheet: tuple[float, float] | None = None
+    sheet_origin: tuple[float, float] = (0.0, 0.0)
+
+
+def _material(d: dict[str, Any], source: str) -> Material:
+    unknown = set(d) - {"kerf", "stretch_limit", "sheet", "sheet_origin"}
+    if unknown:
+        raise ConfigError(f"{source}: unknown key(s) in [material]: {', '.join(sorted(unknown))}")
+    sheet = d.get("sheet")
+    if sheet is not None and not (isinstance(sheet, list) and len(sheet) == 2
+                                  and all(isinstance(v, (int, float)) and v > 0 for v in sheet)):
+        raise ConfigError(f"{source}: material.sheet: expected [width, height] in mm, got {sheet!r}")
+    origin = d.get("sheet_origin", [0.0, 0.0])
+    if not (isinstance(origin, list) and len(origin) == 2 and all(isinstance(v, (int, float)) for v in origin)):
+        raise ConfigError(f"{source}: material.sheet_origin: expected [x, y] in mm, got {origin!r}")
+    for key in ("kerf", "stretch_limit"):
+        if key in d and (not isinstance(d[key], (int, float)) or d[key] < 0):
+            raise ConfigError(f"{source}: material.{key}: expected a number >= 0, got {d[key]!r}")
+    return Material(None if "kerf" not in d else float(d["kerf"]),
+                    None if "stretch_limit" not in d else float(d["stretch_limit"]),
+                    None if sheet is None else (float(sheet[0]), float(sheet[1])),
+                    (float(origin[0]), float(origin[1])))
+
+
+@dataclass(frozen=True)
 class MachineProfile:
     """Everything the CAM and streaming stages need to know about one machine."""
 
@@ -88,6 +120,7 @@ class MachineProfile:
     cutter: Cutter = field(default_factory=Cutter)
     #: optional ``[spindle]`` table, e.g. ``vfd = "rtu:///dev/ttyUSB1?baud=19200&id=2"`` (read by drivers.modbus)
     spindle: dict[str, Any] = field(default_factory=dict)
+    material: Material = field(default_factory=Material)
     source: str = "<built-in>"
 
     def to_machine(self, work_point: tuple[float, float, float] | list[float]) -> tuple[float, float, float]:
@@ -137,7 +170,7 @@ def _pair(value: Any, what: str) -> tuple[float, float]:
 def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachineProfile:
     """Build a profile from parsed TOML; missing keys take the defaults, unknown ones are errors."""
     base = MachineProfile()
-    known = {"machine", "envelope", "work", "kinematics", "cutter", "spindle"}
+    known = {"machine", "envelope", "work", "kinematics", "cutter", "spindle", "material"}
     unknown = set(data) - known
     if unknown:
         raise ConfigError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}")
@@ -172,6 +205,7 @@ def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachinePr
             kinematics=kin,
             cutter=cut,
             spindle=dict(data.get("spindle", {})),
+            material=_material(data.get("material", {}), source),
             source=source,
         )
     except TypeError as err:  # unknown key in [cutter]
@@ -195,5 +229,5 @@ def load_profile(path: str | Path | None = None) -> MachineProfile:
     return profile_from_dict(data, source)
 
 
-__all__ = ["Envelope", "Kinematics", "Cutter", "MachineProfile", "load_profile", "profile_from_dict",
+__all__ = ["Envelope", "Kinematics", "Cutter", "Material", "MachineProfile", "load_profile", "profile_from_dict",
            "CUTTER_MODES", "CONTROLLERS"]

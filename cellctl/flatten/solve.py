@@ -20,6 +20,7 @@ import scipy.sparse.linalg as spla
 from cellctl.errors import GeometryError
 from cellctl.flatten.energy import Energy
 from cellctl.flatten.metrics import DistortionRow, distortion_row
+from cellctl.progress import report as report_progress
 
 
 @dataclass(frozen=True)
@@ -212,6 +213,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         x, r, cost = xn, rn, cn
         mu = max(mu / 10.0, 1e-12)
         out.rows.append(distortion_row(energy, x, it))
+        report_progress("flatten", **out.rows[-1].as_dict(), max_iter=options.max_iter)
         if decrease < options.ftol:
             break
     out.x = x

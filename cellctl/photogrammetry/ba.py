@@ -20,6 +20,7 @@ import scipy.linalg
 from threadpoolctl import threadpool_limits
 
 from cellctl.errors import GeometryError
+from cellctl.progress import report as report_progress
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES, ProjectionModel
 from cellctl.photogrammetry.robust import loss_terms
 from cellctl.photogrammetry.schur import (SchurStructure, by_camera, by_point, camera_pair_blocks, from_camera,
@@ -369,6 +370,7 @@ def _solve(prob: BAProblem, opts: BAOptions) -> BAResult:
             decrease = cost - new_cost
             cams, pts, intr, cost = nc_, np_, ni_, new_cost
             history.append(cost)
+            report_progress("ba", ba_iteration=it, cost=cost, max_iterations=opts.max_iterations)
             mu = mu / max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             if decrease <= opts.function_tolerance * cost:

@@ -1,0 +1,111 @@
+"""create_job: a new job folder from a folder of frames, a live camera or a simulated scene."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from cellctl.cell import jobfile as J
+from cellctl.cell import manifest as M
+from cellctl.cell.job import CellJob
+from cellctl.errors import CaptureError, CellError, ConfigError
+from cellctl.fsio import atomic_write_bytes, atomic_write_text
+
+SIM_DEFAULTS = {"views": 24, "seed": 0, "resolution": [3072, 2048], "calib_views": 12}
+
+
+def create_job(path: Path, *, frames: Path | None = None, camera: str | None = None, sim: str | None = None,
+               machine: Path | None = None, camera_cal: Path | None = None, grab: int = 24,
+               interval_s: float | None = None, sim_options: dict[str, Any] | None = None,
+               wait_key: Callable[[int], bool] | None = None) -> CellJob:
+    """Make JOB/ with job.toml, machine.toml, frames/ and frames.json (and camera.json when given).
+
+    ``sim``: render the synthetic scene (``grab`` views; ``sim_options`` any of views, seed,
+    resolution [w, h], calib_views, dot_pitch, dot_radius). ``camera``: grab ``grab`` frames every
+    ``interval_s`` s, or on ``wait_key(k)`` (the CLI's Enter key). Nothing is left behind on failure.
+    """
+    from cellctl.profile import load_profile
+
+    root = Path(path)
+    if sum(x is not None for x in (frames, camera, sim)) != 1:
+        raise ConfigError("give exactly one source: frames, camera or sim")
+    J.check_new_folder(root)
+    profile = load_profile(machine)  # refuse a bad profile before anything is written
+    if camera_cal is not None and not Path(camera_cal).is_file():
+        raise ConfigError(f"{camera_cal}: camera calibration not found")
+    existed = root.exists()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        fdir = root / J.FRAMES
+        if frames is not None:
+            J.copy_frames(Path(frames), fdir)
+            source: dict[str, Any] = {"kind": "frames", "path": str(Path(frames).resolve())}
+        elif sim is not None:
+            source = _simulate(sim, fdir, grab, sim_options or {})
+        else:
+            source = _grab(str(camera), fdir, grab, interval_s, wait_key)
+        if machine is not None:
+            shutil.copyfile(machine, root / J.MACHINE_TOML)
+        else:
+            from importlib import resources
+
+            atomic_write_text(root / J.MACHINE_TOML, resources.files("cellctl.profiles").joinpath("default.toml").read_text())
+        if camera_cal is not None:
+            shutil.copyfile(camera_cal, root / J.CAMERA_JSON)
+            source["camera_cal"] = str(Path(camera_cal).resolve())
+        import json
+
+        atomic_write_text(root / J.FRAMES_JSON, json.dumps(J.index_frames(root), indent=1) + "\n")
+        J.write_job_toml(root, J.default_document(profile, source))
+        M.save(root, {"version": 1, "stages": {}})
+    except BaseException:
+        if existed:
+            for p in root.iterdir():
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        else:
+            shutil.rmtree(root, ignore_errors=True)
+        raise
+    return CellJob(root)
+
+
+def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[str, Any]:
+    from simulators.camera.scenes import SCENES
+    from simulators.camera.simulator import SimSettings, simulate
+
+    if scene not in SCENES:
+        raise ConfigError(f"--sim {scene}: no such scene (scenes: {', '.join(sorted(SCENES))})")
+    unknown = set(opts) - {"views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radius", "spurious"}
+    if unknown:
+        raise ConfigError(f"sim options: unknown {', '.join(sorted(unknown))}")
+    settings = {**SIM_DEFAULTS, "views": views, **opts}
+    sim = SimSettings(scene=scene, views=int(settings["views"]), seed=int(settings["seed"]),
+                      resolution=tuple(settings["resolution"]), calib_views=int(settings["calib_views"]),
+                      **{k: float(settings[k]) for k in ("dot_pitch", "dot_radius", "spurious") if k in settings})
+    simulate(out, sim)
+    return {"kind": "sim", "scene": scene, **{k: v if not isinstance(v, tuple) else list(v) for k, v in settings.items()}}
+
+
+def _grab(source: str, out: Path, count: int, interval_s: float | None,
+          wait_key: Callable[[int], bool] | None) -> dict[str, Any]:
+    import cv2
+
+    from drivers.camera.grab import grab_frames
+
+    if count < 1:
+        raise ConfigError(f"--grab {count}: give at least 1 frame")
+    if interval_s is None and wait_key is None:
+        raise ConfigError("a live camera grabs on a key or at an interval: give --interval SECONDS")
+    out.mkdir(parents=True, exist_ok=True)
+    n = 0
+    for frame in grab_frames(source, count, interval_s, wait_key):
+        ok, buf = cv2.imencode(".png", frame.image)
+        if not ok:
+            raise CaptureError(f"{source}: frame {frame.name} could not be encoded")
+        atomic_write_bytes(out / f"{frame.name}.png", buf.tobytes())
+        n += 1
+    if n == 0:
+        raise CellError(f"{source}: no frame grabbed")
+    return {"kind": "camera", "source": source, "grabbed": n,
+            **({"interval_s": interval_s} if interval_s is not None else {"trigger": "key"})}

@@ -1,0 +1,25 @@
+"""flatten: develop the measured surface into the cutting pattern (``cellctl flatten``): pattern.dxf,
+the Table-2 report (one row per iteration, streamed as progress), the distortion map, the flat mesh."""
+
+from __future__ import annotations
+
+import json
+
+from cellctl.cell.steps._cli import call
+
+
+def run(ctx) -> dict:  # type: ignore[no-untyped-def]
+    p = ctx.params
+    extra = ["--stretch-limit", f"{p['stretch_limit']}%"] if p["stretch_limit"] > 0 else []
+    call("flatten", ctx.job.artefact("reconstruct", "points").parent, "-o", ctx.output("pattern"),
+         "--report", ctx.output("report"), "--map", ctx.output("map"), "--flat-mesh", ctx.output("flat_mesh"),
+         "--grid", p["grid"], "--angle-weight", p["angle_weight"], "--curve-weight", p["curve_weight"],
+         "--max-iter", p["max_iter"], "--tolerance", p["tolerance"], "--min-height", p["min_height"], *extra)
+    rep = json.loads(ctx.output("report").read_text())
+    fin = rep["final"]
+    fig = {"iterations": len(rep["iterations"]) - 1, "size_mm": [round(v, 2) for v in rep["size_mm"]],
+           "distance_mean_pct": fin["dist_mean"], "distance_max_pct": fin["dist_max"],
+           "angle_mean_pct": fin["angle_mean"], "area_change_pct": rep.get("area_change_pct")}
+    if "stretch" in rep:
+        fig["stretch_exceeded"] = bool(rep["stretch"]["exceeded"])
+    return fig
