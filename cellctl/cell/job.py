@@ -75,7 +75,7 @@ class CellJob:
         return out
 
     def set_param(self, stage: str, name: str, raw: str) -> Any:
-        value = P.parse(_stage_name(stage), name, raw)
+        value = P.parse(stage, name, raw)  # ParamError for an unknown stage or name too
         with self._locked_toml():
             doc = self.doc()
             if name in P.MATERIAL:

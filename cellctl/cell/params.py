@@ -126,9 +126,13 @@ def parse(stage: str, name: str, raw: Any) -> Any:
             else:
                 raise ValueError(f"{raw!r} is not yes/no")
         elif s.kind == "int":
-            if isinstance(text, float) and not text.is_integer():
+            try:
+                num = float(text)
+            except ValueError:
+                raise ValueError(f"{raw!r} is not a whole number") from None
+            if not num.is_integer():
                 raise ValueError(f"{raw!r} is not a whole number")
-            value = int(text)
+            value = int(num)
         elif s.kind == "float":
             value = float(text)
             if value != value or value in (float("inf"), float("-inf")):
@@ -140,7 +144,7 @@ def parse(stage: str, name: str, raw: Any) -> Any:
         else:
             value = str(text)
     except (TypeError, ValueError) as err:
-        msg = str(err) if "is not" in str(err) else f"{raw!r} is not a {s.kind}"
+        msg = str(err) if "is not" in str(err) else f"{raw!r} is not a {'number' if s.kind == 'float' else s.kind}"
         raise ParamError(stage, name, msg) from None
     if s.kind in ("int", "float"):
         if s.minimum is not None and value < s.minimum:

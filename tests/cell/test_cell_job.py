@@ -1,0 +1,149 @@
+"""The job folder, its parameters and the stage graph's staleness (cellctl.cell)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import threading
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cellctl.cell import STAGES, ParamError, RunCancelled, create_job, open_job
+from cellctl.errors import CellError, ConfigError
+
+from .conftest import TABLE, cellctl, hashes, states
+
+
+def sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def test_job_new_copies_frames_with_exif_profile_and_material(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    (src / "calibration").mkdir(parents=True)
+    rng = np.random.default_rng(1)
+    for i in range(3):
+        im = Image.fromarray(rng.integers(0, 255, (60, 80, 3), dtype=np.uint8))
+        exif = Image.Exif()
+        exif[0x920A] = 35.0 + i             # FocalLength, mm
+        im.save(src / f"v{i}.jpg", exif=exif)
+    Image.fromarray(np.zeros((60, 80), np.uint8)).save(src / "calibration" / "c0.png")
+    (src / "notes.txt").write_text("not a frame")
+    out = cellctl("job", "new", tmp_path / "job", "--frames", src, "--machine", TABLE)
+    assert "3 frames" in out.stdout
+    job = tmp_path / "job"
+    for i in range(3):
+        assert sha(job / "frames" / f"v{i}.jpg") == sha(src / f"v{i}.jpg")   # byte copy: EXIF kept
+    assert sha(job / "frames" / "calibration" / "c0.png") == sha(src / "calibration" / "c0.png")
+    assert not (job / "frames" / "notes.txt").exists()
+    index = json.loads((job / "frames.json").read_text())
+    assert [index["views"][f"v{i}.jpg"]["exif_focal_mm"] for i in range(3)] == [35.0, 36.0, 37.0]
+    assert index["views"]["v1.jpg"]["sha256"] == sha(src / "v1.jpg")
+    assert (job / "machine.toml").read_bytes() == TABLE.read_bytes()
+    doc = tomllib.loads((job / "job.toml").read_text())
+    prof = tomllib.loads(TABLE.read_text())["material"]
+    assert doc["material"] == {"kerf": prof["kerf"], "stretch_limit": prof["stretch_limit"],
+                               "sheet_width": prof["sheet"][0], "sheet_height": prof["sheet"][1],
+                               "sheet_origin_x": prof["sheet_origin"][0], "sheet_origin_y": prof["sheet_origin"][1]}
+    j = open_job(job)
+    for stage in STAGES:   # every parameter written out with its default
+        written = {**doc["stages"][stage], **{k: v for k, v in doc["material"].items()}}
+        for spec in j.param_specs(stage):
+            assert spec.name in written, f"{stage}.{spec.name} not in job.toml"
+    from cellctl.commands.flatten import DEFAULT_POINTS_GRID
+
+    assert doc["stages"]["flatten"]["grid"] == "x".join(map(str, DEFAULT_POINTS_GRID))
+    assert [f.name for f in j.frames()] == ["v0.jpg", "v1.jpg", "v2.jpg"]
+    assert all(s.state == "never" for s in j.status())
+    bad = cellctl("job", "new", job, "--frames", src, check=False)
+    assert bad.returncode != 0 and "already a job folder" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_set_param_parses_validates_and_writes(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    src.mkdir()
+    job = create_job(tmp_path / "job", frames=src)
+    assert job.set_param("cam", "kerf", "0.25") == 0.25
+    assert tomllib.loads((job.root / "job.toml").read_text())["material"]["kerf"] == 0.25
+    assert job.params("cam")["kerf"] == 0.25
+    assert job.set_param("calibrate", "reject", "no") is False
+    assert open_job(job.root).params("calibrate")["reject"] is False
+    for stage, name, raw, why in [("cam", "kerf", "-1", "below the minimum"), ("cam", "kerf", "wide", "not a number"),
+                                  ("model", "smooth", "cubic", "not one of"), ("flatten", "grid", "40", "NxM"),
+                                  ("cam", "nope", "1", "no such parameter"), ("mill", "x", "1", "no such stage"),
+                                  ("reconstruct", "min_views", "2.5", "whole number")]:
+        with pytest.raises(ParamError, match=why) as info:
+            job.set_param(stage, name, raw)
+        assert (info.value.stage, info.value.name) == (stage, name)
+    assert job.params("cam")["kerf"] == 0.25          # a refused value changes nothing
+    with pytest.raises(CellError, match="not a cellctl job folder"):
+        open_job(tmp_path / "src")
+
+
+def test_kerf_reruns_cam_and_cut_only_threshold_from_reconstruct(job: Path) -> None:
+    j = open_job(job)
+    assert states(job) == {**{s: "fresh" for s in STAGES[:-1]}, "cut": "never"}
+    before = hashes(job)
+    j.set_param("cam", "kerf", "0.4")
+    assert states(job) == {**{s: "fresh" for s in STAGES[:5]}, "cam": "stale", "cut": "never"}
+    ran: list[str] = []
+    j.run(until="cam", progress=lambda ev: ran.append(ev.stage) if ev.message == "started" else None)
+    assert ran == ["cam"]
+    after = hashes(job)
+    assert before["cam/pattern.nc"] != after["cam/pattern.nc"]
+    assert all(before[k] == after[k] for k in before if not k.startswith("cam/"))
+    assert json.loads((job / "cam" / "cam.json").read_text())["kerf_mm"] == 0.4
+    j.set_param("reconstruct", "dot_min_contrast", "18")
+    st = states(job)
+    assert [st[s] for s in STAGES] == ["fresh", "fresh", "stale", "stale", "stale", "stale", "never"]
+    j.set_param("reconstruct", "dot_min_contrast", "20")
+    assert states(job)["reconstruct"] == "fresh"       # back to the recorded parameters: fresh again
+    j.exclude_frame("view_001.png")
+    st = states(job)
+    assert st["calibrate"] == "stale" and st["reconstruct"] == "stale"
+    assert [f.excluded for f in j.frames()] == [f.name == "view_001.png" for f in j.frames()]
+    with pytest.raises(ConfigError, match="no frame"):
+        j.exclude_frame("view_999.png")
+
+
+def test_progress_streams_table2_rows_and_ba_iterations(job: Path) -> None:
+    j = open_job(job)
+    events = []
+    j.run(until="flatten", force=["reconstruct", "flatten"], progress=events.append)
+    ba = [e.data for e in events if e.stage == "reconstruct" and "ba_iteration" in e.data]
+    assert ba and all(isinstance(d["cost"], float) and d["ba_iteration"] >= 1 for d in ba)
+    rows = [e.data for e in events if e.stage == "flatten" and "iteration" in e.data]
+    table2 = json.loads((job / "flatten" / "flatten.json").read_text())["iterations"][1:]
+    assert [r["iteration"] for r in rows] == [r["iteration"] for r in table2]
+    for got, want in zip(rows, table2):
+        assert got["distance_mean"] == pytest.approx(want["dist_mean"])
+        assert got["angle_max"] == pytest.approx(want["angle_max"])
+        assert got["total"] == pytest.approx(want["total"])
+    frames = j.frames()
+    det = json.loads((job / "reconstruct" / "detections.json").read_text())["frames"]
+    assert [f.dots for f in frames] == [len(d["dots"]) for d in det]
+    assert all(f.view_error_px is not None and f.view_error_px < 1.0 for f in frames)
+
+
+def test_cancel_leaves_the_job_as_before(job: Path) -> None:
+    j = open_job(job)
+    before_man = (job / "manifest.json").read_text()
+    before = hashes(job)
+    cancel = threading.Event()
+
+    def on(ev) -> None:  # type: ignore[no-untyped-def]
+        if ev.stage == "reconstruct" and "ba_iteration" in ev.data:
+            cancel.set()
+
+    with pytest.raises(RunCancelled):
+        j.run(force=["reconstruct"], progress=on, cancel=cancel)
+    assert (job / "manifest.json").read_text() == before_man
+    assert hashes(job) == before
+    assert all(json.loads((job / "manifest.json").read_text())["stages"][s]["ok"]["outputs"] for s in STAGES[:-1])
+    assert not any((job / ".staging").iterdir())
+    assert states(job)["reconstruct"] == "fresh"
