@@ -140,7 +140,7 @@ class CellJob:
         man = manifest if manifest is not None else self.manifest()
         g = GRAPH[stage]
         parts: dict[str, Any] = {"stage": stage, "params": self.params(stage),
-                                 "upstream": {u: man["stages"].get(u, {}).get("outputs") for u in g.needs}}
+                                 "upstream": {u: (man["stages"].get(u, {}).get("ok") or {}).get("outputs") for u in g.needs}}
         if "frames" in g.inputs:
             parts["frames"] = [self._index(), self.excluded()]
         if "camera_cal" in g.inputs:

@@ -92,7 +92,12 @@ def grbl_sim(tmp: Path, time_scale: float = 20.0) -> Iterator[tuple[Path, Path]]
 
         o = load_profile(TABLE).work_origin
         cellctl("machine", "jog", "--port", tty, "--machine", TABLE, "-x", o[0], "-y", o[1], "-z", o[2], "--feed", 12000)
-        cellctl("machine", "zero", "--port", tty, "--machine", TABLE)
+        for _ in range(60):   # the jog may still be running at a slow time scale
+            if cellctl("machine", "zero", "--port", tty, "--machine", TABLE, check=False).returncode == 0:
+                break
+            time.sleep(0.5)
+        else:
+            raise AssertionError("could not zero the simulator at the work origin")
         yield tty, log
     finally:
         sim.send_signal(signal.SIGINT)
@@ -109,11 +114,12 @@ def executed_moves(log: Path) -> list[tuple[float, float, float]]:
     return [tuple(r["end"]) for r in recs if r["mode"] in ("G0", "G1", "G2", "G3")]
 
 
-def program_ends(program: Path, origin) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
-    """Machine end points of the program's motion blocks (cellctl.gcode, independent of the streamer)."""
+def program_ends(program: Path, origin, start=None) -> list[tuple[float, float, float]]:  # type: ignore[no-untyped-def]
+    """Machine end points of the program's motion blocks (cellctl.gcode, independent of the streamer),
+    run from machine position ``start`` (default: the work origin)."""
     from cellctl.gcode import Interpreter, clean_line
 
-    it = Interpreter(position=tuple(origin), wcs={"G54": tuple(origin)})
+    it = Interpreter(position=tuple(start or origin), wcs={"G54": tuple(origin)})
     out = []
     for n, raw in enumerate(program.read_text().splitlines(), 1):
         line = clean_line(raw)

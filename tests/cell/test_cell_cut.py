@@ -1,0 +1,96 @@
+"""The cut stage on the GRBL simulator (a real pty): dry run first, the cut only with --cut and
+only once, a changed program gets a new dry run, the pattern placed on the sheet; the executed-
+block log of the simulator is the ground truth."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cellctl.cell import open_job
+from cellctl.profile import load_profile
+
+from .conftest import CELLCTL, TABLE, cellctl, executed_moves, grbl_sim, program_ends, states
+
+ORIGIN = load_profile(TABLE).work_origin
+
+
+def same(got, want, tol: float = 0.002) -> bool:  # type: ignore[no-untyped-def]
+    return len(got) == len(want) and bool(np.all(np.abs(np.asarray(got) - np.asarray(want)) <= tol))
+
+
+@pytest.mark.slow
+def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path, tmp_path: Path) -> None:
+    with grbl_sim(tmp_path) as (tty, log):
+        j = open_job(job)
+        j.set_param("cut", "port", str(tty))
+        j.set_param("cut", "executed_log", str(log))
+        jogged = len(executed_moves(log))
+        cellctl("run", job, "--quiet")
+        dry = json.loads((job / "cut" / "dry-run.json").read_text())
+        from drivers.grbl.program import program_checksum
+
+        assert dry["passed"] and dry["sha256"] == program_checksum(job / "cam" / "pattern.nc")
+        assert len(executed_moves(log)) == jogged                        # check mode moved nothing
+        assert open_job(job).status()[-1].figures["mode"] == "dry-run"
+        cellctl("run", job, "--cut", "--quiet")
+        want = program_ends(job / "cam" / "pattern.nc", ORIGIN)
+        moves = executed_moves(log)
+        assert same(moves[jogged:], want), "the executed blocks are not the program's"
+        out = cellctl("run", job, "--cut")                              # fresh: not cut twice
+        assert "cut: fresh, skipped" in out.stderr
+        assert len(executed_moves(log)) == len(moves)
+        # the program changes (kerf): cam reruns, and the cut needs a new dry run before it cuts
+        j.set_param("cam", "kerf", "1.0")
+        assert states(job)["cut"] == "stale"
+        cellctl("run", job, "--cut", "--quiet")
+        dry2 = json.loads((job / "cut" / "dry-run.json").read_text())
+        assert dry2["sha256"] == program_checksum(job / "cam" / "pattern.nc") != dry["sha256"]
+        want2 = program_ends(job / "cam" / "pattern.nc", ORIGIN, start=moves[-1])
+        assert same(executed_moves(log)[len(moves):], want2)
+    # placed on the sheet: every move inside it, the margin kept
+    cam = json.loads((job / "cam" / "cam.json").read_text())["placement"]
+    x0, y0, x1, y1 = cam["sheet"]
+    xy = np.asarray(want2)[:, :2] - np.asarray(ORIGIN[:2])
+    assert xy[:, 0].min() >= x0 + 10 - 1e-6 - 0.5 - 2.0 and xy[:, 1].min() >= y0 + 10 - 1e-6 - 0.5 - 2.0
+    assert xy[:, 0].max() <= x1 and xy[:, 1].max() <= y1
+    assert xy[:, 0].min() <= x0 + 10 + 0.5 + 2.0 + 1e-6        # moved to the sheet's corner, not left where it was
+
+
+@pytest.mark.slow
+def test_a_cut_killed_midway_resumes_exactly_once(job: Path, tmp_path: Path) -> None:
+    with grbl_sim(tmp_path, time_scale=5.0) as (tty, log):
+        j = open_job(job)
+        j.set_param("cut", "port", str(tty))
+        cellctl("run", job, "--quiet")                                  # the dry run
+        jogged = len(executed_moves(log))
+        proc = subprocess.Popen([*CELLCTL, "run", str(job), "--cut", "--quiet"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        journal = job / "cut-journal" / "journal.log"
+        t0 = time.monotonic()
+        while not (journal.is_file() and journal.read_text().count("\nA ") >= 40):   # 40 lines acknowledged
+            assert proc.poll() is None and time.monotonic() - t0 < 120, "the cut ended before it was killed"
+            time.sleep(0.02)
+        proc.kill()
+        proc.wait(10)
+        assert sum(1 for x in journal.read_text().splitlines() if x.startswith("A ")) < 200
+        assert states(job)["cut"] == "fresh"                          # the dry run's record, untouched
+        assert (job / "cut-journal" / "journal.log").is_file()
+        time.sleep(1.0)
+        cellctl("run", job, "--cut", "--quiet", timeout=600)
+        fig = open_job(job).status()[-1].figures
+        assert fig["mode"] == "cut" and fig["resumed"] is True and fig["cut"] == "finished"
+        want = program_ends(job / "cam" / "pattern.nc", ORIGIN)
+        moves = executed_moves(log)[jogged:]
+        # every programmed end point reached; none of the cut repeated beyond one re-entry
+        got = np.asarray(moves)
+        for p in want:
+            assert np.min(np.max(np.abs(got - np.asarray(p)), axis=1)) <= 0.002, f"never reached {p}"
+        assert len(moves) <= len(want) + 4, f"{len(moves)} moves for {len(want)} programmed: something ran twice"
+        cellctl("run", job, "--cut", "--quiet")
+        assert len(executed_moves(log)) == jogged + len(moves)          # and never again
