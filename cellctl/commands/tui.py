@@ -16,8 +16,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from cellctl.errors import ConfigError, EnvelopeError
-from cellctl.machine import Job, MachineController
-from cellctl.machine.grbl import GrblMachine
+from cellctl.machine import Job, MachineBackend, MachineController
+from cellctl.machine.factory import open_backend
 from cellctl.machine.preflight import preflight
 from cellctl.profile import MachineProfile, load_profile
 from drivers.grbl.program import read_program
@@ -27,14 +27,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tui", help="terminal UI: watch and drive the machine and its job",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("program", nargs="?", help="G-code program to run with 's'")
-    p.add_argument("--port", help="device path, pty path or pyserial URL (default: the machine profile's)")
+    p.add_argument("--port", help="device path, pty path or pyserial URL; tcp:// or rtu:// for a Modbus cutter "
+                                  "(default: the machine profile's)")
     p.add_argument("--baud", type=int, help="baud rate (default: the machine profile's)")
     p.add_argument("--machine", help="machine profile TOML (its envelope wins over the controller's $130-$132)")
     p.add_argument("--jog-feed", type=float, default=500.0, help="jog feed, mm/min")
     p.set_defaults(func=run)
 
 
-def job_maker(ctl: MachineController, machine: GrblMachine, profile: MachineProfile,
+def job_maker(ctl: MachineController, machine: MachineBackend, profile: MachineProfile,
               keep_envelope: bool) -> Callable[[Path], Job]:
     """Build jobs after pre-flight against the controller's settings ($$), offsets ($#) and position.
 
@@ -43,14 +44,12 @@ def job_maker(ctl: MachineController, machine: GrblMachine, profile: MachineProf
     """
 
     def make(path: Path) -> Job:
-        offsets = ctl.submit(lambda: (machine.read_info(), machine.link.offsets())[1]).result(30)  # type: ignore[union-attr]
-        prof = profile.with_grbl_settings(machine.settings)
+        info = ctl.submit(machine.machine_info).result(30)
+        prof = profile.with_grbl_settings(info.settings) if info.settings else profile
         if keep_envelope:
             prof = replace(prof, envelope=profile.envelope)
-        wcs = {k: v for k, v in offsets.items() if k.startswith("G5")}
         start = ctl.snapshot().mpos or (0.0, 0.0, 0.0)
-        pre = preflight(read_program(path), prof.envelope, prof.kinematics, wcs=wcs,
-                        g92=offsets.get("G92", (0.0, 0.0, 0.0)), start=start)
+        pre = preflight(read_program(path), prof.envelope, prof.kinematics, wcs=info.wcs, g92=info.g92, start=start)
         if not pre.ok:
             raise EnvelopeError(pre.envelope_message(str(path)), line=pre.envelope[0].line)
         return Job(lines=read_program(path), total=pre.lines_total, name=path.name,
@@ -66,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     program = Path(args.program) if args.program else None
     if program is not None and not program.is_file():
         raise ConfigError(f"{program}: no such G-code file")
-    machine = GrblMachine(args.port or profile.port, args.baud or profile.baud, rx_size=profile.rx_buffer)
+    machine = open_backend(profile, url=args.port, baud=args.baud)
     ctl = MachineController(machine)
     app = CellApp(ctl, program=program, make_job=job_maker(ctl, machine, profile, args.machine is not None),
                   jog_feed=args.jog_feed)

@@ -44,10 +44,16 @@ class MachineController:
     def open(self) -> MachineSnapshot:
         """Connect (on the caller's thread, so errors surface here), then start the loop thread."""
         self.backend.connect()
+        self._stop.clear()
         self._publish()
         self._thread = threading.Thread(target=self._run, name="machine-controller", daemon=True)
         self._thread.start()
         return self.snapshot()
+
+    @property
+    def is_open(self) -> bool:
+        """True while the loop thread runs (between :meth:`open` and :meth:`close`)."""
+        return self._thread is not None and self._thread.is_alive() and not self._stop.is_set()
 
     def close(self) -> None:
         self._stop.set()

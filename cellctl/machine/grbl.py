@@ -18,10 +18,12 @@ import re
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import asdict
+from typing import Any
 
 from cellctl.errors import ConfigError, DeviceError, DeviceTimeout, LinkLost
 from cellctl.gcode import GRBL_ALARMS, GRBL_ERRORS
-from cellctl.machine.backend import MachineBackend
+from cellctl.machine.backend import MachineBackend, MachineInfo
 from cellctl.machine.overrides import OverrideStepper
 from cellctl.machine.snapshot import (JOB_ALARM, JOB_ENDED, JOB_ERROR, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST,
                                       JOB_NONE, JOB_RUNNING, JOB_STOPPED, AlarmInfo, Job, JobError,
@@ -61,6 +63,8 @@ def alarm_text(code: int | None) -> str:
 
 class GrblMachine(MachineBackend):
     """One Grbl 1.1 controller reached by a port path or URL (or a link factory for tests)."""
+
+    kind = "grbl"
 
     def __init__(self, url: str, baud: int = 115200, rx_size: int = 128, poll_hz: float = 5.0,
                  status_timeout: float = 3.0, lost_ok_s: float = 2.0, banner_wait: float = 0.3,
@@ -129,6 +133,16 @@ class GrblMachine(MachineBackend):
         if ver:
             self.version = ver.split(":")[0]
         self.settings = link.settings()
+
+    def machine_info(self) -> MachineInfo:
+        """``$I``, ``$$`` and ``$#``: firmware, settings and the work offsets (machine mm)."""
+        self.read_info()
+        offsets = self._need_link().offsets()
+        return MachineInfo(self.version, dict(self.settings), {k: v for k, v in offsets.items() if k.startswith("G5")},
+                           offsets.get("G92", (0.0, 0.0, 0.0)))
+
+    def report_extras(self) -> dict[str, Any]:
+        return {"alarms": [asdict(a) for a in self._alarms], "events": list(self._events)}
 
     def _need_link(self) -> GrblLink:
         if self.link is None or self._link_state != "connected":

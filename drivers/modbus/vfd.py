@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cellctl.errors import ConfigError, DeviceTimeout
 from cellctl.tomlfile import read_toml
@@ -33,19 +34,23 @@ class VfdConfig:
 def load_vfd_config(path: str | Path) -> VfdConfig | None:
     """The ``[spindle]`` table of a TOML file (``vfd = "rtu://...?id=2"``); None when it has none."""
     data, _ = read_toml(path, "spindle settings")
-    sec = data.get("spindle")
+    return vfd_config(data.get("spindle") or {}, str(path))
+
+
+def vfd_config(sec: dict[str, Any], source: str = "<dict>") -> VfdConfig | None:
+    """A VFD config from a parsed ``[spindle]`` table; None when it names no ``vfd``."""
     if not sec or "vfd" not in sec:
         return None
     unknown = set(sec) - {"vfd", "rpm_per_hz", "tolerance", "min_rpm", "timeout"}
     if unknown:
-        raise ConfigError(f"{path}: [spindle] unknown key(s) {', '.join(sorted(unknown))}")
+        raise ConfigError(f"{source}: [spindle] unknown key(s) {', '.join(sorted(unknown))}")
     try:
         cfg = VfdConfig(str(sec["vfd"]), float(sec.get("rpm_per_hz", 60.0)), float(sec.get("tolerance", 0.03)),
                         float(sec.get("min_rpm", 30.0)), float(sec.get("timeout", 20.0)))
     except (TypeError, ValueError) as err:
-        raise ConfigError(f"{path}: [spindle] bad value: {err}") from err
+        raise ConfigError(f"{source}: [spindle] bad value: {err}") from err
     if cfg.rpm_per_hz <= 0 or cfg.timeout <= 0 or not 0 < cfg.tolerance < 1:
-        raise ConfigError(f"{path}: [spindle] rpm_per_hz and timeout must be positive, tolerance in (0, 1)")
+        raise ConfigError(f"{source}: [spindle] rpm_per_hz and timeout must be positive, tolerance in (0, 1)")
     return cfg
 
 

@@ -13,7 +13,7 @@ import pytest
 from cellctl.gcode import Interpreter
 from cellctl.modbus_profiles import MotionBlock, RegisterMap, load_regmap, quantize
 from cellctl.profile import load_profile
-from drivers.modbus.program import ModbusProgram, program_blocks
+from cellctl.machine.modbus_program import ModbusProgram, program_blocks
 from simulators.modbus.server import ModbusCutterSimulator, SimConfig
 
 MODES = {"rapid": "G0", "line": "G1", "arc_cw": "G2", "arc_ccw": "G3", "dwell": "G4"}

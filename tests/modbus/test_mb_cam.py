@@ -15,7 +15,7 @@ from cellctl.modbus_profiles import encode_block, load_regmap
 from cellctl.motion import estimate_time
 from cellctl.profile import load_profile
 from drivers.grbl.program import read_program
-from drivers.modbus.machine import ModbusMachine
+from cellctl.machine.modbus import ModbusMachine
 from simulators.modbus.cutter import CutterModel
 
 ROOT = Path(__file__).resolve().parents[2]

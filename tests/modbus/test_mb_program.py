@@ -11,7 +11,7 @@ import pytest
 from cellctl.errors import ConfigError, GcodeError
 from cellctl.gcode import Interpreter, arc_points
 from cellctl.modbus_profiles import load_regmap, regmap_from_dict
-from drivers.modbus.program import AUX_FLOOD, AUX_REVERSE, AUX_SPINDLE_ON, program_blocks
+from cellctl.machine.modbus_program import AUX_FLOOD, AUX_REVERSE, AUX_SPINDLE_ON, program_blocks
 from drivers.modbus.url import parse_link_url
 
 RMAP = load_regmap()

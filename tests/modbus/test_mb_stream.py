@@ -15,7 +15,7 @@ from cellctl.modbus_profiles import load_regmap
 from cellctl.profile import Envelope, load_profile
 from drivers.grbl.program import ProgramLine
 from drivers.modbus.link import ModbusExceptionResponse, ModbusLink
-from drivers.modbus.machine import ModbusMachine
+from cellctl.machine.modbus import ModbusMachine
 from drivers.modbus.streamer import ModbusStreamer
 
 RMAP = load_regmap()

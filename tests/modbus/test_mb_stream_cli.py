@@ -97,15 +97,25 @@ def test_stream_modbus_cli(modbus_sim, tmp_path, mode: str) -> None:
     assert sim.cutter.spindle == 0 and sim.cutter.aux == 0              # M5 M9 ran last
 
 
-@pytest.mark.parametrize("extra,what", [(["--check"], "--check"), (["--port", "/dev/null"], "--port"),
-                                        (["--resume-from", "3"], "--resume-from")])
+@pytest.mark.parametrize("extra,what", [(["--port", "/dev/null"], "--port"),
+                                        (["--resume", "--journal", "J", "--resume-from", "3"], "--resume-from"),
+                                        (["--rx-size", "1024"], "--rx-size"), (["--baud", "115200"], "--baud")])
 def test_modbus_with_grbl_options_is_a_config_error(tmp_path, extra: list[str], what: str) -> None:
-    prog = tmp_path / "job.nc"
+    """Options that do not apply to a Modbus TCP cutter are refused in one line saying why; the report
+    is still written, with the refusal in it."""
+    prog, report = tmp_path / "job.nc", tmp_path / "R.json"
     prog.write_text(JOB)
-    run = cellctl("stream", str(prog), "--modbus", "tcp://127.0.0.1:1", *extra, timeout=60)
+    if "J" in extra:
+        extra = [str(tmp_path / "J") if a == "J" else a for a in extra]
+        (tmp_path / "J").mkdir()
+        (tmp_path / "J" / "journal.log").write_text('H {"sha256": "%s"}\n' % __import__("hashlib").sha256(
+            JOB.encode()).hexdigest())
+    run = cellctl("stream", str(prog), "--modbus", "tcp://127.0.0.1:1", "--machine", str(TABLE), "--report",
+                  str(report), *extra, timeout=60)
     assert run.returncode == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "error:" in lines[0] and what in lines[0], run.stderr
+    assert json.loads(report.read_text())["failure"] in lines[0]
 
 
 def test_modbus_missing_program_is_one_line(tmp_path) -> None:
@@ -124,10 +134,10 @@ def test_modbus_job_leaving_the_envelope_moves_nothing(modbus_sim, tmp_path) -> 
                   "--quiet")
     assert run.returncode != 0
     lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and "far.nc:4: move leaves the travel envelope" in lines[0], run.stderr
+    assert len(lines) == 1 and "far.nc: 1 move(s) leave the machine travel: lines 4" in lines[0], run.stderr
     assert sim.cutter.counters.accepted == 0 and sim.executed == []
     data = json.loads(report.read_text())
-    assert data["job_state"] == "not started" and "far.nc:4" in data["failure"]
+    assert data["job_state"] == "not started" and "lines 4" in data["failure"]
 
 
 def test_kill_mid_job_then_cli_resume(modbus_sim, mbkit, tmp_path) -> None:
@@ -180,3 +190,34 @@ def test_grbl_stream_waits_for_the_vfd_from_the_profile(modbus_sim, mbkit, tmp_p
     assert data["lines_acked"] == len(VFD_PROGRAM.splitlines())
     mbkit.assert_spindle_gated(samples)
     assert vfd_sim.vfd.rpm == 0                                     # M5: the VFD was told to stop
+
+
+def test_modbus_check_is_a_dry_run_on_the_simulator(modbus_sim, tmp_path) -> None:
+    """``--check`` on a Modbus cutter moves nothing on it: the job runs on a simulator started for the
+    dry run (the report says so), and the real controller is never written to."""
+    sim = modbus_sim("tcp", time_scale=100.0, machine=load_profile(TABLE))
+    prog, report = tmp_path / "job.nc", tmp_path / "R.json"
+    prog.write_text(JOB)
+    run = cellctl("stream", str(prog), "--modbus", sim.url, "--machine", str(TABLE), "--check", "--report",
+                  str(report), "--quiet")
+    assert run.returncode == 0, run.stderr
+    assert "check mode (Modbus cutter simulator): no errors in 20 lines" in run.stderr
+    data = json.loads(report.read_text())
+    assert data["check"] is True and data["check_kind"] == "modbus simulator"
+    assert data["dry_run_link"] != sim.url and data["dry_run_link"].startswith("tcp://127.0.0.1:")
+    assert data["job_state"] == "finished" and data["blocks_executed"] == data["blocks_total"] >= 19
+    assert sim.cutter.counters.accepted == 0 and sim.executed == []
+
+
+def test_modbus_check_lists_every_error(tmp_path) -> None:
+    """Like Grbl's $C: every line the translation refuses, each with its line; nothing is opened."""
+    prog, report = tmp_path / "bad.nc", tmp_path / "R.json"
+    prog.write_text("G21 G90\nG1 X-1 F100\nG1 X-2 Q3\nM0\nG1 X-3\nG5 X1\n")
+    run = cellctl("stream", str(prog), "--modbus", "tcp://127.0.0.1:1", "--check", "--report", str(report))
+    assert run.returncode == 1, run.stderr
+    err = run.stderr
+    assert f"{prog}:3: error:20" in err and f"{prog}:4: error:0" in err and f"{prog}:6: error:20" in err
+    assert f"{prog}:2:" not in err and f"{prog}:5:" not in err
+    assert err.strip().splitlines()[-1].endswith("check mode found 3 error(s), first at line 3")
+    data = json.loads(report.read_text())
+    assert [e["line"] for e in data["errors"]] == [3, 4, 6] and data["check_kind"] == "modbus simulator"

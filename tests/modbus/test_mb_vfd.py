@@ -11,7 +11,7 @@ from cellctl.machine import JOB_FINISHED, Job, MachineController
 from cellctl.machine.grbl import GrblMachine
 from drivers.grbl.program import ProgramLine
 from drivers.modbus.link import ModbusLink
-from drivers.modbus.spindle_gate import SYNC_LINE, SpindleSegments, VfdGatedMachine
+from cellctl.machine.spindle_gate import SYNC_LINE, SpindleSegments, VfdGatedMachine
 from drivers.modbus.vfd import VfdConfig, VfdSpindle, load_vfd_config
 from simulators.grbl.testing import running_simulator
 

@@ -14,10 +14,12 @@ import logging
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
 from cellctl.errors import GcodeError
 from cellctl.gcode import Interpreter, ModalState
-from cellctl.machine.backend import MachineBackend
+from cellctl.machine.backend import MachineBackend, MachineInfo
 from cellctl.machine.snapshot import JOB_ERROR, JOB_FINISHED, JOB_RUNNING, JOB_STOPPED, Job, MachineSnapshot
 from drivers.grbl.program import ProgramLine
 from drivers.modbus.vfd import VfdSpindle
@@ -117,6 +119,32 @@ class VfdGatedMachine(MachineBackend):
         if name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)
+
+    # the inner backend's identity and job support (class attributes of MachineBackend would hide them)
+    @property
+    def kind(self) -> str:  # type: ignore[override]
+        return self.inner.kind
+
+    @property
+    def url(self) -> str:  # type: ignore[override]
+        return self.inner.url
+
+    @property
+    def resumes_itself(self) -> bool:  # type: ignore[override]
+        return self.inner.resumes_itself
+
+    @property
+    def reset_pending(self) -> bool:
+        return self.inner.reset_pending
+
+    def machine_info(self) -> MachineInfo:
+        return self.inner.machine_info()
+
+    def set_job_dir(self, path: Path | None) -> None:
+        self.inner.set_job_dir(path)
+
+    def report_extras(self) -> dict[str, Any]:
+        return {**self.inner.report_extras(), "spindle_changes": self.spindle_changes}
 
     def job_observer(self):  # noqa: ANN201 - a JobObserver or None
         return self._job.observer if self._job is not None else None

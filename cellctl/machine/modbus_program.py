@@ -9,6 +9,7 @@ switches the spindle before it moves. Motion blocks carry the spindle speed in f
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -76,6 +77,28 @@ def blocks_for(block: Block, rmap: RegisterMap, state: ModalState, arc_tolerance
         raise GcodeError(f"line {block.line}: {block.mode} (program pause) is not supported on a Modbus cutter",
                          line=block.line)
     return []   # "end": M2/M30 reset the modal state; the output change is handled by the caller
+
+
+def check_lines(lines: Iterable[tuple[int, str]], rmap: RegisterMap, interpreter: Interpreter,
+                arc_tolerance: float = 0.002) -> list[tuple[int, int, str]]:
+    """Every line that cannot become blocks for ``rmap``: (source line, Grbl error code or 0, why).
+
+    Like Grbl's ``$C``, a rejected line leaves the interpreter as it was and checking goes on.
+    """
+    out: list[tuple[int, int, str]] = []
+    for number, text in lines:
+        try:
+            gblocks = interpreter.execute(text, number)
+        except GcodeError as err:
+            why = re.sub(r"^error:\d+ ", "", str(err)).removesuffix(f" (line {number})")
+            out.append((number, err.code or 0, why))
+            continue
+        try:
+            for gb in gblocks:
+                blocks_for(gb, rmap, interpreter.state, arc_tolerance)
+        except GcodeError as err:
+            out.append((number, 0, str(err).removeprefix(f"line {number}: ")))
+    return out
 
 
 def program_blocks(lines: Iterable[tuple[int, str]], rmap: RegisterMap, interpreter: Interpreter,

@@ -1,7 +1,7 @@
 """A Modbus cutter as a :class:`~cellctl.machine.MachineBackend`, so a :class:`MachineController`
 (the CLI, the terminal UI) drives it exactly like a GRBL machine.
 
-The program's lines go through :func:`drivers.modbus.program.program_blocks`; the job's observer (the
+The program's lines go through :func:`cellctl.machine.modbus_program.program_blocks`; the job's observer (the
 journal) hears ``on_sent`` before a line's first block is written, ``on_ack`` once the controller has
 executed the line's last block, ``on_position`` with each status read (throttled) and ``on_end``.
 The job's place in the controller's counters (:class:`JobOrigin`) is kept in ``JOB_DIR/modbus-origin.json``
@@ -14,20 +14,22 @@ import bisect
 import json
 import logging
 import time
+from collections.abc import Iterable
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from cellctl.errors import ConfigError, ControllerAlarm, DeviceError, EnvelopeError, JournalError, LinkLost
 from cellctl.fsio import atomic_write
 from cellctl.gcode import Interpreter
-from cellctl.machine.backend import MachineBackend
+from cellctl.machine.backend import MachineBackend, MachineInfo
 from cellctl.machine.snapshot import (JOB_ALARM, JOB_ERROR, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST, JOB_NONE, JOB_RUNNING,
-                                      JOB_STOPPED, AlarmInfo, Job, MachineSnapshot)
+                                      JOB_STOPPED, AlarmInfo, Job, JobError, MachineSnapshot)
 from cellctl.modbus_profiles import ControllerStatus, MotionBlock, RegisterMap, load_regmap
 from cellctl.profile import MachineProfile, load_profile
 from drivers.grbl.program import ProgramLine
 from drivers.modbus.link import ModbusLink
-from drivers.modbus.program import ModbusProgram, program_blocks
+from cellctl.machine.modbus_program import ModbusProgram, check_lines, program_blocks
 from drivers.modbus.streamer import JobOrigin, ModbusStreamer, StreamProgress
 
 log = logging.getLogger("cellctl.machine.modbus")
@@ -53,14 +55,27 @@ def load_origin(job_dir: Path) -> JobOrigin:
 
 
 class ModbusMachine(MachineBackend):
-    """One Modbus motion controller at ``url`` laid out by ``rmap``; ``machine`` gives the work origin."""
+    """One Modbus motion controller at ``url`` laid out by ``rmap``; ``machine`` gives the work origin.
+
+    ``status_timeout`` s: how long the link retries a request that gets no answer before the link
+    counts as lost, and how long the controller's heartbeat may stand still before the job counts as
+    frozen."""
+
+    kind = "modbus"
+    resumes_itself = True
 
     def __init__(self, url: str, rmap: RegisterMap | None = None, machine: MachineProfile | None = None,
                  job_dir: str | Path | None = None, poll_s: float = 0.1, slice_s: float = 0.03,
-                 link: ModbusLink | None = None) -> None:
+                 link: ModbusLink | None = None, status_timeout: float | None = None) -> None:
         self.rmap = rmap or load_regmap()
         self.machine = machine or load_profile()
         self.link = link or ModbusLink(url, device_id=self.rmap.device_id)
+        self.heartbeat_timeout = 3.0
+        if status_timeout is not None:
+            if status_timeout <= 0:
+                raise ConfigError(f"status timeout must be positive (s), got {status_timeout:g}")
+            self.link.retry_for = status_timeout
+            self.heartbeat_timeout = status_timeout
         self.url = url
         self.job_dir = Path(job_dir) if job_dir else None
         self.poll_s, self.slice_s = poll_s, slice_s
@@ -91,6 +106,34 @@ class ModbusMachine(MachineBackend):
     def streamer(self) -> ModbusStreamer | None:
         """The job's streamer (its ``report`` once the job ended)."""
         return self._streamer
+
+    # --- what the job runner asks ---------------------------------------------------------------
+
+    def machine_info(self) -> MachineInfo:
+        """The register map's name; G54 is the machine profile's work origin (the cutter has no offsets)."""
+        return MachineInfo(self.rmap.name, {}, {"G54": self.machine.work_origin}, (0.0, 0.0, 0.0))
+
+    def check_program(self, lines: Iterable[ProgramLine], name: str = "program") -> list[JobError]:
+        """Every line the translation for this register map refuses (nothing is sent), as in ``$C``:
+        the interpreter starts at the controller's power-up position with G54 = the work origin."""
+        interp = Interpreter(position=(0.0, 0.0, 0.0), wcs={"G54": self.machine.work_origin})
+        return [JobError(n, code, why) for n, code, why in
+                check_lines(((pl.source, pl.text) for pl in lines), self.rmap, interp,
+                            self.machine.kinematics.arc_tolerance)]
+
+    def set_job_dir(self, path: Path | None) -> None:
+        self.job_dir = Path(path) if path else None
+
+    def report_extras(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"alarms": [asdict(self._alarm)] if self._alarm else [], "events": [],
+                               "register_map": self.rmap.source}
+        s = self._streamer
+        if s is not None and s.report is not None:
+            r = s.report
+            out.update({"blocks_total": r.total, "blocks_executed": r.executed, "writes": r.writes,
+                        "status_reads": r.status_reads, "timeouts": r.timeouts, "reconnects": r.reconnects,
+                        "busy": r.busy, "blocks_per_s": round(r.executed / r.elapsed_s, 1) if r.elapsed_s else 0.0})
+        return out
 
     # --- connection ---------------------------------------------------------------------------
 
@@ -140,7 +183,8 @@ class ModbusMachine(MachineBackend):
         self._sent_lines = self._acked_lines = 0
         self._alarm = None
         self._t0, self._t1 = time.monotonic(), None
-        return ModbusStreamer(self.link, self.rmap, self._program.blocks, on_progress=self._on_progress)
+        return ModbusStreamer(self.link, self.rmap, self._program.blocks, on_progress=self._on_progress,
+                              heartbeat_timeout=self.heartbeat_timeout)
 
     def _index_lines(self) -> None:
         """Blocks up to and including each program line (a line is done once its last block ran)."""
