@@ -291,9 +291,9 @@ class CellJob:
             try:
                 while proc.poll() is None:
                     if cancel.is_set():
-                        proc.terminate()
+                        proc.terminate()      # the cut stage stops the machine first
                         try:
-                            proc.wait(5)
+                            proc.wait(30 if stage == "cut" else 5)
                         except subprocess.TimeoutExpired:
                             proc.kill()
                             proc.wait()

@@ -51,6 +51,8 @@ def main(argv: list[str]) -> int:
         job = open_job(root)
         ctx = StageContext(job, stage, staging, options,
                            lambda f, m, d: send({"event": {"fraction": f, "message": m, "data": d}}))
+        if stage == "cut":   # a cancelled cut stops the machine before the process ends
+            signal.signal(signal.SIGTERM, lambda *_: ctx.cancel.set())
         with watch(lambda kind, data: _forward(ctx, kind, data)):
             figures = step(stage)(ctx)
         send({"result": figures})
