@@ -1,6 +1,8 @@
 """The stage graph, as data: what each stage reads, which job inputs it depends on, what it writes.
 
-A stage's outputs live in ``JOB/<stage>/``; the paths below are relative to the job folder.
+A stage's outputs live in ``JOB/<stage>/``; the paths below are relative to the job folder. A
+stage runs after the stages it ``needs``; its hash covers only the artefacts it ``reads`` (so a
+rerun upstream stage whose artefact came out byte-identical leaves it fresh).
 ``inputs`` names the job-level inputs whose content goes into the stage's hash: ``frames``
 (the frame index and the exclusions), ``camera_cal`` (a supplied camera.json), ``machine``
 (the copied machine profile). The steps themselves are in :mod:`cellctl.cell.steps`.
@@ -19,27 +21,30 @@ class Stage:
     needs: tuple[str, ...]              # upstream stages whose outputs it reads
     inputs: tuple[str, ...]             # job-level inputs (see module doc)
     outputs: dict[str, str]             # artefact name -> path relative to the job folder
+    reads: tuple[str, ...] = ()         # the upstream artefacts it reads (their hashes go into its own)
     optional: tuple[str, ...] = ()      # outputs that may be absent
 
 
 GRAPH: dict[str, Stage] = {s.name: s for s in (
     Stage("import", (), ("frames",), {"index": "import/frames.json"}),
-    Stage("calibrate", ("import",), ("frames", "camera_cal"), {"camera": "calibrate/camera.json"}),
+    Stage("calibrate", ("import",), ("frames", "camera_cal"), {"camera": "calibrate/camera.json"},
+          reads=("import/frames.json",)),
     Stage("reconstruct", ("import", "calibrate"), ("frames",),
           {"points": "reconstruct/points.ply", "report": "reconstruct/report.json",
-           "detections": "reconstruct/detections.json", "poses": "reconstruct/poses.json"}),
+           "detections": "reconstruct/detections.json", "poses": "reconstruct/poses.json"},
+          reads=("import/frames.json", "calibrate/camera.json")),
     Stage("model", ("reconstruct",), (),
           {"mesh": "model/mesh.ply", "grid": "model/grid.obj", "report": "model/model.json",
-           "picture": "model/model.png"}),
+           "picture": "model/model.png"}, reads=("reconstruct/points.ply",)),
     Stage("flatten", ("reconstruct", "model"), (),
           {"pattern": "flatten/pattern.dxf", "report": "flatten/flatten.json", "map": "flatten/distortion.png",
-           "flat_mesh": "flatten/flat.obj"}),
+           "flat_mesh": "flatten/flat.obj"}, reads=("reconstruct/points.ply",)),
     Stage("cam", ("flatten",), ("machine",),
           {"placed": "cam/placed.dxf", "program": "cam/pattern.nc", "preview": "cam/pattern.svg",
-           "picture": "cam/pattern.png", "report": "cam/cam.json"}),
+           "picture": "cam/pattern.png", "report": "cam/cam.json"}, reads=("flatten/pattern.dxf",)),
     Stage("cut", ("cam",), ("machine",),
           {"dry_run": "cut/dry-run.json", "report": "cut/stream.json", "positions": "cut/positions.jsonl"},
-          optional=("report", "positions")),
+          reads=("cam/pattern.nc",), optional=("report", "positions")),
 )}
 assert tuple(GRAPH) == STAGES
 

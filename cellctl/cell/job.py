@@ -140,7 +140,7 @@ class CellJob:
         man = manifest if manifest is not None else self.manifest()
         g = GRAPH[stage]
         parts: dict[str, Any] = {"stage": stage, "params": self.params(stage),
-                                 "upstream": {u: (man["stages"].get(u, {}).get("ok") or {}).get("outputs") for u in g.needs}}
+                                 "reads": {rel: self._recorded(man, rel) for rel in g.reads}}
         if "frames" in g.inputs:
             parts["frames"] = [self._index(), self.excluded()]
         if "camera_cal" in g.inputs:
@@ -149,6 +149,12 @@ class CellJob:
         if "machine" in g.inputs:
             parts["machine"] = M.sha256_file(self.root / J.MACHINE_TOML)
         return M.sha256_json(parts)
+
+    @staticmethod
+    def _recorded(man: dict[str, Any], rel: str) -> str | None:
+        """The sha256 the manifest records for artefact ``rel`` (None: not produced)."""
+        rec = (man["stages"].get(rel.split("/")[0], {}).get("ok") or {}).get("outputs", {})
+        return rec.get(rel, {}).get("sha256")
 
     def _running_stage(self, man: dict[str, Any]) -> str | None:
         if self._running:
@@ -284,7 +290,8 @@ class CellJob:
         logs.mkdir(exist_ok=True)
         with open(logs / f"{stage}.log", "w") as log:
             proc = subprocess.Popen([sys.executable, "-m", "cellctl.cell.worker", str(self.root), stage, str(staging),
-                                     json.dumps(options)], stdout=subprocess.PIPE, stderr=log, text=True)
+                                     json.dumps(options)], stdout=subprocess.PIPE, stderr=log, text=True,
+                                    env={**os.environ, "CELLCTL_STAGE_PARENT": str(os.getpid())})
             lines: list[str] = []
             reader = threading.Thread(target=self._pump, args=(proc, stage, emit, lines), daemon=True)
             reader.start()

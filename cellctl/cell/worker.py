@@ -29,8 +29,7 @@ def _die_with_parent(parent: int) -> None:
 
 
 def main(argv: list[str]) -> int:
-    parent = os.getppid()
-    _die_with_parent(parent)
+    _die_with_parent(int(os.environ.get("CELLCTL_STAGE_PARENT", os.getppid())))
     chan = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(2, 1)                                   # stage output -> the log, never the channel
     sys.stdout = os.fdopen(1, "w", buffering=1)
