@@ -125,9 +125,14 @@ def build(job) -> str:  # type: ignore[no-untyped-def]
         parts["executed"] = _img(path_picture(program_moves(program.read_text()), executed, sheet,  # type: ignore[arg-type]
                                               f"planned path (blue, wide) and executed path (red): {label}; work XY mm"),
                                  "executed path over the planned path")
+        planned = np.vstack(program_moves(program.read_text()))
+        done = np.vstack(executed)
+        from scipy.spatial import cKDTree
+
+        dev = float(cKDTree(planned).query(done)[0].max())
+        parts["executed"] += (f"<p>executed: {html.escape(label)}; {len(done)} points; the farthest lies "
+                              f"{dev:.4f} mm from the planned path's vertices</p>")
         cut = _json(job.root / "cut" / "stream.json") or {}
-        if "path_deviation_mm" in (_json(job.root / "cut" / "compare.json") or {}):
-            parts["executed"] += f"<p>{html.escape(str(_json(job.root / 'cut' / 'compare.json')))}</p>"
         if cut:
             parts["executed"] += f"<p>lines {cut.get('lines_acked')} of {cut.get('lines_total')} acknowledged</p>"
     tot = sum(s.duration_s or 0.0 for s in states)

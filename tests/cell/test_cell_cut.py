@@ -15,6 +15,7 @@ import pytest
 from cellctl.cell import open_job
 from cellctl.profile import load_profile
 
+from .reportcheck import check_report
 from .conftest import CELLCTL, TABLE, cellctl, executed_moves, grbl_sim, program_ends, states
 
 ORIGIN = load_profile(TABLE).work_origin
@@ -60,6 +61,10 @@ def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path,
     assert xy[:, 0].min() >= x0 + 10 - 1e-6 - 0.5 - 2.0 and xy[:, 1].min() >= y0 + 10 - 1e-6 - 0.5 - 2.0
     assert xy[:, 0].max() <= x1 and xy[:, 1].max() <= y1
     assert xy[:, 0].min() <= x0 + 10 + 0.5 + 2.0 + 1e-6        # moved to the sheet's corner, not left where it was
+    sections = check_report(job, executed=True)                  # `cellctl run` wrote the report
+    text = sections["executed"]["text"]
+    assert "executed-block log" in text
+    assert float(text.split("the farthest lies ")[1].split(" mm")[0]) <= 0.002   # the cut followed the plan
 
 
 @pytest.mark.slow

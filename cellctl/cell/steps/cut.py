@@ -146,13 +146,16 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
         shutil.rmtree(journal)               # a journal of another program or a check run
     if _checksum(program) != checksum:
         raise ConfigError("the program changed during the stage; run again for a new dry run")
+    log = Path(ctx.params["executed_log"]) if ctx.params["executed_log"] else None
+    log_start = log.stat().st_size if log is not None and log.is_file() else 0
     ctx.progress(0.0, f"{'resuming' if state == 'interrupted' else 'cutting'} on {url}")
     res = stream.run(program, check=False, journal=journal, resume=state == "interrupted", report=ctx.output("report"))
     figures.update(mode="cut", cut=res.get("job_state"), lines=f"{res.get('lines_acked')}/{res.get('lines_total')}",
                    cut_s=res.get("duration_s"), resumed=state == "interrupted")
-    log = ctx.params["executed_log"]
-    if log and Path(log).is_file():
-        shutil.copyfile(log, ctx.out / "executed.jsonl")
+    if log is not None and log.is_file():   # the blocks this cut executed (a resumed one: since the resume)
+        with open(log, "rb") as fh:
+            fh.seek(log_start)
+            (ctx.out / "executed.jsonl").write_bytes(fh.read())
     return figures
 
 
