@@ -1,9 +1,11 @@
-"""``make demo``: run every stage that exists, chained, on the simulators' data.
+"""``make demo``: the capture-to-cut job on the simulators' data.
 
-capture (synthetic camera) -> calibrate -> reconstruct -> flatten -> CAM -> stream to the
-GRBL simulator (and to the Modbus cutter simulator), printing what each stage produced.
-A stage whose command is not part of this build is reported as absent, never faked;
-a stage that fails stops the demo with its one-line error and a non-zero exit.
+``cellctl job new OUT/job --sim sculpture`` then ``cellctl run OUT/job --cut`` against the GRBL
+simulator on a pty (dry run in check mode, then the cut), and a second job (``--sim cylinder``) cut
+on the Modbus cutter simulator; each prints its stage table and where its report is, and each
+cut's executed-block log is compared with the program. ``--chain`` runs the per-command chain
+instead (each stage its own ``cellctl`` command, :mod:`cellctl.demo_steps`). A stage that fails
+stops the demo with its one-line error and a non-zero exit.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def cellctl(*args: str, timeout: float = 900) -> subprocess.CompletedProcess[str
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     dt = time.monotonic() - t0
-    for line in proc.stdout.strip().splitlines()[-12:]:
+    for line in proc.stdout.strip().splitlines()[-14:]:
         print("    " + line)
     if proc.returncode != 0:
         err = proc.stderr.strip().splitlines()
@@ -64,14 +66,8 @@ def summarise(path: Path) -> str:
     return f"{path} ({path.stat().st_size} bytes)" if path.exists() else f"{path} (missing!)"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", default="demo-out", help="folder for every artefact (recreated)")
-    args = parser.parse_args(argv)
-    out = Path(args.out)
-    if out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+def chain(out: Path) -> int:
+    """The per-command chain: every stage its own command, in order."""
     from cellctl.demo_steps import STEPS
 
     have = available()
@@ -88,6 +84,42 @@ def main(argv: list[str] | None = None) -> int:
         ran += 1
     print(f"demo: {ran} stage(s) ran; artefacts in {out}/")
     return 0
+
+
+def job_demo(out: Path, scene: str = "sculpture", second: str = "cylinder") -> int:
+    """Two jobs: one cut on the GRBL simulator, one on the Modbus cutter simulator."""
+    from cellctl.demo_steps import MODBUS_TABLE, TABLE, compare, grbl_simulator, modbus_simulator
+
+    job = out / "job"
+    print(f"== job on the GRBL simulator ({scene})", flush=True)
+    cellctl("job", "new", str(job), "--sim", scene, "--machine", TABLE)
+    with grbl_simulator(out) as (tty, log, origin):
+        cellctl("job", "set", str(job), "cut.port", str(tty))
+        cellctl("job", "set", str(job), "cut.executed_log", str(log))
+        cellctl("run", str(job), "--cut", "--quiet", timeout=3600)
+    compare(job / "cut" / "executed.jsonl", job / "cam" / "pattern.nc", origin, start=origin)
+    job2 = out / "modbus-job"
+    print(f"== job on the Modbus cutter simulator ({second})", flush=True)
+    cellctl("job", "new", str(job2), "--sim", second, "--machine", MODBUS_TABLE)
+    with modbus_simulator(out) as (url, log, origin):
+        cellctl("job", "set", str(job2), "cut.port", url)
+        cellctl("job", "set", str(job2), "cut.executed_log", str(log))
+        cellctl("run", str(job2), "--cut", "--quiet", timeout=3600)
+    compare(job2 / "cut" / "executed.jsonl", job2 / "cam" / "pattern.nc", origin, start=(0.0, 0.0, 0.0))
+    print(f"demo: reports {job / 'report.html'} and {job2 / 'report.html'}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="demo-out", help="folder for every artefact (recreated)")
+    parser.add_argument("--chain", action="store_true", help="the per-command chain instead of the job")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    return chain(out) if args.chain else job_demo(out)
 
 
 if __name__ == "__main__":

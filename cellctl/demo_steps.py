@@ -1,11 +1,14 @@
-"""The stages ``make demo`` chains, in order (see :mod:`cellctl.demo`)."""
+"""The per-command chain (``python -m cellctl.demo --chain``): each stage its own ``cellctl`` command, in order;
+and the simulators both demos cut on (see :mod:`cellctl.demo`)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 
@@ -61,8 +64,10 @@ def _expected_ends(program: Path, wco: Vec3, start: Vec3) -> list[Vec3]:
     return ends
 
 
-def _cut_grbl(out: Path) -> list[str]:
-    """Run the GRBL simulator on a pty as a separate process and stream the job to it, as on a real table."""
+@contextlib.contextmanager
+def grbl_simulator(out: Path) -> Iterator[tuple[Path, Path, Vec3]]:
+    """The GRBL simulator on a pty as a separate process, jogged to the work origin and zeroed as an
+    operator would; yields (tty, executed-block log, work origin in machine mm)."""
     tty, log = out / "grbl.tty", out / "grbl-executed.jsonl"
     sim = subprocess.Popen([PY, "-m", "cellctl.cli", "sim", "grbl", "--link", str(tty), "--time-scale", "20",
                             "--settings", TABLE_SETTINGS, "--executed-log", str(log)],
@@ -81,16 +86,43 @@ def _cut_grbl(out: Path) -> list[str]:
         cellctl("machine", "jog", "--port", str(tty), "--machine", TABLE, "-x", str(origin[0]), "-y", str(origin[1]),
                 "-z", str(origin[2]), "--feed", "12000")
         cellctl("machine", "zero", "--port", str(tty), "--machine", TABLE)
-        cellctl("stream", str(out / "pattern.nc"), "--port", str(tty), "--machine", TABLE, "--quiet",
-                "--journal", str(out / "journal"), "--report", str(out / "stream.json"))
+        yield tty, log, origin
     finally:
         sim.send_signal(signal.SIGINT)
         sim.wait(timeout=10)
-    _compare(log, out / "pattern.nc", origin, start=origin)  # the operator jogged to the work zero
+
+
+@contextlib.contextmanager
+def modbus_simulator(out: Path) -> Iterator[tuple[str, Path, Vec3]]:
+    """The Modbus cutter simulator (a real pymodbus server on 127.0.0.1); yields (url, executed-block
+    log, work origin in machine mm — the cutter powers up at machine zero and applies it itself)."""
+    log = out / "modbus-executed.jsonl"
+    sim = subprocess.Popen([PY, "-m", "cellctl.cli", "sim", "modbus", "--tcp", "127.0.0.1:0", "--machine",
+                            MODBUS_TABLE, "--time-scale", "20", "--executed-log", str(log)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = sim.stdout.readline().strip() if sim.stdout else ""
+        if not url.startswith("tcp://"):
+            raise SystemExit(f"demo: the Modbus simulator did not start: {url} {sim.stderr.read() if sim.stderr else ''}")
+        print(f"  Modbus cutter simulator (pid {sim.pid}) at {url}, 20x real time")
+        from cellctl.profile import load_profile
+
+        yield url, log, load_profile(MODBUS_TABLE).work_origin
+    finally:
+        sim.send_signal(signal.SIGINT)
+        sim.wait(timeout=10)
+
+
+def _cut_grbl(out: Path) -> list[str]:
+    """Stream the job to the GRBL simulator, as on a real table."""
+    with grbl_simulator(out) as (tty, log, origin):
+        cellctl("stream", str(out / "pattern.nc"), "--port", str(tty), "--machine", TABLE, "--quiet",
+                "--journal", str(out / "journal"), "--report", str(out / "stream.json"))
+    compare(log, out / "pattern.nc", origin, start=origin)  # the operator jogged to the work zero
     return []
 
 
-def _compare(log: Path, program: Path, origin: Vec3, start: Vec3) -> None:
+def compare(log: Path, program: Path, origin: Vec3, start: Vec3) -> None:
     """The simulator's executed-block log against the program's motion blocks (ground truth)."""
     executed = [json.loads(x) for x in log.read_text().splitlines() if x.strip()]
     moves = [tuple(r["end"]) for r in executed if r["mode"] in ("G0", "G1", "G2", "G3")]
@@ -106,25 +138,11 @@ def _compare(log: Path, program: Path, origin: Vec3, start: Vec3) -> None:
 
 
 def _cut_modbus(out: Path) -> list[str]:
-    """Stream the same job to the Modbus cutter simulator (a real pymodbus server on 127.0.0.1)."""
-    log = out / "modbus-executed.jsonl"
-    sim = subprocess.Popen([PY, "-m", "cellctl.cli", "sim", "modbus", "--tcp", "127.0.0.1:0", "--machine",
-                            MODBUS_TABLE, "--time-scale", "20", "--executed-log", str(log)],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        url = sim.stdout.readline().strip() if sim.stdout else ""
-        if not url.startswith("tcp://"):
-            raise SystemExit(f"demo: the Modbus simulator did not start: {url} {sim.stderr.read() if sim.stderr else ''}")
-        print(f"  Modbus cutter simulator (pid {sim.pid}) at {url}, 20x real time")
+    """Stream the same job to the Modbus cutter simulator."""
+    with modbus_simulator(out) as (url, log, origin):
         cellctl("stream", str(out / "pattern.nc"), "--modbus", url, "--machine", MODBUS_TABLE, "--quiet",
                 "--journal", str(out / "modbus-journal"), "--report", str(out / "modbus-stream.json"))
-    finally:
-        sim.send_signal(signal.SIGINT)
-        sim.wait(timeout=10)
-    from cellctl.profile import load_profile
-
-    # the cutter powers up at machine zero; its controller applies the profile's work origin
-    _compare(log, out / "pattern.nc", load_profile(MODBUS_TABLE).work_origin, start=(0.0, 0.0, 0.0))
+    compare(log, out / "pattern.nc", origin, start=(0.0, 0.0, 0.0))
     return []
 
 

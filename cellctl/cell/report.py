@@ -62,11 +62,10 @@ def executed_paths(job) -> tuple[list[np.ndarray], str]:  # type: ignore[no-unty
             if not line.strip():
                 continue
             r = json.loads(line)
-            wco = np.asarray(r.get("wco") or [0.0, 0.0, 0.0], float)
             if r.get("mode") in ("G1", "G2", "G3"):
                 if not cur:
-                    cur.append(np.asarray(r["start"], float) - wco)
-                cur.append(np.asarray(r["end"], float) - wco)
+                    cur.append(np.asarray(r["wstart"], float))
+                cur.append(np.asarray(r["wend"], float))
             elif cur:
                 runs.append(cur)
                 cur = []

@@ -155,8 +155,21 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     if log is not None and log.is_file():   # the blocks this cut executed (a resumed one: since the resume)
         with open(log, "rb") as fh:
             fh.seek(log_start)
-            (ctx.out / "executed.jsonl").write_bytes(fh.read())
+            tail = fh.read().decode(errors="replace")
+        atomic_write_text(ctx.out / "executed.jsonl", "".join(
+            json.dumps(_in_work(json.loads(x), profile)) + "\n" for x in tail.splitlines() if x.strip()))
     return figures
+
+
+def _in_work(rec: dict[str, Any], profile) -> dict[str, Any]:  # type: ignore[no-untyped-def]
+    """An executed-block record with ``wstart``/``wend`` in work coordinates (mm): GRBL's records carry
+    the work offset in force (``wco``); a Modbus cutter applies the profile's work origin itself."""
+    wco = rec.get("wco") or [0.0, 0.0, 0.0]
+    if profile.controller == "modbus" and not any(wco):
+        wco = list(profile.work_origin)
+    rec["wstart"] = [a - b for a, b in zip(rec["start"], wco)]
+    rec["wend"] = [a - b for a, b in zip(rec["end"], wco)]
+    return rec
 
 
 def _keep_cut_outputs(job, ctx) -> None:  # type: ignore[no-untyped-def]
