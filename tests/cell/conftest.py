@@ -54,7 +54,8 @@ def template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A job run through cam (shared by the xdist workers through a lock on their common folder)."""
     from cellctl.cell import create_job
 
-    shared = tmp_path_factory.getbasetemp().parent
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base   # this session's folder only
     root = shared / "cell-template"
     with open(shared / "cell-template.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

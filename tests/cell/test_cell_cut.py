@@ -99,3 +99,25 @@ def test_a_cut_killed_midway_resumes_exactly_once(job: Path, tmp_path: Path) -> 
         assert len(moves) <= len(want) + 4, f"{len(moves)} moves for {len(want)} programmed: something ran twice"
         cellctl("run", job, "--cut", "--quiet")
         assert len(executed_moves(log)) == jogged + len(moves)          # and never again
+
+
+@pytest.mark.slow
+def test_the_job_on_the_modbus_cutter(job: Path, tmp_path: Path) -> None:
+    from cellctl.demo_steps import compare, modbus_simulator
+
+    from .conftest import MODBUS_TABLE
+
+    (job / "machine.toml").write_bytes(MODBUS_TABLE.read_bytes())   # another machine: cam and cut rerun
+    st = states(job)
+    assert st["flatten"] == "fresh" and st["cam"] == "stale"
+    with modbus_simulator(tmp_path) as (url, log, origin):
+        j = open_job(job)
+        j.set_param("cut", "port", url)
+        j.set_param("cut", "executed_log", str(log))
+        cellctl("run", job, "--cut", "--quiet")
+    fig = open_job(job).status()[-1].figures
+    assert fig["controller"] == "modbus" and fig["mode"] == "cut" and fig["cut"] == "finished"
+    assert "modbus" in fig["dry_run"]
+    compare(job / "cut" / "executed.jsonl", job / "cam" / "pattern.nc", origin, start=(0.0, 0.0, 0.0))
+    text = check_report(job, executed=True)["executed"]["text"]
+    assert float(text.split("the farthest lies ")[1].split(" mm")[0]) <= 0.002

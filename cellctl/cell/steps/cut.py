@@ -119,12 +119,12 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     stream = _Stream(ctx, profile, ctx.output("positions"))
     url = _url(ctx, profile)
     figures: dict[str, Any] = {"controller": profile.controller, "port": url, "program_sha256": checksum}
-    if prior.get("passed") and prior.get("sha256") == checksum:
+    if prior.get("passed") and prior.get("sha256") == checksum and prior.get("port") == url:
         shutil.copyfile(previous, ctx.output("dry_run"))
         figures["dry_run"] = "passed (earlier, same program)"
     else:
         if prior.get("passed"):
-            ctx.progress(None, "the program changed since its dry run: a new dry run first")
+            ctx.progress(None, "the program or the machine changed since the dry run: a new dry run first")
         ctx.progress(0.0, f"dry run on {url}")
         t0 = time.monotonic()
         res = stream.run(program, check=True, journal=None, resume=False, report=ctx.out / "dry-run-stream.json")
