@@ -58,16 +58,22 @@ def test_unreadable_image_then_excluded(template: Path, tmp_path: Path) -> None:
     assert json.loads((tmp_path / "job" / "import" / "frames.json").read_text())["excluded"] == ["view_002.png"]
 
 
-def test_camera_json_for_another_resolution(job: Path, tmp_path: Path) -> None:
-    cal = json.loads((job / "calibrate" / "camera.json").read_text())
+def test_camera_json_for_another_resolution(template: Path, tmp_path: Path) -> None:
+    cal = json.loads((template / "calibrate" / "camera.json").read_text())
     cal["image_size"] = [1920, 1080]
     (tmp_path / "other.json").write_text(json.dumps(cal))
-    shutil.copyfile(tmp_path / "other.json", job / "camera.json")   # as `job new --camera-cal` would
-    before = hashes(job)
-    line = refused(job)
+    job = tmp_path / "job"
+    cellctl("job", "new", job, "--frames", template / "frames", "--camera-cal", tmp_path / "other.json")
+    assert json.loads((job / "camera.json").read_text())["image_size"] == [1920, 1080]
+    line = refused(job, "--until", "calibrate")
     assert "calibrate: " in line and "1920x1080 px" in line and "1024x683 px" in line
-    earlier_intact(job, before, "calibrate")
-    assert (job / "reconstruct" / "points.ply").is_file()          # later artefacts kept too (stale)
+    earlier_intact(job, hashes(job), "calibrate")
+    # the right calibration, supplied: used as it is, no board frames needed
+    good = tmp_path / "good"
+    cellctl("job", "new", good, "--frames", template / "frames", "--camera-cal", template / "calibrate" / "camera.json")
+    cellctl("run", good, "--until", "calibrate", "--quiet")
+    assert open_job(good).status()[1].figures["source"] == "supplied"
+    assert (good / "calibrate" / "camera.json").read_bytes() == (template / "calibrate" / "camera.json").read_bytes()
 
 
 def test_too_few_reconstructed_points(job: Path) -> None:

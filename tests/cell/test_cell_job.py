@@ -147,3 +147,30 @@ def test_cancel_leaves_the_job_as_before(job: Path) -> None:
     assert all(json.loads((job / "manifest.json").read_text())["stages"][s]["ok"]["outputs"] for s in STAGES[:-1])
     assert not any((job / ".staging").iterdir())
     assert states(job)["reconstruct"] == "fresh"
+
+
+def test_from_reruns_downstream_and_force_just_the_stage(job: Path) -> None:
+    j = open_job(job)
+    started: list[str] = []
+    j.run(until="cam", from_="flatten", progress=lambda ev: started.append(ev.stage) if ev.message == "started" else None)
+    assert started == ["flatten", "cam"]
+    started.clear()
+    j.run(until="cam", force=["model"], progress=lambda ev: started.append(ev.stage) if ev.message == "started" else None)
+    assert started == ["model"]                    # flatten reads the points, which did not change
+    assert all(s.state == "fresh" for s in j.status()[:-1])
+
+
+def test_placement_turns_a_long_pattern_to_fit(tmp_path: Path) -> None:
+    import ezdxf
+    from ezdxf import bbox
+
+    from cellctl.cell.steps.cam import _place
+
+    doc = ezdxf.new()
+    doc.modelspace().add_lwpolyline([(10, 20), (410, 20), (410, 120), (10, 120)], close=True)
+    doc.saveas(tmp_path / "a.dxf")
+    # turned 90 degrees about the origin the box [10, 410] x [20, 120] becomes [-120, -20] x [10, 410]
+    _place(tmp_path / "a.dxf", tmp_path / "b.dxf", True, (120 + 5, -10 + 7))
+    ext = bbox.extents(ezdxf.readfile(tmp_path / "b.dxf").modelspace())
+    assert tuple(round(v, 6) for v in ext.extmin)[:2] == (5.0, 7.0)
+    assert tuple(round(v, 6) for v in ext.extmax)[:2] == (105.0, 407.0)
