@@ -216,7 +216,7 @@ class CellJob:
                 if not want:
                     emit(ProgressEvent(stage, 1.0, "fresh, skipped", {"skipped": True}))
                     continue
-                self._run_stage(stage, emit, cancel, {"cut": cut}, controller)
+                self._run_stage(stage, emit, cancel, {"cut": cut, "recut": stage in forced}, controller)
         return self.status()
 
     @contextlib.contextmanager
@@ -306,10 +306,15 @@ class CellJob:
                             proc.wait()
                         raise RunCancelled(f"{stage}: cancelled; the job is as it was before the stage")
                     time.sleep(0.05)
-            except BaseException:
+            except BaseException:          # Ctrl-C, or the caller's own error
                 if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
+                    if stage == "cut":          # let it stop the machine first
+                        proc.terminate()
+                        with contextlib.suppress(subprocess.TimeoutExpired):
+                            proc.wait(30)
+                    if proc.poll() is None:
+                        proc.kill()
+                        proc.wait()
                 raise
             reader.join(5)
         results = [json.loads(x) for x in lines]

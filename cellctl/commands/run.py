@@ -7,8 +7,13 @@ stage always makes a dry run first (GRBL check mode, or the simulator); ``--cut`
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
+
+from cellctl.errors import CellError
+
+log = logging.getLogger("cellctl.run")
 
 STAGE_NAMES = ("import", "calibrate", "reconstruct", "model", "flatten", "cam", "cut")
 
@@ -31,7 +36,6 @@ def run(args: argparse.Namespace) -> int:
 
     job = open_job(Path(args.job))
     tty = sys.stderr.isatty()
-    last = {"stage": None}
 
     def progress(ev) -> None:  # type: ignore[no-untyped-def]
         if args.quiet:
@@ -43,12 +47,13 @@ def run(args: argparse.Namespace) -> int:
         elif tty:
             frac = f"{ev.fraction * 100:3.0f} % " if ev.fraction is not None else ""
             print(f"\r\033[K{ev.stage}: {frac}{ev.message[:100]}", end="", file=sys.stderr, flush=True)
-        last["stage"] = ev.stage
 
     try:
         job.run(until=args.until, from_=args.from_, force=args.force, cut=args.cut, progress=progress)
     finally:
-        report = write_report(job)
         print(format_status(job.status()))
-        print(f"report: {report}")
+        try:
+            print(f"report: {write_report(job)}")
+        except (CellError, OSError, ValueError) as err:   # never hide the run's own outcome
+            log.warning("report not written: %s", err)
     return 0

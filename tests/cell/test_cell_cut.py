@@ -53,7 +53,12 @@ def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path,
         dry2 = json.loads((job / "cut" / "dry-run.json").read_text())
         assert dry2["sha256"] == program_checksum(job / "cam" / "pattern.nc") != dry["sha256"]
         want2 = program_ends(job / "cam" / "pattern.nc", ORIGIN, start=moves[-1])
-        assert same(executed_moves(log)[len(moves):], want2)
+        moves2 = executed_moves(log)
+        assert same(moves2[len(moves):], want2)
+        cellctl("run", job, "--cut", "--quiet")                          # done: the journal says finished
+        assert len(executed_moves(log)) == len(moves2)
+        cellctl("run", job, "--cut", "--force", "cut", "--quiet")       # the operator asks for another sheet
+        assert len(executed_moves(log)) == len(moves2) + len(want2)
     # placed on the sheet: every move inside it, the margin kept
     cam = json.loads((job / "cam" / "cam.json").read_text())["placement"]
     x0, y0, x1, y1 = cam["sheet"]

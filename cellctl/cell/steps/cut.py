@@ -5,7 +5,8 @@ The dry run is GRBL's check mode ($C: the controller parses every line, nothing 
 Modbus cutter, the controller's validation / the simulator (the machine layer's ``check``). A
 program changed after its dry run gets a new one before it may cut. The journal lives in
 ``JOB/cut-journal/`` (outside the staging folder, so it survives a crash): a cut interrupted by a
-crash is resumed from it exactly once, and a journal that says the job finished is never cut again.
+crash is resumed from it exactly once, and a journal that says the job finished is never cut again
+(unless the operator forces the stage: ``cellctl run JOB --force cut --cut`` cuts another sheet).
 
 The machine is reached through the one machine layer (``cellctl.job.runner.run_stream``), by the
 profile's controller kind (GRBL or Modbus; a tcp:// or rtu:// ``cut.port`` means Modbus).
@@ -137,6 +138,9 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
         return figures
     journal = job.root / JOURNAL
     state = _journal_state(journal, checksum)
+    if state == "finished" and ctx.options.get("recut"):   # `--force cut --cut`: another sheet, on purpose
+        shutil.rmtree(journal)
+        state = "none"
     if state == "finished":
         ctx.progress(1.0, "the journal says this program was cut to the end: not cutting it again")
         figures.update(mode="cut", cut="finished earlier (journal)")
