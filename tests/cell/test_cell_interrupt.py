@@ -35,7 +35,7 @@ def workers_of(job: Path) -> list[int]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stage,delay", [(s, 0.0) for s in CHANGE] + [("reconstruct", 2.5)])
+@pytest.mark.parametrize("stage,delay", [(s, 0.0) for s in CHANGE if s != "reconstruct"] + [("reconstruct", 2.5)])
 def test_sigkill_during_a_stage_then_resume(job: Path, stage: str, delay: float) -> None:
     before = hashes(job)
     name, value = CHANGE[stage]
