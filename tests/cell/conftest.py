@@ -135,6 +135,7 @@ def kill_when_running(proc: subprocess.Popen, job: Path, stage: str, delay: floa
     while time.monotonic() - t0 < timeout:
         with contextlib.suppress(OSError, ValueError):
             if json.loads((job / "manifest.json").read_text()).get("running", {}).get("stage") == stage:
+                assert states(job)[stage] == "running"          # what `cellctl job status` shows meanwhile
                 time.sleep(delay)
                 os.kill(proc.pid, signal.SIGKILL)
                 proc.wait(10)
