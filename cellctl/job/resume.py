@@ -140,11 +140,13 @@ def plan_resume(program: Iterable[ProgramLine], summary: JournalSummary, mpos: V
             return _build(last_seg, last_before, mpos, safe_z, z_max, plunge_feed, tol,
                           f"line {sent} was not executed (machine at its start)")
     # controller reset: the line from the lower bound whose path passes closest to the position
-    # (within tol); a line whose end is the position is done. Near-ties (within the 0.001 mm of a
-    # status report's rounding) go to the earliest line: re-cut rather than skip.
+    # (within tol). A line is done only when the machine is at its end to the status report's
+    # rounding (ROUNDING_MM), never merely within tol: a tool stopped 0.01 mm short of a corner
+    # has not cut that 0.01 mm, so the line is re-run. Near-ties (within ROUNDING_MM) go to the
+    # earliest line: re-cut rather than skip.
     best: tuple[float, _Seg, Interpreter] | None = None
     for seg, before in segs:
-        if not seg.motion or _dist(mpos, seg.end) <= tol:
+        if not seg.motion or _dist(mpos, seg.end) <= ROUNDING_MM:
             continue      # no motion, or finished: the next motion line starts here
         d = _path_dist(mpos, seg.path)
         if d <= tol and (best is None or d < best[0] - ROUNDING_MM):
@@ -169,8 +171,10 @@ def _build(seg: _Seg, before: Interpreter, mpos: Vec3, safe_z: float, z_max: flo
     restore = state.restore_lines()
     prelude: list[str] = []
     target = seg.start
-    reentry = _dist(mpos, target) > tol
-    if reentry:
+    away = _dist(mpos, target)
+    reentry = away > ROUNDING_MM     # not at the start to the machine's resolution: moves needed
+    scale = MM_PER_INCH if state.units == "G20" else 1.0
+    if away > tol:
         # after the soft reset the parser is G21 G90: machine-coordinate moves in mm
         wco_z = before.wco()[2]
         safe_mz = min(z_max, safe_z + wco_z)
@@ -181,14 +185,20 @@ def _build(seg: _Seg, before: Interpreter, mpos: Vec3, safe_z: float, z_max: flo
         prelude.extend(restore)
         if state.feed_mode == "G93":
             prelude.append("G94")   # the plunge's F is mm/min (inch/min); the restore after it sets G93 again
-        scale = MM_PER_INCH if state.units == "G20" else 1.0
         if target[2] < up - tol:
             prelude.append(f"G53G1Z{fmt_num(target[2] / scale)}F{fmt_num(plunge / scale)}")
         elif abs(target[2] - up) > tol:
             prelude.append(f"G53G0Z{fmt_num(target[2] / scale)}")
+    elif reentry:
+        # within tol of the start, on the cut: back to the exact start at the plunge feed, no retract
+        # (a G91 line must start where it started the first time, or everything after it shifts)
+        prelude.extend(restore)
+        if state.feed_mode == "G93":
+            prelude.append("G94")
+        prelude.append("G53G1" + "".join(f"{a}{fmt_num(v / scale)}" for a, v in zip("XYZ", target))
+                       + f"F{fmt_num(plunge / scale)}")
     prelude.extend(restore)
     if any(abs(v) > 1e-9 for v in before.g92):
-        scale = MM_PER_INCH if state.units == "G20" else 1.0
         c = before.wcs[state.wcs]
         vals = [(target[i] - c[i] - before.g92[i] - (before.tlo if i == 2 else 0.0)) / scale for i in range(3)]
         prelude.append("G92" + "".join(f"{a}{fmt_num(v)}" for a, v in zip("XYZ", vals)))

@@ -94,6 +94,36 @@ def test_controller_reset_inside_a_line_re_runs_it_with_reentry(tmp_path) -> Non
     assert pre[-1].startswith(("S", "M", "G", "F"))
 
 
+def test_reset_just_short_of_a_corner_re_runs_the_line_not_the_next(tmp_path) -> None:
+    # decelerating into the corner at the end of line 9 (10, 10), the reset stops the tool 0.01 mm
+    # short: line 9 is not done (a 0.01 mm stub would be left uncut), so it is re-run, never skipped
+    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
+    e = ends()
+    short = (e[9][0], e[9][1] - 0.01, e[9][2])
+    p = plan(s, short)
+    assert p.start_line == 9 and p.reentry
+    pre = list(p.prelude)
+    assert pre[0] == "G53G0Z-5" and pre[1] == f"G53G0X{e[8][0]:g}Y{e[8][1]:g}"   # up, across to its start
+    assert [x for x in pre if x.startswith("G53G1Z")] == ["G53G1Z-11F200"]      # down at the plunge feed
+    at_end = plan(s, (e[9][0], e[9][1] - 0.0004, e[9][2]))   # at the end to the status report's rounding
+    assert at_end.start_line == 10
+
+
+def test_reset_just_past_a_line_start_returns_to_the_exact_start_without_retract(tmp_path) -> None:
+    # 0.01 mm into line 10 (from (10, 10) towards (0, 10)): the line re-runs from its exact start,
+    # reached by a feed move on the cut (no retract); at the start to the rounding, no move at all
+    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
+    e = ends()
+    p = plan(s, (e[9][0] - 0.01, e[9][1], e[9][2]))
+    assert p.start_line == 10 and p.reentry
+    moves = [x for x in p.prelude if x.startswith("G53")]
+    assert moves == [f"G53G1X{e[9][0]:g}Y{e[9][1]:g}Z{e[9][2]:g}F200"]
+    assert p.prelude.index(moves[0]) > p.prelude.index(next(x for x in p.prelude if "M3" in x))
+    exact = plan(s, (e[9][0] - 0.0004, e[9][1], e[9][2]))
+    assert exact.start_line == 10 and not exact.reentry
+    assert not [x for x in exact.prelude if x.startswith("G53")]
+
+
 def test_position_off_the_path_is_refused_and_operator_may_choose(tmp_path) -> None:
     s = journal(tmp_path, sent=11, acked=11, pos_line=8)
     with pytest.raises(JournalError, match="not on the program path"):

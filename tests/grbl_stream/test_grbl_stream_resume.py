@@ -16,21 +16,25 @@ from cellctl.gcode import Interpreter
 from .conftest import CELLCTL, ROOT, cellctl_stream, controller, zigzag
 
 
-# Moves are matched at 0.01 mm: a resume within the 0.02 mm position tolerance of a line's start re-runs
-# the line from where the tool stands (status reports carry 0.001 mm).
+# Moves are matched at 0.001 mm, the machine's own resolution (status reports carry 3 decimals): the
+# programs' coordinates have at most 3 decimals, so rounding both sides to 3 compares them within 0.001 mm.
+# A re-run line starts exactly at its start (docs/grbl.md "Resume policy"), so no looser match is needed.
+def _key(p) -> tuple[float, ...]:
+    return tuple(round(v, 3) for v in p)
+
+
 def motion_pairs(lines: list[str]) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
     it = Interpreter()
     out = []
     for n, text in enumerate(lines, 1):
         for b in it.execute(text, n):
             if b.is_motion:
-                out.append((tuple(round(v, 2) for v in b.start), tuple(round(v, 2) for v in b.end)))
+                out.append((_key(b.start), _key(b.end)))
     return out
 
 
 def executed_pairs(records: list[dict]) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
-    return [(tuple(round(v, 2) for v in r["start"]), tuple(round(v, 2) for v in r["end"])) for r in records
-            if r["mode"] != "G4"]
+    return [(_key(r["start"]), _key(r["end"])) for r in records if r["mode"] != "G4"]
 
 
 def journal_acks(journal: Path) -> int:
@@ -40,25 +44,9 @@ def journal_acks(journal: Path) -> int:
         return 0
 
 
-#: the resume makes no re-entry move when the tool stands this close to the resume line's start (mm):
-#: the re-run line then starts where the tool stands, on its own path (docs/grbl.md)
-REENTRY_TOL_MM = 0.02
-
-
-def _snap(p: tuple, by_end: dict) -> tuple:
-    """An executed (start, end) whose start lies within REENTRY_TOL_MM of the expected start counts as it."""
-    start, end = p
-    want_start = by_end.get(end)
-    if want_start is not None and max(abs(a - b) for a, b in zip(start, want_start)) <= REENTRY_TOL_MM:
-        return (want_start, end)
-    return p
-
-
 def check_exactly_once(executed: list, expected: list, max_extra: int) -> list:
     want = Counter(expected)
     assert all(c == 1 for c in want.values()), "test program must have unique moves"
-    by_end = {e: s for s, e in expected}
-    executed = [_snap(p, by_end) for p in executed]
     got = Counter(p for p in executed if p in want)
     assert got == want, f"missing {sorted(set(want) - set(got))[:3]} twice {[p for p, c in got.items() if c > 1][:3]}"
     # program order is kept
@@ -124,12 +112,25 @@ def test_controller_reset_mid_job_then_unlock_and_resume_with_reentry(sim_factor
     assert data["job_state"] == "finished" and "re-running" in data["resume_reason"]
     near = [r for r in sim.executed if r.get("partial")]
     why = f"resume: {data['resume_reason']}; prelude {data['prelude']}; partial blocks {near}"
+    expected = motion_pairs(prog)
+    executed = executed_pairs(sim.executed)
     try:
-        extra = check_exactly_once(executed_pairs(sim.executed), motion_pairs(prog), max_extra=4)
+        extra = check_exactly_once(executed, expected, max_extra=4)
     except AssertionError as err:
         raise AssertionError(f"{err}; {why}") from None
-    if any(p.startswith("G53G0Z") for p in data["prelude"]):         # stopped inside a line: re-entry
+    # every block the reset cut short is run again, in full, after it: never counted as done
+    by_start = {a: (a, b) for a, b in expected}
+    records = [r for r in sim.executed if r["mode"] != "G4"]
+    for i, rec in enumerate(records):
+        if rec.get("partial") and _key(rec["end"]) != _key(rec["start"]):
+            line = by_start.get(_key(rec["start"]))
+            assert line is not None, f"partial block {rec} starts at no program line's start; {why}"
+            assert line in executed[i + 1:], f"partial block {rec}: its line {line} was not run again; {why}"
+    moves = [p for p in data["prelude"] if p.startswith("G53")]
+    if any(p.startswith("G53G0Z") for p in moves):                  # stopped inside a line: re-entry
         # the extras: the line cut short by the reset, and the re-entry moves (up, across, down)
-        assert 3 <= len(extra) <= 4
-    else:                                                           # stopped on a corner: no re-entry needed
-        assert len(extra) <= 1
+        assert 3 <= len(extra) <= 4, (extra, why)
+    elif moves:                        # stopped just past the line's start: one feed move back to it
+        assert moves[0].startswith("G53G1X") and len(extra) == 2, (extra, why)
+    else:                                                           # stopped at a line's start: no move
+        assert len(extra) <= 1, (extra, why)
