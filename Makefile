@@ -7,7 +7,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_DIR ?= demo-out
 
-.PHONY: demo test bench venv sysdeps clean
+.PHONY: demo test bench venv sysdeps oracle clean
 
 venv: $(STAMP)
 
@@ -26,11 +26,23 @@ sysdeps:
 	@command -v mbpoll >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
 	  { apt-get update -qq >/dev/null 2>&1; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mbpoll >/dev/null 2>&1; } ; } || true
 
-test: $(STAMP) sysdeps
+# LinuxCNC's rs274 G-code interpreter, the independent oracle of tests/gcode/test_gcode_oracle.py:
+# unpacked (apt-get download + dpkg -x, not installed: the package pulls a GUI stack) into
+# .deps/linuxcnc; ldd shows the one library it lacks, libboost-python, installed with apt-get (the
+# exact package named in its Depends). Under CI the oracle tests fail when it is missing.
+RS274_DIR := .deps/linuxcnc
+oracle:
+	@[ -x $(RS274_DIR)/usr/bin/rs274 ] || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+	  { apt-get update -qq >/dev/null 2>&1; rm -rf $(RS274_DIR) && mkdir -p $(RS274_DIR) && \
+	    (cd $(RS274_DIR) && apt-get download -qq linuxcnc-uspace >/dev/null 2>&1 && dpkg -x linuxcnc-uspace_*.deb . && \
+	     boost=$$(dpkg-deb -f linuxcnc-uspace_*.deb Depends | grep -o 'libboost-python[0-9.]*[0-9]' | head -1) && \
+	     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$$boost" >/dev/null 2>&1 && rm -f linuxcnc-uspace_*.deb) ; } ; } || true
+
+test: $(STAMP) sysdeps oracle
 	$(PY) -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
 	$(PY) bench/run_all.py
 
 clean:
-	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache
+	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache .deps
