@@ -9,6 +9,7 @@ import pytest
 from PIL import Image
 
 from cellctl.cli import main
+from cellctl.profile import load_profile
 
 
 @pytest.fixture(autouse=True)
@@ -45,8 +46,9 @@ def test_full_run_writes_gcode_preview_png_and_report(tmp_path, capsys, h):
     for key in ("cut_length_mm", "travel_length_mm", "pierces", "estimated_time_s", "bounds_mm"):
         assert key in rep
     assert rep["pierces"] == 40 + 23 * 2  # one per contour plus one after each tab
-    if rep["estimated_time_s"] is not None:  # from cellctl.motion: at least the cut length at full feed
-        assert rep["estimated_time_s"] > rep["cut_length_mm"] / 3000.0 * 60.0
+    # cellctl.motion is part of the project: an estimate is always given, at least the cut at full feed
+    assert rep["estimated_time_s"] is not None
+    assert rep["estimated_time_s"] > rep["cut_length_mm"] / 3000.0 * 60.0
 
 
 def _bad_files(tmp_path, h):
@@ -143,5 +145,7 @@ def test_every_mode_and_post_runs_end_to_end_with_an_estimate(tmp_path, capsys, 
     assert code == 0, err
     rep = json.loads((tmp_path / "r.json").read_text())
     assert rep["mode"] == mode and rep["post"] == post
-    if rep["estimated_time_s"] is not None:
-        assert rep["estimated_time_s"] > 0
+    # always estimated: at least the cut and leads at the default profile's feed (mm/min)
+    assert rep["estimated_time_s"] is not None
+    feed = load_profile(None).cutter.feed
+    assert rep["estimated_time_s"] >= (rep["cut_length_mm"] + rep["lead_length_mm"]) / feed * 60.0

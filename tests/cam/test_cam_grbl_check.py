@@ -8,8 +8,7 @@ import serial
 from cellctl.cam import CamOptions, plan_job
 from cellctl.gcode import clean_line
 from cellctl.profile import replace
-
-grbl_testing = pytest.importorskip("simulators.grbl.testing")
+from simulators.grbl import testing as grbl_testing   # the project's own simulator: a broken import fails
 
 
 @pytest.mark.timeout(240)

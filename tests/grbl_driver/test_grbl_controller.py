@@ -46,7 +46,10 @@ def test_first_error_holds_then_resets_and_reports_in_words(scripted) -> None:
         c.start(job(prog)).result(5)
         snap = c.wait(lambda s: s.job == JOB_ERROR, TIMEOUT)
         assert snap.errors[0].line == 3 and snap.errors[0].code == 33
-        assert "arc" in snap.errors[0].text.lower() or snap.errors[0].text
+        # in words, as Grbl 1.1h documents error 33 (doc/markdown/interface.md): "Motion command has an
+        # invalid target. G2, G3, and G38.2 generates this error, if the arc is impossible to generate ..."
+        text = snap.errors[0].text.lower()
+        assert "has an invalid target" in text and "the arc is impossible to generate" in text, text
         assert b"!" in grbl.realtime and b"\x18" in grbl.realtime
         assert grbl.realtime.index(b"!") < grbl.realtime.index(b"\x18")   # hold first, then flush
         assert len(grbl.lines) < len(prog)

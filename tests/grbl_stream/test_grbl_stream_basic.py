@@ -33,7 +33,8 @@ def test_hold_stops_motion_and_resume_finishes_exactly(sim_factory) -> None:
         time.sleep(0.5)
         still = ctl.wait(lambda s: s.state == "Hold:0" and s.mpos is not None, 5)
         time.sleep(0.5)
-        assert ctl.snapshot().mpos == still.mpos == held.mpos or ctl.snapshot().mpos == still.mpos
+        # Hold:0 is reported once the hold is complete: from then on the position does not change
+        assert ctl.snapshot().mpos == still.mpos == held.mpos
         n_exec = len(sim.executed)
         time.sleep(0.3)
         assert len(sim.executed) == n_exec         # nothing completes while held

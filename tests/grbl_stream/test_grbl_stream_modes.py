@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 import time
 
 import pytest
 
 from cellctl.machine import JOB_ALARM, JOB_FINISHED
 
-from .conftest import cellctl_stream, controller, executed_blocks, expected_blocks, run_job, zigzag
+from .conftest import FAST, cellctl_stream, controller, executed_blocks, expected_blocks, run_job, zigzag
 
 
 def test_check_mode_lists_every_error_and_moves_nothing(sim_factory) -> None:
@@ -30,7 +32,9 @@ def test_check_mode_lists_every_error_and_moves_nothing(sim_factory) -> None:
 def test_soft_limit_alarm_halts_the_job_and_is_shown_in_words(sim_factory) -> None:
     sim = sim_factory(time_scale=50.0, settings={**{110: 20000.0, 111: 20000.0, 112: 20000.0, 120: 3000.0,
                                                     121: 3000.0, 122: 3000.0}, 20: 1, 22: 1})
-    prog = ["G21G90", "G53G0X-20Y-20Z-5", "G53G1X-30Y-30F3000", "G53G1X-40Y-30", "G53G1X50Y-30",
+    # the dwell (a buffer sync) lets lines 2-4 run before line 6 is parsed: Grbl checks soft limits at
+    # parse time, so without it line 6 could raise the alarm before anything moved
+    prog = ["G21G90", "G53G0X-20Y-20Z-5", "G53G1X-30Y-30F3000", "G53G1X-40Y-30", "G4P0.01", "G53G1X50Y-30",
             "G53G1X-50Y-50", "G53G1X-60Y-50"]
     with controller(sim.path) as ctl:
         assert ctl.snapshot().state == "Alarm"          # homing enabled: powers up locked
@@ -41,8 +45,32 @@ def test_soft_limit_alarm_halts_the_job_and_is_shown_in_words(sim_factory) -> No
         assert snap.last_alarm is not None and snap.last_alarm.code == 2
         assert "travel" in snap.last_alarm.text.lower()
         time.sleep(0.3)
-    lines = [line for line, _ in executed_blocks(sim.executed)]
-    assert 5 not in lines and 6 not in lines and 7 not in lines
+    # lines 2-4 ran in full (machine mm, from the G53 words), then nothing more: not line 6, nor after it
+    assert [end for _, end in executed_blocks(sim.executed)] == [(-20.0, -20.0, -5.0), (-30.0, -30.0, -5.0),
+                                                                 (-40.0, -30.0, -5.0)]
+
+
+def zigzag_time_bounds(prog: list[str], rapid: float, accel: float) -> tuple[float, float]:
+    """Bounds (s) on the machine time of a ``zigzag`` program, from its text alone (G90, G54 = -190,-190,-10,
+    starting at machine 0): lower, each move at its feed (rapids at rapid x sqrt(3), the most a
+    diagonal may reach with every axis at its limit) with no acceleration; upper, at rest at every
+    vertex with ``accel`` (mm/s^2) and the feed capped at ``rapid`` (mm/min)."""
+    pos = {"X": 190.0, "Y": 190.0, "Z": 10.0}
+    feed, lo, hi = 0.0, 0.0, 0.0
+    for line in prog:
+        if not re.match(r"G[01](?![0-9])", line):       # motion lines (not G10, G21 ...)
+            continue
+        words = dict(re.findall(r"([XYZF])(-?[0-9.]+)", line))
+        feed = float(words.pop("F", feed))
+        end = {a: float(words.get(a, pos[a])) for a in "XYZ"}
+        length = math.dist([pos[a] for a in "XYZ"], [end[a] for a in "XYZ"])
+        pos = end
+        fast = line.startswith("G0")
+        v_max = (rapid * math.sqrt(3) if fast else feed) / 60.0
+        v = (rapid if fast else min(feed, rapid)) / 60.0
+        lo += length / v_max
+        hi += length / v + v / accel if length >= v * v / accel else 2 * math.sqrt(length / accel)
+    return lo, hi
 
 
 def test_cli_streams_and_writes_the_report(sim_factory, tmp_path) -> None:
@@ -56,7 +84,12 @@ def test_cli_streams_and_writes_the_report(sim_factory, tmp_path) -> None:
     data = json.loads(rep.read_text())
     assert data["lines_total"] == data["lines_acked"] == 1000 and data["errors"] == [] and data["alarms"] == []
     assert data["bytes_sent"] == sum(len(p) + 1 for p in prog)
-    assert data["duration_s"] > 0 and data["mean_lines_per_s"] > 0 and data["estimate_s"] > 0
+    # the estimate lies between what physics allows (every move at its feed, no acceleration) and a
+    # stop at every vertex; the wall-clock run cannot beat the lower bound at the simulator's time scale
+    lo, hi = zigzag_time_bounds(prog, rapid=FAST[110], accel=FAST[120])
+    assert lo <= data["estimate_s"] <= hi, (lo, data["estimate_s"], hi)
+    assert data["duration_s"] >= lo / 50.0
+    assert data["mean_lines_per_s"] == pytest.approx(1000 / data["duration_s"], rel=0.01)
     assert "100.0%" in r.stderr and "ETA" in r.stderr
     # the controller counts received lines: $I, $$, $# of the handshake, then the program ('%' and the
     # comment are not sent)
