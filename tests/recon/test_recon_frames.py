@@ -14,6 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import trimesh
+from scipy.spatial import cKDTree
 
 from cellctl.cli import main
 from cellctl.photogrammetry.camera_model import CameraModel, save_camera
@@ -39,6 +41,31 @@ def run_reconstruct(frames: Path, model: Path, *extra: str) -> tuple[int, dict |
     return code, json.loads(rep.read_text()) if rep.exists() else None
 
 
+def true_errors(frames: Path, model: Path, tol_mm: float = 3.0) -> dict:
+    """The reconstruction against the simulator's ground truth, from the artefacts alone: ``points.ply``
+    (read by trimesh, not our reader) and ``truth.json`` (the true dot centres, base-plate frame, mm,
+    and the dot ids each view saw). Each reconstructed point is paired with its nearest true dot within
+    ``tol_mm``, a dot at most once (nearest first); the rest are unmatched. Returns counts and the
+    3-D errors (mm) and per-axis |error| (N, 3) of the pairs."""
+    truth = json.loads((frames / "truth.json").read_text())
+    dots = np.asarray(truth["dots"], float).reshape(-1, 3)
+    seen = np.zeros(len(dots), int)
+    for view in truth["views"]:
+        seen[np.asarray(view["dots"]["ids"], int)] += 1
+    pts = np.asarray(trimesh.load(model / "points.ply").vertices, float)
+    d, nearest = cKDTree(dots).query(pts)
+    taken: set[int] = set()
+    pairs = []
+    for k in np.argsort(d):
+        if d[k] <= tol_mm and int(nearest[k]) not in taken:
+            taken.add(int(nearest[k]))
+            pairs.append((k, int(nearest[k])))
+    e = np.array([pts[k] - dots[j] for k, j in pairs]).reshape(-1, 3)
+    return {"points": len(pts), "matched": len(pairs), "unmatched": len(pts) - len(pairs),
+            "seen2": int((seen >= 2).sum()), "missing": int(sum(1 for j in np.flatnonzero(seen >= 2) if j not in taken)),
+            "err3": np.linalg.norm(e, axis=1), "abs": np.abs(e)}
+
+
 @pytest.fixture(scope="module")
 def frames(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("recon_frames")
@@ -58,17 +85,20 @@ def saddle_report(frames, tmp_path_factory) -> tuple[Path, dict]:
     return model, rep
 
 
-def test_saddle_against_truth(saddle_report):
+def test_saddle_against_truth(frames, saddle_report):
     model, rep = saddle_report
-    tr = rep["truth"]
-    assert tr["missing"] <= 1 and tr["unmatched_reconstructed"] == 0
-    assert tr["matched"] >= 0.95 * tr["dots_seen_in_2_or_more_views"]
-    assert tr["error_mm"]["mean_3d"] <= 0.04 and tr["error_mm"]["max_3d"] <= 0.12   # 10 views at 1280 px
+    tr = true_errors(frames["saddle"], model)
+    assert tr["missing"] <= 1 and tr["unmatched"] == 0
+    assert tr["matched"] >= 0.95 * tr["seen2"]
+    assert tr["err3"].mean() <= 0.04 and tr["err3"].max() <= 0.12   # 10 views at 1280 px
     assert rep["rms_px"] <= 0.1
+    # the report's own truth section says the same
+    assert rep["truth"]["matched"] == tr["matched"]
+    assert rep["truth"]["error_mm"]["mean_3d"] == pytest.approx(tr["err3"].mean(), abs=1e-5)
     # Table 1 layout and the covariance agreeing with the true error within a factor 2
     t1 = rep["table1"]
     assert len(t1["Average"]) == len(t1["Maximum"]) == len(t1["columns"]) == 5
-    e95_true = np.mean(rep["table1_truth"]["95 %"])
+    e95_true = np.mean(np.percentile(tr["abs"], 95, axis=0))
     assert 0.5 < np.mean(t1["Average"][:3]) / e95_true < 2.0
     pts, cols = read_ply_points(model / "points.ply")
     assert len(pts) == rep["points"] and np.all(cols["sx"] > 0) and np.all(cols["n_views"] >= 2)
@@ -76,21 +106,23 @@ def test_saddle_against_truth(saddle_report):
 
 
 def test_spurious_blobs_keep_the_error(frames, saddle_report, tmp_path):
-    _, clean = saddle_report
-    code, rep = run_reconstruct(frames["saddle_spurious"], tmp_path / "m")
+    model, _ = saddle_report
+    clean = true_errors(frames["saddle"], model)
+    code, _rep = run_reconstruct(frames["saddle_spurious"], tmp_path / "m")
     assert code == 0
-    assert rep["truth"]["unmatched_reconstructed"] == 0
-    assert rep["truth"]["matched"] >= clean["truth"]["matched"] - 1
-    assert rep["truth"]["error_mm"]["mean_3d"] <= 1.5 * clean["truth"]["error_mm"]["mean_3d"]
+    tr = true_errors(frames["saddle_spurious"], tmp_path / "m")
+    assert tr["unmatched"] == 0
+    assert tr["matched"] >= clean["matched"] - 1
+    assert tr["err3"].mean() <= 1.5 * clean["err3"].mean()
 
 
 @pytest.mark.parametrize("scene", ["cylinder", "sculpture"])
 def test_developable_and_sculpture_scenes(frames, tmp_path, scene):
     code, rep = run_reconstruct(frames[scene], tmp_path / "m")
     assert code == 0
-    tr = rep["truth"]
-    assert tr["matched"] >= 0.9 * tr["dots_seen_in_2_or_more_views"]
-    assert tr["error_mm"]["mean_3d"] <= 0.06 and tr["error_mm"]["max_3d"] <= 0.2
+    tr = true_errors(frames[scene], tmp_path / "m")
+    assert tr["matched"] >= 0.9 * tr["seen2"]
+    assert tr["err3"].mean() <= 0.06 and tr["err3"].max() <= 0.2
     assert rep["rms_px"] <= 0.1
 
 
@@ -113,7 +145,7 @@ def test_corrupt_and_foreign_frames_are_named_and_skipped(frames, tmp_path, caps
     ex = rep["excluded_frames"]
     assert set(ex) == {"view_900.png", "view_901.png", "view_902.png"}
     assert "corrupt" in ex["view_900.png"] and "coded targets" in ex["view_901.png"] and "100x100" in ex["view_902.png"]
-    assert rep["truth"]["error_mm"]["mean_3d"] <= 0.04
+    assert true_errors(d, tmp_path / "m")["err3"].mean() <= 0.04
     assert "not used: view_901.png" in capsys.readouterr().out
 
 
