@@ -13,9 +13,12 @@ import trimesh
 from PIL import Image
 
 from cellctl.cli import main
+from cellctl.flatten.bspline import fit_bspline
 from cellctl.flatten.meshio import write_mesh
 from cellctl.flatten.shapes import cone_patch
 from cellctl.flatten.topology import check_disk
+
+from .remeasure import edge_strain_pct
 
 
 def _perimeter(p: np.ndarray) -> float:
@@ -59,9 +62,14 @@ def test_points_to_pattern_writes_everything(tmp_path: Path, capsys, write_ply, 
     assert set(rep["definitions"]) >= {"distance_deformation_pct", "angular_distortion_pct", "total_error"}
     assert rep["iterations"][0]["iteration"] == 0 and rep["flipped_triangles"] == 0
     assert rep["stretch"]["exceeded"] and rep["stretch"]["worst"][0]["at_3d_mm"]
-    # the flat mesh re-measures to the reported distortion
+    # the flat mesh re-measures to the reported distortion: its edges against the 3D grid of the
+    # surface fitted to the part's points (the plate ring left out), node by node
     flat = trimesh.load(out / "f.obj", process=False)
     assert len(flat.vertices) == 24 * 20 and np.all(flat.vertices[:, 2] == 0)
+    grid, _, _ = fit_bspline(cap).sample_grid(24, 20)
+    strain = edge_strain_pct(grid.vertices, flat.vertices, flat.faces)
+    assert rep["final"]["dist_mean"] == pytest.approx(strain.mean(), rel=1e-3, abs=1e-4)
+    assert rep["final"]["dist_max"] == pytest.approx(strain.max(), rel=1e-3, abs=1e-4)
     assert abs(_perimeter(loops[0]) - rep["outline_length_mm"]) < 0.05 * 4
     img = Image.open(out / "m.png")
     assert img.format == "PNG" and min(img.size) > 100

@@ -4,11 +4,14 @@ the sphere patch targets of the issue, and the Table-2 report."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cellctl.flatten.develop import _rigid_fit, develop_curve, develop_grid
-from cellctl.flatten.energy import Energy, signed_areas
+from cellctl.flatten.energy import Energy
 from cellctl.flatten.pipeline import flatten_grid, summary
 from cellctl.flatten.shapes import cone_patch, cone_sector, cylinder_patch, sphere_patch
+
+from .remeasure import edge_strain_pct, flipped_triangles
 
 
 def test_helix_on_cylinder_develops_to_a_straight_line() -> None:
@@ -65,10 +68,12 @@ def test_sphere_17deg_patch_meets_the_distortion_targets() -> None:
     g = sphere_patch(1000.0, np.radians(17), np.radians(17), 40, 40)
     fl = flatten_grid(g)
     first, last = fl.solve.rows[0], fl.solve.rows[-1]
-    assert last.dist_mean <= 0.08 and last.dist_max <= 0.4          # %
+    strain = edge_strain_pct(g.vertices, fl.flat, fl.faces)        # re-measured against the analytic sphere
+    assert strain.mean() <= 0.08 and strain.max() <= 0.4           # %
+    assert (last.dist_mean, last.dist_max) == pytest.approx((strain.mean(), strain.max()), rel=1e-9)
     assert last.dist_mean < first.dist_mean and last.dist_max < first.dist_max
     assert all(r.flipped == 0 for r in fl.solve.rows)
-    assert np.all(signed_areas(fl.flat, fl.faces) > 0)
+    assert flipped_triangles(fl.flat, fl.faces) == 0
     # the polyhedral area approximates the analytic patch area R^2 * dlon * (sin(lat1) - sin(lat0))
     a = np.radians(17)
     analytic = 1000.0 ** 2 * a * 2 * np.sin(a / 2)
@@ -82,5 +87,5 @@ def test_sphere_17deg_patch_meets_the_distortion_targets() -> None:
 def test_doubly_curved_patch_cannot_reach_zero() -> None:
     g = sphere_patch(1000.0, np.radians(60), np.radians(60), 20, 20)
     fl = flatten_grid(g)
-    assert fl.solve.rows[-1].dist_mean > 0.5                       # a sphere is not developable
-    assert fl.solve.rows[-1].flipped == 0
+    assert edge_strain_pct(g.vertices, fl.flat, fl.faces).mean() > 0.5   # %: a sphere is not developable
+    assert flipped_triangles(fl.flat, fl.faces) == 0

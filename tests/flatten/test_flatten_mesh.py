@@ -16,21 +16,26 @@ from cellctl.flatten.pipeline import flatten_mesh, stretch_report, summary
 from cellctl.flatten.shapes import cone_patch, cylinder_patch
 from cellctl.flatten.topology import check_disk
 
+from .remeasure import edge_strain_pct, flipped_triangles
+
 
 @pytest.mark.parametrize("name", ["bff_hemisphere.obj", "bff_spothead.obj"])
 def test_real_meshes_flatten_without_folds(mesh_dir: Path, name: str) -> None:
     m = load_geometry(mesh_dir / name)
     fl = flatten_mesh(m.vertices, m.faces)
     assert len(fl.flat) == len(m.vertices)
-    assert np.all(signed_areas(fl.flat, fl.faces) > 0)             # zero flipped triangles
+    assert flipped_triangles(fl.flat, m.faces) == 0                # zero flipped triangles, re-measured
     assert all(r.flipped == 0 for r in fl.solve.rows)
     first, last = fl.solve.rows[0], fl.solve.rows[-1]
     assert last.cost <= first.cost
+    # the strain re-measured from the input mesh's vertices and the layout, edge by edge
+    strain = edge_strain_pct(m.vertices, fl.flat, m.faces)
+    assert (last.dist_mean, last.dist_max) == pytest.approx((strain.mean(), strain.max()), rel=1e-9)
     # strongly curved: far from isometric, and the report says so where a 2 % material would fail
     st = stretch_report(fl, 0.02)
-    assert st["exceeded"] and st["edges_over"] > 0
+    assert st["exceeded"] and st["edges_over"] == int((strain > 2.0).sum()) > 0
     assert st["worst"][0]["excess_pct"] == pytest.approx(abs(st["worst"][0]["strain_pct"]) - 2.0)
-    assert st["max_strain_pct"] == pytest.approx(last.dist_max)
+    assert st["max_strain_pct"] == pytest.approx(strain.max())
 
 
 def test_tutte_start_is_fold_free_on_a_curved_mesh(mesh_dir: Path) -> None:

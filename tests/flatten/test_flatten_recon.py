@@ -16,6 +16,8 @@ from cellctl.flatten.meshio import load_geometry
 from cellctl.flatten.pipeline import _map_uv, flatten_surface
 from cellctl.flatten.surface import drop_plate_points
 
+from .remeasure import edge_strain_pct, flipped_triangles
+
 RADIUS = 160.0   # mm, simulators/camera/scenes.py cylinder()
 
 
@@ -25,10 +27,11 @@ def test_photogrammetric_cylinder_develops_to_its_true_geodesics(mesh_dir: Path)
     assert dropped >= 10 and len(pts) >= 30
     shape = (40, 40)
     fl = flatten_surface(pts, None, shape)
-    last = fl.solve.rows[-1]
-    assert last.dist_mean < 0.02 and last.dist_max < 0.2 and last.flipped == 0     # %: developable
     surf = fit_bspline(pts)                                        # the same fit as inside the pipeline
     grid, u, w = surf.sample_grid(*shape)
+    # re-measured: the developed grid against the fitted surface's 3D grid, edge by edge
+    strain = edge_strain_pct(grid.vertices, fl.flat, fl.faces)
+    assert strain.mean() < 0.02 and strain.max() < 0.2 and flipped_triangles(fl.flat, fl.faces) == 0  # %
     flat = _map_uv(surf.frame.to_plane(pts)[:, :2], u, w, fl.flat.reshape(shape[0], shape[1], 2))
     ok = np.abs(pts[:, 1]) < 110                                    # away from the part's cut edge
     p, q = pts[ok], flat[ok]
@@ -47,8 +50,9 @@ def test_photogrammetric_saddle_pattern_keeps_the_true_area(mesh_dir: Path) -> N
     pts, dropped = drop_plate_points(cloud.vertices, 0.5)
     assert (len(pts), dropped) == (36, 28)
     fl = flatten_surface(pts, None, (40, 40))
-    assert fl.solve.rows[-1].flipped == 0
-    assert fl.solve.rows[-1].dist_mean < fl.solve.rows[0].dist_mean
+    assert flipped_triangles(fl.flat, fl.faces) == 0
+    grid, _, _ = fit_bspline(pts).sample_grid(40, 40)
+    assert edge_strain_pct(grid.vertices, fl.flat, fl.faces).mean() < fl.solve.rows[0].dist_mean
     c = 40.0 / 150.0 ** 2
     g = np.linspace(-125, 125, 1001)
     x, y = np.meshgrid(g, g)
