@@ -7,6 +7,7 @@ import math
 import ezdxf
 import numpy as np
 import pytest
+import shapely
 from ezdxf.math import Vec3
 
 from cellctl.cam import CamOptions, Tolerances, load_drawing, plan_job
@@ -209,6 +210,27 @@ def test_minsert_points_and_layers(tmp_path, h, table):
     assert lines[i + 1].startswith("G1 Z-1") and res.stats["points"] == 2
 
 
+def _assert_cut_once(runs, drawing: list[np.ndarray], union_length: float) -> None:
+    """From the traced G-code alone: the cut covers the drawing (every point of ``drawing``, polylines
+    sampled in work mm, lies within 0.005 mm of a cut) and its total length is the union's
+    ``union_length`` (mm) — so no stretch is cut twice (a second pass would add its length)."""
+    cut = shapely.MultiLineString([r.points for r in runs])
+    pts = np.vstack([np.asarray(d, float) for d in drawing])
+    gap = shapely.distance(cut, shapely.points(pts))
+    assert gap.max() < 0.005, f"not cut: {pts[np.argmax(gap)]} ({gap.max():.4f} mm away)"
+    traced = sum(float(np.linalg.norm(np.diff(r.points, axis=0), axis=1).sum()) for r in runs)
+    assert traced == pytest.approx(union_length, abs=0.01), "a stretch is cut twice" if traced > union_length else ""
+
+
+def _line(a, b, n: int = 200) -> np.ndarray:
+    return np.asarray(a, float) + (np.asarray(b, float) - np.asarray(a, float)) * np.linspace(0, 1, n)[:, None]
+
+
+def _arc(c, r: float, a0: float, a1: float, n: int = 400) -> np.ndarray:
+    t = np.radians(np.linspace(a0, a1, n))
+    return np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)])
+
+
 def test_duplicates_and_overlaps_are_cut_once(tmp_path, h, table):
     def build(doc):
         msp = doc.modelspace()
@@ -225,7 +247,11 @@ def test_duplicates_and_overlaps_are_cut_once(tmp_path, h, table):
     assert res.stats["duplicates_removed"] == 6  # 4 edges + the arc's two halves (arcs are split at 180 deg)
     assert res.stats["overlap_groups"] == 1 and res.stats["overlap_length_mm"] == pytest.approx(20)
     assert res.stats["cut_length_mm"] == pytest.approx(200 + 20 + math.pi * 10, rel=1e-9)
-    assert len(h.trace(res.gcode, table)) == 2
+    runs = h.trace(res.gcode, table)
+    assert len(runs) == 2
+    # the drawing's union: the square, the half circle and its diameter
+    square = [_line(a, b) for a, b in [((0, 0), (50, 0)), ((50, 0), (50, 50)), ((50, 50), (0, 50)), ((0, 50), (0, 0))]]
+    _assert_cut_once(runs, square + [_arc((100, 0), 10, 0, 180), _line((90, 0), (110, 0))], 200 + 20 + math.pi * 10)
 
 
 def test_one_vertex_closed_polyline_is_skipped_with_a_note(tmp_path, h):
@@ -320,3 +346,4 @@ def test_overlapping_arcs_are_cut_once(tmp_path, h, table):
     assert res.stats["parts"] == 1 and res.stats["cuts"] == 1 and res.stats["open_contours"] == 0
     assert res.stats["cut_length_mm"] == pytest.approx(2 * math.pi * 20, rel=1e-9)
     assert res.stats["overlap_length_mm"] == pytest.approx(20 * math.radians(90 + 90), rel=1e-6)
+    _assert_cut_once(h.trace(res.gcode, table), [_arc((50, 50), 20, 0, 360)], 2 * math.pi * 20)
