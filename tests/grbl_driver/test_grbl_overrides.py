@@ -6,7 +6,23 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from cellctl.machine.overrides import OverrideStepper, apply_override
+from cellctl.machine.overrides import OverrideStepper
+
+#: Grbl 1.1h's override bytes as its documentation gives them (doc/markdown/commands.md, "Real-time
+#: commands"; /work/shared/reference/grbl-protocol.md): feed 0x90 100 %, 0x91/0x92 +/-10 %, 0x93/0x94
+#: +/-1 %; rapid 0x95/0x96/0x97 100/50/25 %; spindle 0x99 100 %, 0x9A/0x9B +/-10 %, 0x9C/0x9D +/-1 %.
+#: Feed and spindle are clamped to 10..200 % (config.h MIN/MAX_*_OVERRIDE).
+GRBL_STEPS = {"feed": {0x90: None, 0x91: 10, 0x92: -10, 0x93: 1, 0x94: -1},
+              "spindle": {0x99: None, 0x9A: 10, 0x9B: -10, 0x9C: 1, 0x9D: -1}}
+GRBL_RAPID = {0x95: 100, 0x96: 50, 0x97: 25}
+
+
+def grbl_applies(kind: str, value: int, byte: int) -> int:
+    """What Grbl does with one override byte; a byte it does not know for that override fails the test."""
+    if kind == "rapid":
+        return GRBL_RAPID[byte]
+    step = GRBL_STEPS[kind][byte]
+    return 100 if step is None else max(10, min(200, value + step))
 
 
 def run(stepper: OverrideStepper, kind: str, start: int, merge_every: int = 1) -> tuple[int, int]:
@@ -17,7 +33,7 @@ def run(stepper: OverrideStepper, kind: str, start: int, merge_every: int = 1) -
         b = stepper.next_byte(t)
         if b is not None:
             sent += 1
-            value = apply_override(kind, value, b[0])
+            value = grbl_applies(kind, value, b[0])
         if round(t * 1000) % 200 == 0:
             ov = [100, 100, 100]
             ov[{"feed": 0, "rapid": 1, "spindle": 2}[kind]] = value

@@ -32,18 +32,28 @@ def test_parse_response(line: str, kind: Kind, code: int | None, text: str, name
     assert r.is_ack == (kind in (Kind.OK, Kind.ERROR))
 
 
+#: Grbl 1.1h's override bytes as its documentation gives them (doc/markdown/commands.md, "Real-time
+#: commands"; /work/shared/reference/grbl-protocol.md): feed 0x90 100 %, 0x91/0x92 +/-10 %, 0x93/0x94
+#: +/-1 %; rapid 0x95/0x96/0x97 100/50/25 %; spindle 0x99 100 %, 0x9A/0x9B +/-10 %, 0x9C/0x9D +/-1 %.
+#: Feed and spindle are clamped to 10..200 % (config.h MIN/MAX_*_OVERRIDE).
+GRBL_STEPS = {"feed": {0x90: None, 0x91: 10, 0x92: -10, 0x93: 1, 0x94: -1},
+              "spindle": {0x99: None, 0x9A: 10, 0x9B: -10, 0x9C: 1, 0x9D: -1}}
+GRBL_RAPID = {0x95: 100, 0x96: 50, 0x97: 25}
+
+
+def _grbl_applies(kind: str, value: int, byte: int) -> int:
+    """What Grbl does with one override byte; a byte it does not know for that override fails the test."""
+    if kind == "rapid":
+        return GRBL_RAPID[byte]
+    step = GRBL_STEPS[kind][byte]
+    return 100 if step is None else max(10, min(200, value + step))
+
+
 def _apply(kind: str, start: int, data: bytes) -> int:
-    """What Grbl does with the override bytes (realtime_cmds.md), to check the sequences."""
+    """The override after Grbl has taken every byte of ``data``."""
     v = start
-    if kind == "feed":
-        steps = {RT.FEED_100[0]: None, RT.FEED_PLUS_10[0]: 10, RT.FEED_MINUS_10[0]: -10,
-                 RT.FEED_PLUS_1[0]: 1, RT.FEED_MINUS_1[0]: -1}
-    else:
-        steps = {RT.SPINDLE_100[0]: None, RT.SPINDLE_PLUS_10[0]: 10, RT.SPINDLE_MINUS_10[0]: -10,
-                 RT.SPINDLE_PLUS_1[0]: 1, RT.SPINDLE_MINUS_1[0]: -1}
     for b in data:
-        s = steps[b]
-        v = 100 if s is None else max(10, min(200, v + s))
+        v = _grbl_applies(kind, v, b)
     return v
 
 
@@ -55,8 +65,19 @@ def test_override_bytes_reach_target(kind: str, start: int, target: int) -> None
     assert len(data) <= 1 + 10 + 9
 
 
+@pytest.mark.parametrize("name,byte", [
+    ("STATUS", b"?"), ("HOLD", b"!"), ("RESUME", b"~"), ("RESET", b"\x18"), ("DOOR", b"\x84"),
+    ("JOG_CANCEL", b"\x85"), ("FEED_100", b"\x90"), ("FEED_PLUS_10", b"\x91"), ("FEED_MINUS_10", b"\x92"),
+    ("FEED_PLUS_1", b"\x93"), ("FEED_MINUS_1", b"\x94"), ("RAPID_100", b"\x95"), ("RAPID_50", b"\x96"),
+    ("RAPID_25", b"\x97"), ("SPINDLE_100", b"\x99"), ("SPINDLE_PLUS_10", b"\x9a"),
+    ("SPINDLE_MINUS_10", b"\x9b"), ("SPINDLE_PLUS_1", b"\x9c"), ("SPINDLE_MINUS_1", b"\x9d"),
+])
+def test_realtime_bytes_are_grbls_documented_ones(name: str, byte: bytes) -> None:
+    assert getattr(RT, name) == byte
+
+
 def test_rapid_override_and_bad_values() -> None:
-    assert override_bytes("rapid", 100, 25) == RT.RAPID_25
+    assert [override_bytes("rapid", 100, p) for p in (25, 50, 100)] == [b"\x97", b"\x96", b"\x95"]
     with pytest.raises(ValueError):
         override_bytes("rapid", 100, 30)
     with pytest.raises(ValueError):
