@@ -2,8 +2,8 @@
 
 Random programs within Grbl's G-code subset, the CAM output of every shared DXF and the test
 programs of the suite go through both; every motion must have the same kind, end point, arc centre
-and direction, and feed (mm/min, inverse time converted over the path) within 0.001 mm — plus
-rs274's print rounding of values it computes itself in inch programs (see ``tolerance``).
+and direction, and feed (mm/min, inverse time converted over the path) within 0.001 mm — plus, for the values
+rs274 computes itself, its print rounding (see ``computed_tolerance``).
 Missing rs274: a skip with the reason outside CI, a failure under CI (``make oracle`` installs it).
 """
 
@@ -43,10 +43,12 @@ def our_moves(program: list[str]) -> list[Block]:
     return [b for b in out if b.kind == "arc" or math.dist(b.start, b.end) > 1e-7]
 
 
-def tolerance(program: list[str]) -> float:
-    """0.001 mm; in an inch program plus half of rs274's last printed digit (0.00005 in = 0.00127 mm)."""
+def computed_tolerance(program: list[str]) -> float:
+    """For values rs274 computes itself (R-format arc centres, G93 feeds converted to per minute):
+    0.001 mm plus half its last printed digit, 0.00005 mm in G21, 0.00127 mm in G20. End points are
+    the program's own numbers (4 decimals) and offsets: compared at 0.001 mm."""
     inch = any("G20" in clean_line(ln) for ln in program)
-    return TOL_MM + (0.5e-4 * MM_PER_INCH if inch else 0.0)
+    return TOL_MM + 0.5e-4 * (MM_PER_INCH if inch else 1.0)
 
 
 def compare(program: list[str]) -> int:
@@ -55,18 +57,18 @@ def compare(program: list[str]) -> int:
 
 
 def same_motions(program: list[str], ours: list[Block], theirs: list[Move]) -> int:
-    tol = tolerance(program)
+    tol, tol_c = TOL_MM, computed_tolerance(program)
     assert len(ours) == len(theirs), f"{len(ours)} motions here, {len(theirs)} in rs274"
     for k, (b, m) in enumerate(zip(ours, theirs)):
         where = f"motion {k} (our line {b.line}: {program[b.line - 1]!r}): ours {b}, rs274 {m}"
         assert b.kind == m.kind, where
         assert max(abs(p - q) for p, q in zip(b.end, m.end)) <= tol, where
-        assert abs(b.feed - m.feed) <= max(tol, 1e-6 * m.feed), where
+        assert abs(b.feed - m.feed) <= tol_c, where
         if b.kind == "arc":
             assert b.center is not None and m.center is not None
             a0, a1, _ = PLANE_AXES[b.plane]
             assert b.plane == m.plane, where
-            assert max(abs(b.center[a0] - m.center[a0]), abs(b.center[a1] - m.center[a1])) <= tol, where
+            assert max(abs(b.center[a0] - m.center[a0]), abs(b.center[a1] - m.center[a1])) <= tol_c, where
             assert (b.mode == "G3") == (m.turn > 0), where
     return len(ours)
 
