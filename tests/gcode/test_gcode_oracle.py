@@ -98,31 +98,22 @@ def random_program(seed: int, n: int = 80) -> list[str]:
         return tuple(v / u for v in it.work_position())  # type: ignore[return-value]
 
     def feed_word() -> str:
+        """G93: an F (1/min) on every feed move; G94: now and then a new F (units/min)."""
         if inverse:
             return f"F{rnd.uniform(0.5, 60):.2f}"
         return f"F{rnd.randint(50, 5000) / u:.2f}" if rnd.random() < 0.3 else ""
 
-    def target(pos: tuple[float, ...], axes: str = "XYZ") -> tuple[str, list[float]]:
-        incremental = it.state.distance == "G91"
-        words, end = [], list(pos)
-        for i, a in enumerate("XYZ"):
-            if a in axes and rnd.random() < 0.7:
-                v = round(rnd.uniform(-60, 60) / u, 4)
-                end[i] = pos[i] + v if incremental else v
-                words.append(f"{a}{_num(v)}")
-        return "".join(words), end
+    def target() -> str:
+        """Random axis words (absolute or incremental, as the distance mode reads them)."""
+        return "".join(f"{a}{_num(round(rnd.uniform(-60, 60) / u, 4))}" for a in "XYZ" if rnd.random() < 0.7)
 
     while len(prog) < n:
         pos = work()
         r = rnd.random()
         line = ""
         if r < 0.22:
-            words, _ = target(pos)
-            line = f"{rnd.choice(['G0', 'G1'])}{words}"
-            if line.startswith("G1") or (it.state.motion == "G1" and not line.startswith("G0")):
-                line += feed_word()
-            if inverse and line.startswith("G1") and "F" not in line:
-                line += f"F{rnd.uniform(0.5, 60):.2f}"
+            g = rnd.choice(["G0", "G1"])
+            line = f"{g}{target()}" + (feed_word() if g == "G1" else "")
         elif r < 0.50:
             plane = it.state.plane
             a0, a1, al = PLANE_AXES[plane]
@@ -160,9 +151,7 @@ def random_program(seed: int, n: int = 80) -> list[str]:
                 if end[i] != pos[i] or i == need:
                     v = end[i] - pos[i] if incremental else end[i]
                     words += f"{names[i]}{_num(v)}"
-            line = f"{'G2' if cw else 'G3'}{words}{centre_words}"
-            f = feed_word()
-            line += f if f or not inverse else f"F{rnd.uniform(0.5, 60):.2f}"
+            line = f"{'G2' if cw else 'G3'}{words}{centre_words}{feed_word()}"
         elif r < 0.56:
             line = rnd.choice(["G17", "G18", "G19"])
         elif r < 0.62:
@@ -174,8 +163,7 @@ def random_program(seed: int, n: int = 80) -> list[str]:
             inverse = not inverse
             line = "G93" if inverse else "G94"
         elif r < 0.70:
-            words, _ = target(pos)
-            line = f"G92{words or 'X0'}" if rnd.random() < 0.8 else "G92.1"
+            line = f"G92{target() or 'X0'}" if rnd.random() < 0.8 else "G92.1"
         elif r < 0.75:
             p = rnd.randint(1, 6)
             vals = "".join(f"{a}{_num(round(rnd.uniform(-100, 100) / u, 4))}" for a in "XYZ" if rnd.random() < 0.8)
