@@ -31,12 +31,15 @@ sysdeps:
 # .deps/linuxcnc; ldd shows the one library it lacks, libboost-python, installed with apt-get (the
 # exact package named in its Depends). Under CI the oracle tests fail when it is missing.
 RS274_DIR := .deps/linuxcnc
+RS274     := $(RS274_DIR)/usr/bin/rs274
 oracle:
-	@[ -x $(RS274_DIR)/usr/bin/rs274 ] || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
-	  { apt-get update -qq >/dev/null 2>&1; rm -rf $(RS274_DIR) && mkdir -p $(RS274_DIR) && \
-	    (cd $(RS274_DIR) && apt-get download -qq linuxcnc-uspace >/dev/null 2>&1 && dpkg -x linuxcnc-uspace_*.deb . && \
-	     boost=$$(dpkg-deb -f linuxcnc-uspace_*.deb Depends | grep -o 'libboost-python[0-9.]*[0-9]' | head -1) && \
-	     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$$boost" >/dev/null 2>&1 && rm -f linuxcnc-uspace_*.deb) ; } ; } || true
+	@if [ -x $(RS274) ] && ! LD_LIBRARY_PATH=$(RS274_DIR)/usr/lib ldd $(RS274) | grep -q 'not found'; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  apt-get update -qq >/dev/null 2>&1; rm -rf $(RS274_DIR) && mkdir -p $(RS274_DIR) && cd $(RS274_DIR) && \
+	  apt-get download -qq linuxcnc-uspace >/dev/null 2>&1 && dpkg -x linuxcnc-uspace_*.deb . && \
+	  boost=$$(dpkg-deb -f linuxcnc-uspace_*.deb Depends | grep -o 'libboost-python[0-9.]*[0-9]' | head -1) && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$$boost" >/dev/null 2>&1; rm -f linuxcnc-uspace_*.deb; \
+	fi; true
 
 test: $(STAMP) sysdeps oracle
 	$(PY) -m pytest -q -n 2 --dist loadfile
