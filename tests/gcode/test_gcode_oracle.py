@@ -230,8 +230,11 @@ def test_every_shared_drawing_is_read_back_by_the_oracle() -> None:
 
 
 def _with_origin(prof, lines: list[str]) -> list[str]:
+    """The profile's G54 set by the program itself, so both interpreters start from the same offsets
+    (after a leading ``%``, which LinuxCNC wants on the first line)."""
     x, y, z = prof.work_origin
-    return [f"G10L2P1X{_num(x)}Y{_num(y)}Z{_num(z)}"] + lines
+    head = lines[:1] if lines[:1] == ["%"] else []
+    return head + [f"G10L2P1X{_num(x)}Y{_num(y)}Z{_num(z)}"] + lines[len(head):]
 
 
 @pytest.mark.parametrize("name", sorted(DRAWINGS))
@@ -245,6 +248,18 @@ def test_cam_output_of_every_shared_drawing_means_the_same_to_rs274(name: str) -
     res = plan_job(str(DXF / name), prof, CamOptions(**opts))
     prog = _with_origin(prof, res.gcode.splitlines())
     assert compare(prog) >= 4
+
+
+@pytest.mark.parametrize("mode", ["knife", "laser", "plasma", "router"])
+def test_linuxcnc_post_read_by_linuxcnc_moves_as_the_grbl_post_read_by_us(mode: str) -> None:
+    """CAM's two posts mean the same motion: the LinuxCNC dialect through rs274, the Grbl one through ours."""
+    prof = load_profile(TABLE)
+    opts = {**DRAWINGS["ez_forms.dxf"], "mode": mode}
+    grbl = _with_origin(prof, plan_job(str(DXF / "ez_forms.dxf"), prof, CamOptions(**opts)).gcode.splitlines())
+    lcnc = _with_origin(prof, plan_job(str(DXF / "ez_forms.dxf"), prof,
+                                       CamOptions(**opts, post="linuxcnc")).gcode.splitlines())
+    assert any(ln.startswith("G64") or " G64" in ln for ln in lcnc)      # really the other dialect
+    assert same_motions(grbl, our_moves(grbl), oracle_moves(lcnc)) > 400
 
 
 def _literal(path: Path, name: str) -> object:
