@@ -192,11 +192,12 @@ def _build(seg: _Seg, before: Interpreter, mpos: Vec3, safe_z: float, z_max: flo
     elif reentry:
         # within tol of the start, on the cut: back to the exact start at the plunge feed, no retract
         # (a G91 line must start where it started the first time, or everything after it shifts)
+        # (in mm and mm/min, so that the start is met to 0.0001 mm in an inch job too; the restore
+        # after it sets the job's units and feed mode again)
         prelude.extend(restore)
-        if state.feed_mode == "G93":
-            prelude.append("G94")
-        prelude.append("G53G1" + "".join(f"{a}{fmt_num(v / scale)}" for a, v in zip("XYZ", target))
-                       + f"F{fmt_num(plunge / scale)}")
+        if state.units == "G20" or state.feed_mode == "G93":
+            prelude.append("G21G94")
+        prelude.append("G53G1" + "".join(f"{a}{fmt_num(v)}" for a, v in zip("XYZ", target)) + f"F{fmt_num(plunge)}")
     prelude.extend(restore)
     if any(abs(v) > 1e-9 for v in before.g92):
         c = before.wcs[state.wcs]

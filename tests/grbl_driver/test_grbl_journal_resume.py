@@ -124,6 +124,30 @@ def test_reset_just_past_a_line_start_returns_to_the_exact_start_without_retract
     assert not [x for x in exact.prelude if x.startswith("G53")]
 
 
+def test_just_past_the_start_of_an_inch_line_the_feed_back_meets_the_start_exactly(tmp_path) -> None:
+    prog = ["G20G90G94", "G10L2P1X-100Y-100Z-10", "G0Z0.2", "G0X0Y0", "M3S1000", "G1Z-0.04F10", "G93",
+            "G1X1.2345F2", "G1Y0.6789F3", "G1X0F2", "G94", "G0Z0.2"]
+    pls = list(clean_program(prog))
+    ref = Interpreter()
+    before = {}
+    for pl in pls:
+        before[pl.source] = ref.copy()
+        ref.execute(pl.text, pl.source)
+    j = JobJournal(tmp_path, header={"sha256": "x"}, interpreter=Interpreter())
+    for pl in pls[:10]:
+        j.on_sent(pl)
+        j.on_ack(pl, True, None)
+    j.close()
+    start9 = before[9].position                       # line 9 (G1 Y0.6789) starts at the end of line 8
+    mpos = (start9[0], start9[1] + 0.013, start9[2])   # 0.013 mm into it
+    wcs = {"G54": (0.0, 0.0, 0.0)}
+    p = plan_resume(pls, read_journal(tmp_path), mpos, wcs=wcs, safe_z=5.0, z_max=0.0, plunge_feed=200.0)
+    assert p.start_line == 9 and p.reentry and not any(x.startswith("G53G0") for x in p.prelude)
+    after = _replay_prelude(p, {"G54": before[9].wcs["G54"]}, mpos)
+    assert after.position == pytest.approx(start9, abs=1e-4)      # the start itself, not 0.0013 mm off
+    assert after.state == before[9].state                          # G20, G93, F3 ... as before line 9
+
+
 def test_position_off_the_path_is_refused_and_operator_may_choose(tmp_path) -> None:
     s = journal(tmp_path, sent=11, acked=11, pos_line=8)
     with pytest.raises(JournalError, match="not on the program path"):
