@@ -22,7 +22,6 @@ class Stage:
     inputs: tuple[str, ...]             # job-level inputs (see module doc)
     outputs: dict[str, str]             # artefact name -> path relative to the job folder
     reads: tuple[str, ...] = ()         # the upstream artefacts it reads (their hashes go into its own)
-    optional: tuple[str, ...] = ()      # outputs that may be absent
 
 
 GRAPH: dict[str, Stage] = {s.name: s for s in (
@@ -44,7 +43,7 @@ GRAPH: dict[str, Stage] = {s.name: s for s in (
            "picture": "cam/pattern.png", "report": "cam/cam.json"}, reads=("flatten/pattern.dxf",)),
     Stage("cut", ("cam",), ("machine",),
           {"dry_run": "cut/dry-run.json", "report": "cut/stream.json", "positions": "cut/positions.jsonl"},
-          reads=("cam/pattern.nc",), optional=("report", "positions")),
+          reads=("cam/pattern.nc",)),
 )}
 assert tuple(GRAPH) == STAGES
 

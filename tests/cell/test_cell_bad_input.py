@@ -14,6 +14,8 @@ from cellctl.cell import open_job
 
 from .conftest import TABLE, cellctl, hashes, states
 
+pytestmark = pytest.mark.slow   # each runs stages of a copied job (a few seconds to ~20 s under load)
+
 
 def refused(job: Path, *args: object) -> str:
     proc = cellctl("run", job, "--quiet", *args, check=False)

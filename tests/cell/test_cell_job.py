@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 import threading
 import tomllib
 from pathlib import Path
@@ -111,6 +110,7 @@ def test_kerf_reruns_cam_and_cut_only_threshold_from_reconstruct(job: Path) -> N
         j.exclude_frame("view_999.png")
 
 
+@pytest.mark.slow
 def test_progress_streams_table2_rows_and_ba_iterations(job: Path) -> None:
     j = open_job(job)
     events = []
@@ -130,6 +130,7 @@ def test_progress_streams_table2_rows_and_ba_iterations(job: Path) -> None:
     assert all(f.view_error_px is not None and f.view_error_px < 1.0 for f in frames)
 
 
+@pytest.mark.slow
 def test_cancel_leaves_the_job_as_before(job: Path) -> None:
     j = open_job(job)
     before_man = (job / "manifest.json").read_text()
@@ -149,6 +150,7 @@ def test_cancel_leaves_the_job_as_before(job: Path) -> None:
     assert states(job)["reconstruct"] == "fresh"
 
 
+@pytest.mark.slow
 def test_from_reruns_downstream_and_force_just_the_stage(job: Path) -> None:
     j = open_job(job)
     started: list[str] = []

@@ -8,8 +8,6 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
-import numpy as np
-
 from cellctl.errors import CaptureError
 from cellctl.fsio import atomic_write_text
 
@@ -64,5 +62,3 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
         fig["views_not_used"] = len(model.excluded)
     return fig
 
-
-__all__ = ["run", "np"]
