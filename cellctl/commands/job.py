@@ -80,7 +80,8 @@ def run_new(args: argparse.Namespace) -> int:
 def format_status(states) -> str:  # type: ignore[no-untyped-def]
     rows = [("stage", "state", "time", "key figures")]
     for s in states:
-        figs = ", ".join(f"{k} {_fmt(v)}" for k, v in s.figures.items() if k != "program_sha256")
+        figs = ", ".join(f"{k} {_fmt(v, 'x' if k.startswith('size') else '/')}" for k, v in s.figures.items()
+                         if k != "program_sha256")
         if s.error and s.state == "failed":
             figs = s.error
         rows.append((s.name, s.state if s.state != "never" else "never run",
@@ -89,11 +90,12 @@ def format_status(states) -> str:  # type: ignore[no-untyped-def]
     return "\n".join(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:>{w[2]}}  {r[3]}".rstrip() for r in rows)
 
 
-def _fmt(v) -> str:  # type: ignore[no-untyped-def]
+def _fmt(v, sep: str = "/") -> str:  # type: ignore[no-untyped-def]
+    """A key figure for the table: 4 significant digits; a list joined by ``sep`` (sizes: "x")."""
     if isinstance(v, float):
         return f"{v:.4g}"
     if isinstance(v, list):
-        return "x".join(_fmt(x) for x in v)
+        return sep.join(_fmt(x) for x in v)
     return str(v)
 
 
