@@ -195,5 +195,34 @@ def load_profile(path: str | Path | None = None) -> MachineProfile:
     return profile_from_dict(data, source)
 
 
-__all__ = ["Envelope", "Kinematics", "Cutter", "MachineProfile", "load_profile", "profile_from_dict",
+def store_work_origin(path: str | Path, origin: tuple[float, float, float]) -> None:
+    """Rewrite the ``[work] origin`` of the profile file at ``path`` (machine mm), the rest untouched."""
+    from cellctl.fsio import atomic_write_text
+
+    src = Path(path)
+    lines = src.read_text().splitlines(keepends=True)
+    entry = f"origin = [{origin[0]:.3f}, {origin[1]:.3f}, {origin[2]:.3f}]\n"
+    section = None
+    for i, raw in enumerate(lines):
+        text = raw.strip()
+        if text.startswith("["):
+            if section == "work":          # [work] without an origin: add it at its end
+                lines.insert(i, entry)
+                break
+            section = text.strip("[] ").split("]")[0]
+        elif section == "work" and text.split("=")[0].strip() == "origin":
+            comment = raw[raw.index("]") + 1:].strip() if "]" in raw else ""
+            lines[i] = entry if not comment.startswith("#") else entry.rstrip("\n") + "   " + comment + "\n"
+            break
+    else:
+        if section == "work":
+            lines.append(entry)
+        else:
+            lines.append(("\n" if lines and not lines[-1].endswith("\n\n") else "") + "[work]\n" + entry)
+    atomic_write_text(src, "".join(lines))
+    if load_profile(src).work_origin != tuple(round(v, 3) for v in origin):
+        raise ConfigError(f"{src}: could not store the work origin")
+
+
+__all__ = ["store_work_origin", "Envelope", "Kinematics", "Cutter", "MachineProfile", "load_profile", "profile_from_dict",
            "CUTTER_MODES", "CONTROLLERS"]

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cellctl.errors import DeviceError
 from cellctl.machine.snapshot import Job, MachineSnapshot
 
 Vec3 = tuple[float, float, float]
@@ -92,6 +93,10 @@ class MachineBackend(ABC):
     @abstractmethod
     def rearm(self) -> None:
         """After a lost link: reconnect; nothing is sent before the operator calls this."""
+
+    def zero(self, axes: str = "XYZ") -> Any:
+        """Make the current position the G54 work zero of ``axes`` (a subset of "XYZ")."""
+        raise DeviceError(f"{self.url}: this controller cannot set a work zero")
 
     # job support (defaults suit a backend without them) ----------------
     def machine_info(self) -> MachineInfo:

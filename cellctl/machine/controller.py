@@ -174,6 +174,9 @@ class MachineController:
     def home(self) -> Future[Any]:
         return self.submit(self.backend.home)
 
+    def zero(self, axes: str = "XYZ") -> Future[Any]:
+        return self.submit(lambda: self.backend.zero(axes))
+
     def rearm(self) -> Future[Any]:
         return self.submit(self.backend.rearm)
 

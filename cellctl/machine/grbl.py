@@ -18,6 +18,7 @@ import re
 import time
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import asdict
 from typing import Any
 
@@ -82,6 +83,7 @@ class GrblMachine(MachineBackend):
         self.version = ""
         self.settings: dict[int, float] = {}
         self.status: StatusReport | None = None
+        self.status_count = 0           # status reports received (a report newer than an event)
         self._link_state = "closed"
         self._job: Job | None = None
         self._streamer: Streamer | None = None
@@ -137,7 +139,13 @@ class GrblMachine(MachineBackend):
     def machine_info(self) -> MachineInfo:
         """``$I``, ``$$`` and ``$#``: firmware, settings and the work offsets (machine mm)."""
         self.read_info()
-        offsets = self._need_link().offsets()
+        link = self._need_link()
+        offsets = link.offsets()
+        if link.tracker.wco is None:     # WCO comes only every 10-30 reports: work it out from $G and $#
+            wcs = next((w for w in link.parser_state().strip("[]").split() if w in offsets and w.startswith("G5")),
+                       "G54")
+            link.tracker.wco = tuple(a + b for a, b in zip(offsets.get(wcs, (0.0, 0.0, 0.0)),  # type: ignore[assignment]
+                                                           offsets.get("G92", (0.0, 0.0, 0.0))))
         return MachineInfo(self.version, dict(self.settings), {k: v for k, v in offsets.items() if k.startswith("G5")},
                            offsets.get("G92", (0.0, 0.0, 0.0)))
 
@@ -307,6 +315,7 @@ class GrblMachine(MachineBackend):
     def _on_status(self, rep: StatusReport, now: float) -> None:
         assert self.link is not None
         self.status = self.link.tracker.update(rep)
+        self.status_count += 1
         if self._poll_out_since is not None and now - self._poll_out_since > max(1.0, 3 * self.poll_interval):
             msg = f"controller silent for {now - self._poll_out_since:.1f} s (no status reply; stalled?)"
             self._events.append(msg)
@@ -353,10 +362,10 @@ class GrblMachine(MachineBackend):
         if self._command_out is not None:
             _text, done = self._command_out
             self._command_out = None
+            if not ok:
+                self._message = f"{_text}: error:{r.code} {error_text(r.code)}"
             if done is not None:
                 done(r)
-            elif not ok:
-                self._message = f"{_text}: error:{r.code} {error_text(r.code)}"
             return
         if self._leaving_check and ok:
             return
@@ -498,21 +507,36 @@ class GrblMachine(MachineBackend):
             self._end_job(JOB_STOPPED, "soft reset by the operator")
         self._fail_commands("soft reset")
 
-    def command(self, text: str, done: Callable[[Response], None] | None = None) -> None:
-        """Queue a send-response command (``$X``, ``$H``, ``$J=...``) while no job streams."""
+    def command(self, text: str, done: Callable[[Response], None] | None = None) -> Future[Response]:
+        """Queue a send-response command (``$X``, ``$H``, ``$J=...``, ``G10...``) while no job streams.
+
+        The future (and ``done``) get the controller's answer: ``ok``, ``error:N``, or an error
+        response naming why it never came (alarm, reset, link lost)."""
         self._need_link()
         if self._job_state in (JOB_RUNNING, JOB_HOLD):
             raise DeviceError(f"{self.url}: {text!r} refused while a job runs")
-        self._commands.append((text, done))
+        fut: Future[Response] = Future()
+
+        def answered(r: Response) -> None:
+            if done is not None:
+                done(r)
+            fut.set_result(r)
+        self._commands.append((text, answered))
+        return fut
 
     def jog(self, dx: float, dy: float, dz: float, feed: float, done: Callable[[Response], None] | None = None
-            ) -> None:
+            ) -> Future[Response] | None:
+        """``$J=G91G21...``: the future answers when Grbl has accepted the jog (it then moves)."""
         if feed <= 0:
             raise ConfigError(f"jog feed must be positive (mm/min), got {feed}")
         words = "".join(f"{a}{v:.3f}" for a, v in zip("XYZ", (dx, dy, dz)) if v)
         if not words:
-            return
-        self.command(f"$J=G91G21{words}F{feed:.0f}", done)
+            return None
+        return self.command(f"$J=G91G21{words}F{feed:.0f}", done)
+
+    def zero(self, axes: str = "XYZ") -> Future[Response]:
+        """``G10 L20 P1``: the G54 work zero of ``axes`` here (Grbl stores it in EEPROM)."""
+        return self.command("G10L20P1" + "".join(f"{a}0" for a in axes.upper()))
 
     def jog_cancel(self) -> None:
         self._need_link().send_realtime(RT.JOG_CANCEL)
@@ -532,12 +556,12 @@ class GrblMachine(MachineBackend):
             assert self.link is not None
             self.link.send_realtime(step)
 
-    def unlock(self, done: Callable[[Response], None] | None = None) -> None:
+    def unlock(self, done: Callable[[Response], None] | None = None) -> Future[Response]:
         self._alarm = None
-        self.command("$X", done)
+        return self.command("$X", done)
 
-    def home(self, done: Callable[[Response], None] | None = None) -> None:
-        self.command("$H", done)
+    def home(self, done: Callable[[Response], None] | None = None) -> Future[Response]:
+        return self.command("$H", done)
 
     # ------------------------------------------------------------- snapshot
     def snapshot(self) -> MachineSnapshot:
@@ -571,6 +595,7 @@ class GrblMachine(MachineBackend):
             message=self._message,
             version=self.version,
             elapsed_s=(t_end - self._job_t0) if self._job else 0.0,
+            status_count=self.status_count,
         )
 
     def _eta(self, line: int) -> float | None:

@@ -15,18 +15,19 @@ import json
 import logging
 import time
 from collections.abc import Iterable
-from dataclasses import asdict
+from concurrent.futures import Future
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from cellctl.errors import ConfigError, ControllerAlarm, DeviceError, EnvelopeError, JournalError, LinkLost
+from cellctl.errors import CellError, ConfigError, ControllerAlarm, DeviceError, EnvelopeError, JournalError, LinkLost
 from cellctl.fsio import atomic_write
 from cellctl.gcode import Interpreter
 from cellctl.machine.backend import MachineBackend, MachineInfo
 from cellctl.machine.snapshot import (JOB_ALARM, JOB_ERROR, JOB_FINISHED, JOB_HOLD, JOB_LINK_LOST, JOB_NONE, JOB_RUNNING,
                                       JOB_STOPPED, AlarmInfo, Job, JobError, MachineSnapshot)
 from cellctl.modbus_profiles import ControllerStatus, MotionBlock, RegisterMap, load_regmap
-from cellctl.profile import MachineProfile, load_profile
+from cellctl.profile import MachineProfile, load_profile, store_work_origin
 from drivers.grbl.program import ProgramLine
 from drivers.modbus.link import ModbusLink
 from cellctl.machine.modbus_program import ModbusProgram, check_lines, program_blocks
@@ -79,7 +80,9 @@ class ModbusMachine(MachineBackend):
         self.url = url
         self.job_dir = Path(job_dir) if job_dir else None
         self.poll_s, self.slice_s = poll_s, slice_s
-        self.status: ControllerStatus | None = None
+        self._status: ControllerStatus | None = None
+        self.status_count = 0
+        self._jog: tuple[ModbusStreamer, Future[str]] | None = None
         self.start_position: tuple[float, float, float] = (0.0, 0.0, 0.0)   # where the job's program starts, mm
         self._link_state = "closed"
         self._job: Job | None = None
@@ -155,6 +158,10 @@ class ModbusMachine(MachineBackend):
         self._message = "link re-armed"
 
     def on_link_lost(self, err: Exception) -> None:
+        if self._jog is not None:
+            fut, self._jog = self._jog[1], None
+            if not fut.done():
+                fut.set_exception(LinkLost(f"{self.url}: link lost during the jog: {err}"))
         self._link_state = "link lost"
         self._message = f"link lost: {err}"
         if self._job_state in (JOB_RUNNING, JOB_HOLD):
@@ -276,9 +283,22 @@ class ModbusMachine(MachineBackend):
             self._flush_observer()
 
     def busy(self) -> bool:
-        return self._job_state in (JOB_RUNNING, JOB_HOLD)
+        return self._job_state in (JOB_RUNNING, JOB_HOLD) or self._jog is not None
+
+    @property
+    def status(self) -> ControllerStatus | None:
+        """The last status read (every read counts in ``status_count``)."""
+        return self._status
+
+    @status.setter
+    def status(self, value: ControllerStatus | None) -> None:
+        self._status = value
+        self.status_count += 1
 
     def service(self, now: float) -> None:
+        if self._jog is not None:
+            self._service_jog()
+            return
         s = self._streamer
         if s is None or self._job_state not in (JOB_RUNNING, JOB_HOLD):
             if now - self._last_poll >= self.poll_s and self._link_state == "connected":
@@ -377,7 +397,9 @@ class ModbusMachine(MachineBackend):
         self._scratch().command(name)
 
     def hold(self) -> None:
-        if self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
+        if self._jog is not None:
+            self._jog[0].hold()
+        elif self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
             self._streamer.hold()
         else:
             self._direct("hold")
@@ -389,7 +411,9 @@ class ModbusMachine(MachineBackend):
             self._direct("resume")
 
     def stop(self) -> None:
-        if self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
+        if self._jog is not None:
+            self._jog[0].stop()
+        elif self._streamer is not None and self._job_state in (JOB_RUNNING, JOB_HOLD):
             self._streamer.stop()
         else:
             self._direct("stop")
@@ -401,19 +425,66 @@ class ModbusMachine(MachineBackend):
     def unlock(self) -> None:
         self._direct("reset_alarm")
 
-    def jog(self, dx: float, dy: float, dz: float, feed: float) -> None:
-        """A relative move of (dx, dy, dz) mm at ``feed`` mm/min, as a one-block job."""
-        if self._job_state in (JOB_RUNNING, JOB_HOLD):
-            raise DeviceError(f"{self.url}: cannot jog while a job runs")
+    def jog(self, dx: float, dy: float, dz: float, feed: float) -> Future[str]:
+        """A relative move of (dx, dy, dz) mm at ``feed`` mm/min, as a one-block job that :meth:`service`
+        streams (hold, stop and jog cancel reach it meanwhile). The future answers with how it ended
+        ("done", "stopped", "alarm") once the cutter is idle again."""
+        if self._job_state in (JOB_RUNNING, JOB_HOLD) or self._jog is not None:
+            raise DeviceError(f"{self.url}: cannot jog while a job or a jog runs")
+        if feed <= 0:
+            raise ConfigError(f"jog feed must be positive (mm/min), got {feed}")
         s = self._scratch()
-        st = s.read_status()
-        x, y, z = st.position
-        s.blocks = [MotionBlock("line", x + dx, y + dy, z + dz, feed, line=0)]
-        origin = s.begin(0)
-        s.run(origin)
+        x, y, z = s.read_status().position
+        target = (x + dx, y + dy, z + dz)
+        if not self.machine.envelope.contains(target):
+            where = ", ".join(self.machine.envelope.violations(target))
+            raise EnvelopeError(f"{self.url}: jog refused: the target leaves the travel envelope ({where}, machine mm)")
+        s.blocks = [MotionBlock("line", *target, feed, line=0)]
+        s.open_job(s.begin(0))
+        fut: Future[str] = Future()
+        self._jog = (s, fut)
+        return fut
+
+    def _service_jog(self) -> None:
+        assert self._jog is not None
+        s, fut = self._jog
+        deadline = time.monotonic() + self.slice_s
+        try:
+            while time.monotonic() < deadline:
+                end = s.step()
+                if s.last_status is not None:
+                    self.status = s.last_status
+                if end is not None:
+                    self._jog = None
+                    self._message = f"jog {end}"
+                    fut.set_result(end)
+                    return
+        except CellError as err:
+            self._jog = None
+            fut.set_exception(err)
+            raise
+
+    def zero(self, axes: str = "XYZ") -> None:
+        """Make the current position the G54 work zero of ``axes``. A Modbus cutter keeps no work
+        offsets: the zero is the machine profile's ``[work] origin``, rewritten in its file."""
+        st = self._scratch().read_status()
+        self.status = st
+        if st.state != "idle":
+            raise DeviceError(f"{self.url}: zero needs the cutter idle; it is {STATE_NAMES.get(st.state, st.state)}")
+        source = Path(self.machine.source)
+        if not source.is_file():
+            raise ConfigError(f"{self.url}: a Modbus cutter keeps no work offsets (the work zero is the machine "
+                              f"profile's [work] origin): give the profile with --machine FILE to store it")
+        origin = tuple(p if a in axes.upper() else o for a, p, o in zip("XYZ", st.position, self.machine.work_origin))
+        store_work_origin(source, origin)  # type: ignore[arg-type]
+        self.machine = replace(self.machine, work_origin=origin)  # type: ignore[arg-type]
+        self._message = f"work zero {axes.upper()} set in {source}"
 
     def jog_cancel(self) -> None:
-        self._direct("stop")
+        if self._jog is not None:
+            self._jog[0].stop()
+        else:
+            self._direct("stop")
 
     def override(self, kind: str, percent: int) -> None:
         raise DeviceError(f"{self.url}: the Modbus register map {self.rmap.name!r} has no {kind} override")
@@ -438,5 +509,5 @@ class ModbusMachine(MachineBackend):
             progress=min(1.0, self._acked_lines / total) if total else 0.0,
             spindle=float(st.spindle) if st else None, last_alarm=self._alarm, message=self._message,
             version=self.rmap.name, elapsed_s=(t_end - self._t0) if self._job else 0.0,
-            bytes_sent=s.writes if s else 0,
+            bytes_sent=s.writes if s else 0, status_count=self.status_count,
         )

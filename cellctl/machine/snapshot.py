@@ -61,6 +61,7 @@ class MachineSnapshot:
     message: str = ""                    # the last event, in words
     version: str = ""                    # controller firmware, e.g. "1.1h"
     elapsed_s: float = 0.0               # job time so far, s
+    status_count: int = 0                # status reports received so far (one later than an event = fresh)
 
 
 class JobObserver(Protocol):

@@ -260,8 +260,8 @@ class VfdGatedMachine(MachineBackend):
     def reset(self) -> None:
         self.inner.reset()
 
-    def jog(self, dx: float, dy: float, dz: float, feed: float) -> None:
-        self.inner.jog(dx, dy, dz, feed)
+    def jog(self, dx: float, dy: float, dz: float, feed: float) -> Any:
+        return self.inner.jog(dx, dy, dz, feed)
 
     def jog_cancel(self) -> None:
         self.inner.jog_cancel()
@@ -269,8 +269,11 @@ class VfdGatedMachine(MachineBackend):
     def override(self, kind: str, percent: int) -> None:
         self.inner.override(kind, percent)
 
-    def unlock(self) -> None:
-        self.inner.unlock()
+    def unlock(self) -> Any:
+        return self.inner.unlock()
 
-    def home(self) -> None:
-        self.inner.home()
+    def home(self) -> Any:
+        return self.inner.home()
+
+    def zero(self, axes: str = "XYZ") -> Any:
+        return self.inner.zero(axes)

@@ -226,6 +226,9 @@ class ModbusStreamer:
             self.on_progress(StreamProgress(total, self.next_i, executed, st))
             self._last_progress = now
         if executed >= total:
+            if st.state == "run":           # it stays run when its ring runs dry: hand it back idle
+                self.command("stop")
+                st = self.read_status()
             return self._finish("done", st)
         if self.started and st.state == "idle":
             return self._finish("stopped", st)   # stopped from elsewhere (panel, another master)
