@@ -21,10 +21,12 @@ demo: $(STAMP)
 	$(PY) -m cellctl.demo --out $(DEMO_DIR)
 
 # Debian tools the tests use as independent peers (mbpoll: a Modbus master). Installed when
-# missing and we may (root with apt-get); the tests that need them skip with a reason otherwise.
+# missing and we may (root with apt-get); otherwise a warning, and the tests that need them fail.
 sysdeps:
 	@command -v mbpoll >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
 	  { apt-get update -qq >/dev/null 2>&1; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mbpoll >/dev/null 2>&1; } ; } || true
+	@command -v mbpoll >/dev/null 2>&1 || echo "make sysdeps: mbpoll is missing (as root: apt-get install mbpoll);" \
+	  "tests/modbus/test_mb_mbpoll.py will fail" >&2
 
 test: $(STAMP) sysdeps
 	$(PY) -m pytest -q -n 2 --dist loadfile

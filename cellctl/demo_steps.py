@@ -9,7 +9,7 @@ import time
 from importlib import resources
 from pathlib import Path
 
-from cellctl.demo import PY, Step, cellctl
+from cellctl.demo_kit import PY, Step, cellctl
 
 PROFILES = resources.files("cellctl.profiles")
 TABLE = str(PROFILES.joinpath("knife-table.toml"))          # the demo's 1300 x 900 knife table

@@ -12,18 +12,16 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import replace
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cellctl.errors import GcodeError
 from cellctl.gcode import Block
 
 from simulators.grbl import report
+from simulators.grbl.context import ControllerContext
 from simulators.grbl.execlog import make_record
 from simulators.grbl.homing import homing_plan
 from simulators.grbl.syscmd import system_command
-
-if TYPE_CHECKING:
-    from simulators.grbl.controller import GrblController
 
 STATUS_GC_LOCK = 9
 STATUS_OVERFLOW = 11
@@ -31,9 +29,9 @@ STATUS_TRAVEL_EXCEEDED = 15
 
 
 class LineRunner:
-    """Executes received lines for a :class:`GrblController` (which owns state and machine)."""
+    """Executes received lines for the controller (a :class:`ControllerContext`, which owns state and machine)."""
 
-    def __init__(self, ctl: GrblController) -> None:
+    def __init__(self, ctl: ControllerContext) -> None:
         self.ctl = ctl
         self.steps: deque[tuple[Any, ...]] = deque()
         self.kin_dirty = False

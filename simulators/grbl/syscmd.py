@@ -6,16 +6,12 @@ command queued steps that report later (``$H``, ``$J=``).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from cellctl.errors import GcodeError
 from cellctl.gcode import WCS_NAMES
 
 from simulators.grbl import report
+from simulators.grbl.context import ControllerContext
 from simulators.grbl.settings import read_float
-
-if TYPE_CHECKING:
-    from simulators.grbl.controller import GrblController
 
 STATUS_BAD_NUMBER_FORMAT = 2
 STATUS_INVALID_STATEMENT = 3
@@ -26,7 +22,7 @@ STATUS_TRAVEL_EXCEEDED = 15
 EEPROM_LINE_SIZE = 80
 
 
-def system_command(ctl: GrblController, line: str, count: int) -> int | None:  # noqa: C901
+def system_command(ctl: ControllerContext, line: str, count: int) -> int | None:  # noqa: C901
     """Execute one cleaned line starting with ``$``."""
     state = ctl.state
     c1 = line[1] if len(line) > 1 else ""
@@ -128,7 +124,7 @@ def system_command(ctl: GrblController, line: str, count: int) -> int | None:  #
     return _store_setting(ctl, line)
 
 
-def _store_setting(ctl: GrblController, line: str) -> int:
+def _store_setting(ctl: ControllerContext, line: str) -> int:
     got = read_float(line, 1)
     if got is None:
         return STATUS_BAD_NUMBER_FORMAT
@@ -153,7 +149,7 @@ def _store_setting(ctl: GrblController, line: str) -> int:
     return code
 
 
-def _store_startup(ctl: GrblController, rest: str) -> int:
+def _store_startup(ctl: ControllerContext, rest: str) -> int:
     got = read_float(rest, 0)
     if got is None:
         return STATUS_BAD_NUMBER_FORMAT
@@ -175,7 +171,7 @@ def _store_startup(ctl: GrblController, rest: str) -> int:
     return 0
 
 
-def _jog(ctl: GrblController, line: str, count: int) -> int | None:
+def _jog(ctl: ControllerContext, line: str, count: int) -> int | None:
     it = ctl.interp
     saved = it.position
     try:
