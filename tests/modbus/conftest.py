@@ -67,6 +67,32 @@ def expected_records(blocks: list[MotionBlock], rmap: RegisterMap | None = None)
     return out
 
 
+def truth(text: str = PROGRAM, start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+          work_origin: tuple[float, float, float] | None = None) -> list[tuple[int, str, tuple[float, float, float]]]:
+    """(line, G code, machine end mm) of every block the cutter must log (motion and dwells), from
+    :class:`cellctl.gcode.Interpreter` over the G-code text -- not from the Modbus driver's translation.
+    G54 = ``work_origin`` (default: the default machine profile's)."""
+    origin = work_origin if work_origin is not None else load_profile().work_origin
+    interp = Interpreter(position=start, wcs={"G54": origin})
+    out = []
+    for n, line in enumerate(text.splitlines(), 1):
+        for b in interp.execute(line, n):
+            if b.kind in ("rapid", "line", "arc", "dwell"):
+                out.append((b.line, b.mode, b.end))
+    return out
+
+
+def assert_log_matches(records: list[dict], expected: list[tuple], continuous: bool = True) -> None:
+    """The cutter's executed log is ``expected`` (from :func:`truth`): same lines and G codes in order,
+    ends within 0.002 mm (its registers hold integer micrometres), and (``continuous``) each block
+    starting where the previous one ended -- not so where a stop cut a block short."""
+    assert [(r["line"], r["mode"]) for r in records] == [(n, m) for n, m, _ in expected]
+    for r, (_, _, end) in zip(records, expected):
+        assert r["end"] == pytest.approx(end, abs=0.002), r
+    if continuous:
+        assert_continuous(records)
+
+
 def logged_records(records: list[dict]) -> list[tuple]:
     return [(r["line"], r["mode"], tuple(round(v, 3) for v in r["end"])) for r in records]
 
@@ -181,6 +207,8 @@ class Kit:
     sample_vfd = staticmethod(sample_vfd)
     assert_spindle_gated = staticmethod(assert_spindle_gated)
     program_lines = staticmethod(program_lines)
+    truth = staticmethod(truth)
+    assert_log_matches = staticmethod(assert_log_matches)
     make_program = staticmethod(make_program)
     expected_records = staticmethod(expected_records)
     logged_records = staticmethod(logged_records)

@@ -1,6 +1,7 @@
-"""The program the CAM stage makes from a real DXF, streamed to the Modbus cutter: every block
-executes once, in order, and the cutter's simulated run time matches cellctl.motion's estimate for the
-same program (a ring that ran dry would make the cutter slower)."""
+"""The program the CAM stage makes from a real DXF, streamed to the Modbus cutter: every block the
+G-code interpreter finds in the program executes once, in order, and the cutter's simulated run time
+matches cellctl.motion's estimate for the same program; it is slower only when its ring ran dry, which
+its planner counts (starvations). The wall-clock figures: bench/modbus_cam_timing.py."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from cellctl.cli import main as cellctl_main
+from cellctl.gcode import Interpreter
 from cellctl.machine import JOB_FINISHED, Job, MachineController
 from cellctl.modbus_profiles import encode_block, load_regmap
 from cellctl.motion import estimate_time
@@ -37,16 +39,23 @@ def test_cam_program_streams_exactly_and_on_time(modbus_sim, mbkit, tmp_path) ->
         snap = ctl.wait(lambda s: s.job not in ("none", "running", "hold"), timeout=240)
     assert snap.job == JOB_FINISHED, snap.message
     assert snap.lines_acked == len(lines) and snap.progress == 1.0     # progress without a journal too
-    prog = backend.program
-    assert prog is not None and sum(b.kind in ("arc_cw", "arc_ccw") for b in prog.blocks) > 100
+    # ground truth from the G-code interpreter over the program text, from the cutter's power-up position
+    expected = mbkit.truth(nc.read_text(), (0.0, 0.0, 0.0), machine.work_origin)
+    assert sum(m in ("G2", "G3") for _, m, _ in expected) > 100          # the arcs went as arc blocks
+    mbkit.assert_log_matches(sim.executed, expected)
     # the model's time for the same program from where the cutter starts (machine 0, 0, 0)
-    estimate = estimate_time(prog.gcode_blocks, machine.kinematics)
+    interp = Interpreter(position=(0.0, 0.0, 0.0), wcs={"G54": machine.work_origin})
+    gblocks = [b for pl in lines for b in interp.execute(pl.text, pl.source)]
+    estimate = estimate_time(gblocks, machine.kinematics)
     assert estimate == pytest.approx(cam_estimate, rel=0.03)
-    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(prog.blocks)
-    mbkit.assert_continuous(sim.executed)
-    # never faster than the model; slower only where the ring ran dry (real time on a loaded machine)
-    assert estimate * 0.995 <= sim.cutter.busy_time <= estimate * 1.15
+    # never faster than the model; slower only where the ring ran dry, which the cutter counts
+    # (the wall-clock ratio on a loaded machine is measured by bench/modbus_cam_timing.py)
+    assert sim.cutter.busy_time >= estimate * 0.995
+    if sim.cutter.planner.starvations == 0:
+        assert sim.cutter.busy_time == pytest.approx(estimate, rel=0.002)
     # fed by an ideal host (no wall clock), the cutter's executor takes exactly the model's time
+    prog = backend.program
+    assert prog is not None
     cutter = CutterModel(load_regmap(), machine)
     cutter.command("start")
     seq, pending = 0, list(prog.blocks)
@@ -55,5 +64,6 @@ def test_cam_program_streams_exactly_and_on_time(modbus_sim, mbkit, tmp_path) ->
             seq += 1
             assert cutter.on_write(cutter.rmap.slot_address(seq), encode_block(pending.pop(0), seq, cutter.rmap)) is None
         cutter.tick(0.05)
-    assert cutter.busy_time == pytest.approx(estimate, rel=0.002), f"{cutter.planner.starvations} starvations"
+    assert cutter.planner.starvations == 0
+    assert cutter.busy_time == pytest.approx(estimate, rel=0.002)
     assert [r["end"] for r in cutter.executed_records] == [r["end"] for r in sim.executed]

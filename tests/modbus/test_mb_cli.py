@@ -49,7 +49,7 @@ def test_cli_simulator_and_job_runner(tmp_path, mbkit, mode: str) -> None:
         err = stop_sim(sim)
     assert "blocks executed" in err
     records = [json.loads(line) for line in log.read_text().splitlines()]
-    assert mbkit.logged_records(records) == mbkit.expected_records(mbkit.make_program().blocks)
+    mbkit.assert_log_matches(records, mbkit.truth())       # truth: the interpreter over the program text
     data = json.loads(report.read_text())
     assert data["job_state"] == "finished" and data["blocks_executed"] == data["blocks_total"]
 

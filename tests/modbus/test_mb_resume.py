@@ -40,7 +40,7 @@ def test_kill_mid_job_then_resume(modbus_sim, mbkit, tmp_path, after_kill: str) 
     text = zigzag(150)
     prog_file = tmp_path / "zigzag.nc"
     prog_file.write_text(text)
-    prog = mbkit.make_program(text)
+    expected = mbkit.truth(text)          # from the G-code interpreter, not the driver's translation
     journal, report = tmp_path / "job", tmp_path / "report.json"
     child = streamer_process(prog_file, sim.url, journal, report)
     try:
@@ -50,7 +50,7 @@ def test_kill_mid_job_then_resume(modbus_sim, mbkit, tmp_path, after_kill: str) 
     finally:
         child.wait(10)
     at_kill = sim.cutter.executed
-    assert at_kill < len(prog.blocks) - RMAP.slots, "the job was nearly done at the kill: make it longer"
+    assert at_kill < len(expected) - RMAP.slots, "the job was nearly done at the kill: make it longer"
     summary = read_journal(journal)
     assert summary.ended is None and 0 < summary.last_acked   # the journal saw part of the job, no END
     old = sim
@@ -67,10 +67,9 @@ def test_kill_mid_job_then_resume(modbus_sim, mbkit, tmp_path, after_kill: str) 
     assert resumed.returncode == 0, err
     data = json.loads(report.read_text())
     assert data["job_state"] == "finished"
-    expected = mbkit.expected_records(prog.blocks)
     assert sim.cutter.counters.rejected == 0
     if after_kill == "controller-restarted":
-        before, after = mbkit.logged_records(old.executed), mbkit.logged_records(sim.executed)
+        before, after = old.executed, sim.executed
         assert "lost the job" in data["resume"] and "re-entering" in data["resume"]
         # re-entry: up to at least safe Z (work Z 5 = machine -5), over, then down at the plunge feed
         up, over, down = sim.executed[:3]
@@ -78,14 +77,15 @@ def test_kill_mid_job_then_resume(modbus_sim, mbkit, tmp_path, after_kill: str) 
         assert over["mode"] == "G0" and over["end"][2] == up["end"][2]
         assert over["end"][:2] == pytest.approx(down["end"][:2]) and down["mode"] == "G1" and down["feed"] == 200.0
         rest = after[3:]
-        assert rest == expected[len(expected) - len(rest):]      # the rest of the job, in order
-        assert before == expected[:len(before)]
+        mbkit.assert_log_matches(rest, expected[len(expected) - len(rest):])   # the rest of the job, in order
+        mbkit.assert_log_matches(before, expected[:len(before)])
         overlap = len(before) + len(rest) - len(expected)
         # nothing lost; what ran again is only what the old controller executed after the journal's last
         # record (a few blocks: the journal is flushed every service slice, 30 ms)
         assert 0 <= overlap <= RMAP.slots
     else:
-        assert mbkit.logged_records(sim.executed) == expected      # every block once, in order
+        # every block once, in order (a stopped controller cut one short: the resent one starts there)
+        mbkit.assert_log_matches(sim.executed, expected, continuous=after_kill != "controller-stopped")
     if after_kill == "controller-keeps-running":
         assert "still has the job" in data["resume"]
         mbkit.assert_continuous(sim.executed)

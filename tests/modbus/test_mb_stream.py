@@ -33,7 +33,6 @@ def zigzag(n: int) -> str:
 @pytest.mark.parametrize("mode", ["tcp", "rtu"])
 def test_stream_through_the_machine_controller(modbus_sim, mbkit, tmp_path, mode: str) -> None:
     sim = modbus_sim(mode, time_scale=100.0)
-    prog = mbkit.make_program()
     journal = JobJournal(tmp_path / "job", header={"program": "PROGRAM"})
     lines = [ProgramLine(t, n) for n, t in mbkit.program_lines()]
     backend = ModbusMachine(sim.url, job_dir=tmp_path / "job")
@@ -43,8 +42,7 @@ def test_stream_through_the_machine_controller(modbus_sim, mbkit, tmp_path, mode
     journal.close()
     assert snap.job == JOB_FINISHED, snap.message
     assert snap.lines_acked == len(lines) and snap.progress == 1.0
-    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(prog.blocks)
-    mbkit.assert_continuous(sim.executed)
+    mbkit.assert_log_matches(sim.executed, mbkit.truth())        # truth: the interpreter over the text
     assert sim.cutter.counters.rejected == 0
     summary = read_journal(tmp_path / "job")
     assert summary.ended == JOB_FINISHED and summary.last_acked == lines[-1].source
@@ -77,8 +75,7 @@ def test_every_fault_nothing_lost_nothing_doubled(modbus_sim, mbkit, mode: str, 
     link.close()
     assert sim.faults.fired, "the fault never fired"
     assert report.state == "done" and report.executed == len(prog.blocks)
-    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(prog.blocks)
-    mbkit.assert_continuous(sim.executed)
+    mbkit.assert_log_matches(sim.executed, mbkit.truth(zigzag(90)))
     c = link.counters
     if name == "drop":
         assert c.lost >= 1 and c.reconnects >= 1
@@ -159,5 +156,6 @@ def test_hold_resume_stop_through_the_controller(modbus_sim, mbkit) -> None:
     assert snap.job == "stopped" and "stopped after" in snap.message
     assert sim.cutter.state == "idle" and sim.cutter.free() == RMAP.slots
     done = len(sim.executed)
-    assert 0 < done < len(mbkit.make_program(text).blocks)
-    assert mbkit.logged_records(sim.executed) == mbkit.expected_records(mbkit.make_program(text).blocks)[:done]
+    expected = mbkit.truth(text)
+    assert 0 < done < len(expected)
+    mbkit.assert_log_matches(sim.executed, expected[:done])
