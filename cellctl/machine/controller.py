@@ -82,9 +82,12 @@ class MachineController:
                     acted = True
                     if fut.set_running_or_notify_cancel():
                         try:
-                            fut.set_result(fn())
+                            result = fn()
                         except BaseException as err:  # handed to the caller through the future
                             fut.set_exception(err)
+                        else:
+                            self._publish()           # a caller woken by the future sees the intent's effect
+                            fut.set_result(result)
                 self.backend.service(time.monotonic())
             except LinkLost as err:
                 self._on_lost(err)
