@@ -154,13 +154,16 @@ def test_grbl_lost_ok(tmp_path) -> None:
 def test_modbus_disconnect_for_good_is_link_lost_within_the_status_timeout(modbus_sim, tmp_path) -> None:
     sim = modbus_sim("tcp", time_scale=20.0)
     text = zigzag(300)
-    killer = threading.Thread(target=lambda: (_wait(lambda: sim.cutter.executed >= 60), sim.stop()), daemon=True)
+    stopped: list[float] = []
+    killer = threading.Thread(target=lambda: (_wait(lambda: sim.cutter.executed >= 60), sim.stop(),
+                                              stopped.append(time.monotonic())), daemon=True)
     killer.start()
-    t0 = time.monotonic()
     result, report = stream(tmp_path, text, sim.url, status_timeout=1.0)
+    noticed = time.monotonic() - stopped[0]
     killer.join(10)
     assert isinstance(result, LinkLost) and report["job_state"] == "link lost", report.get("failure")
-    assert time.monotonic() - t0 < 20 and "--resume --journal" in str(result)
+    # the link retried for --status-timeout (1 s) instead of the 10 s default before giving up
+    assert noticed < 4.0 and "--resume --journal" in str(result)
     prefix_once(executed(sim.executed), truth(text, (-200.0, -200.0, -10.0)))
 
 
