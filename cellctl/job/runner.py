@@ -47,6 +47,8 @@ from drivers.grbl.program import ProgramLine, count_program, program_checksum, r
 Vec3 = tuple[float, float, float]
 #: s a resumed GRBL controller may take to finish what it had received before the crash
 SETTLE_S = 600.0
+#: s between progress lines
+PROGRESS_EVERY_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -324,7 +326,7 @@ class _Run:
                              "modbus simulator")
 
     def _watch(self, ctl: MachineController) -> MachineSnapshot:
-        tty = sys.stderr.isatty()
+        """Until the job ends: snapshots to ``on_snapshot`` (~4 Hz), a progress line every 5 s."""
         last_print = 0.0
         while True:
             try:
@@ -335,7 +337,7 @@ class _Run:
             if self.on_snapshot is not None:
                 self.on_snapshot(snap)
             now = time.monotonic()
-            if not self.opts.quiet and (tty or now - last_print >= 5.0):
+            if not self.opts.quiet and now - last_print >= PROGRESS_EVERY_S:
                 self.say(progress_line(snap))
                 last_print = now
         if self.on_snapshot is not None:
