@@ -49,8 +49,10 @@ def test_jog_zero_then_a_job_runs_from_the_new_zero(modbus_sim, tmp_path, time_s
     assert r.returncode == 0 and "Idle  MPos -300.000,-200.000,0.000  WPos 0.000,0.000,20.000" in r.stdout
     prog = tmp_path / "p.nc"
     prog.write_text("G21 G90 G54\nG0 X10 Y5 Z0\n")
+    # the machine comes from the profile alone: its controller = "modbus" and its port
+    profile.write_text(profile.read_text().replace('port = "tcp://127.0.0.1:5020"', f'port = "{sim.url}"'))
     run = subprocess.run([sys.executable, "-m", "cellctl.cli", "stream", str(prog), "--machine", str(profile),
-                          "--modbus", sim.url, "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+                          "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert sim.executed[-1]["end"] == pytest.approx([-290.0, -195.0, -20.0], abs=1e-3)   # G54 = the new zero
 
