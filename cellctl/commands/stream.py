@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 from cellctl.errors import ConfigError
-from cellctl.job.runner import StreamOptions, base_report, run_stream, write_report
+from cellctl.job.report import base_report, write_report
+from cellctl.job.runner import StreamOptions, run_stream
 from cellctl.machine import MachineBackend
 from cellctl.machine.factory import is_modbus_url, open_backend
 from cellctl.profile import MachineProfile, load_profile

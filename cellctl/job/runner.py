@@ -23,7 +23,6 @@ Times s, positions mm.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -33,9 +32,9 @@ from typing import Any
 
 from cellctl.errors import (CellError, ConfigError, ControllerAlarm, DeviceError, EnvelopeError, GcodeError,
                             JournalError, LinkLost)
-from cellctl.fsio import atomic_write_text
 from cellctl.gcode import Interpreter
 from cellctl.job.journal import JobJournal, JournalSummary, read_journal
+from cellctl.job.report import base_report, preflight_dict, progress_line, snapshot_dict, write_report
 from cellctl.job.resume import ResumePlan, plan_resume
 from cellctl.machine.backend import MachineBackend, MachineInfo
 from cellctl.machine.controller import MachineController
@@ -104,20 +103,6 @@ def run_stream(program: Path, profile: MachineProfile, opts: StreamOptions, *,
     finally:
         run.close()
         write_report(opts.report, report)
-
-
-def base_report(prog: Path, profile: MachineProfile, opts: StreamOptions) -> dict[str, Any]:
-    """The report's keys before anything ran (the same for both kinds of machine)."""
-    return {"program": str(prog), "sha256": None, "controller": profile.controller, "port": profile.port,
-            "link": profile.port, "lines_total": 0, "lines_sent": 0, "lines_acked": 0, "check": bool(opts.check),
-            "check_kind": None, "job_state": "not started", "errors": [], "alarms": [], "events": [],
-            "duration_s": 0.0, "bytes_sent": 0, "mean_lines_per_s": 0.0}
-
-
-def write_report(path: Path | None, report: dict[str, Any]) -> None:
-    """Write the run report JSON atomically (nothing when ``path`` is None)."""
-    if path is not None:
-        atomic_write_text(path, json.dumps(report, indent=2, sort_keys=True, default=str) + "\n")
 
 
 class _Run:
@@ -207,7 +192,7 @@ class _Run:
             ctl.start(job).result(30)
         snap = self._watch(ctl)
         duration = time.monotonic() - t_start
-        report.update(_snap_dict(snap, duration), **machine.report_extras())
+        report.update(snapshot_dict(snap, duration), **machine.report_extras())
         self._verdict(snap)
         return StreamOutcome(snap.job, snap.lines_acked, snap.lines_total, round(duration, 3), report,
                              report["check_kind"])
@@ -219,7 +204,7 @@ class _Run:
         pre = preflight(_from_line(prog, plan.start_line) if plan else read_program(prog), prof.envelope,
                         prof.kinematics, wcs=wcs, g92=g92, start=start, estimate=self.opts.estimate,
                         interpreter=plan.interpreter.copy() if plan else None)
-        self.report["preflight"] = _pre_dict(pre)
+        self.report["preflight"] = preflight_dict(pre)
         for w in pre.warnings(FIRMWARE_LINE_RATE):
             self.say(f"warning: {w}")
         if not pre.ok:
@@ -317,7 +302,7 @@ class _Run:
                       estimate_s=pre.estimate_s)).result(60)
         snap = self._watch(ctl)
         duration = time.monotonic() - t_start
-        self.report.update(_snap_dict(snap, duration), **ctl.backend.report_extras())
+        self.report.update(snapshot_dict(snap, duration), **ctl.backend.report_extras())
         if snap.job != JOB_FINISHED:
             raise GcodeError(f"{self.prog}: dry run on the Modbus cutter simulator ended {snap.job}: {snap.message}",
                              line=snap.line or None)
@@ -381,7 +366,7 @@ class _Run:
             try:
                 ctl.stop().result(5)
                 snap = ctl.wait(lambda s: s.job in JOB_ENDED, 10)
-                self.report.update(_snap_dict(snap, time.monotonic() - self.t0))
+                self.report.update(snapshot_dict(snap, time.monotonic() - self.t0))
             except CellError:
                 pass
         self.report["job_state"] = "stopped"
@@ -411,12 +396,6 @@ def _check_options(prog: Path, opts: StreamOptions) -> None:
         raise ConfigError("--check moves nothing: there is nothing to resume (drop --resume)")
 
 
-def progress_line(snap: MachineSnapshot) -> str:
-    """``" 42.0%  420/1000 lines  ETA 00:01:10  Run"``."""
-    eta = "--:--" if snap.eta_s is None else time.strftime("%H:%M:%S", time.gmtime(snap.eta_s))
-    return f"{100.0 * snap.progress:5.1f}%  {snap.lines_acked}/{snap.lines_total} lines  ETA {eta}  {snap.state}"
-
-
 def _with_settings(profile: MachineProfile, settings: dict[int, float]) -> MachineProfile:
     """Controller settings give the kinematics; the envelope too unless the profile came from a file."""
     if not settings:
@@ -439,19 +418,4 @@ def _from_line(path: Path, start: int) -> Iterator[ProgramLine]:
             yield pl
 
 
-def _pre_dict(pre: PreflightReport) -> dict[str, Any]:
-    return {"lines": pre.lines_total, "envelope_violations": pre.envelope_count,
-            "envelope_lines": [i.line for i in pre.envelope], "line_rate_warnings": pre.rate_count,
-            "worst_line_rate": round(pre.worst_rate, 1), "worst_line_rate_line": pre.worst_rate_line,
-            "gcode_errors": pre.gcode_error_count, "estimate_s": pre.estimate_s}
-
-
-def _snap_dict(snap: MachineSnapshot, duration: float) -> dict[str, Any]:
-    return {"job_state": snap.job, "message": snap.message, "lines_sent": snap.lines_sent,
-            "lines_acked": snap.lines_acked, "last_line": snap.line, "bytes_sent": snap.bytes_sent,
-            "errors": [asdict(e) for e in snap.errors], "duration_s": round(duration, 3),
-            "mean_lines_per_s": round(snap.lines_acked / duration, 1) if duration > 0 else 0.0,
-            "final_state": snap.state, "mpos": snap.mpos}
-
-
-__all__ = ["StreamOptions", "StreamOutcome", "run_stream", "progress_line", "base_report", "write_report"]
+__all__ = ["StreamOptions", "StreamOutcome", "run_stream", "base_report", "write_report"]
