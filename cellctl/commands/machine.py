@@ -101,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
             snap = actions.zero(ctl, args.axes, args.timeout)
         print(f"{url}: {args.action} ok; state {snap.state}, MPos {_fmt(snap.mpos)}, WPos {_fmt(snap.wpos)}")
         return 0
+    except KeyboardInterrupt:    # Ctrl-C: the motion must not go on without the operator
+        (ctl.jog_cancel() if args.action == "jog" else ctl.stop()).result(5)
+        raise
     finally:
         ctl.close()
 

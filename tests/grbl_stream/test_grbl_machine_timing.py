@@ -128,3 +128,40 @@ def test_alarm_during_a_jog_is_reported(sim_factory) -> None:
         assert snap.last_alarm is not None and snap.last_alarm.code == 3
         with pytest.raises(ControllerAlarm, match="jog refused: the controller is in Alarm"):
             actions.jog(ctl, -1.0, 0.0, 0.0, 600.0)
+
+
+@pytest.mark.parametrize("kind", ["grbl", "modbus"])
+def test_ctrl_c_during_a_jog_stops_the_motion(sim_factory, tmp_path, kind: str) -> None:
+    """Ctrl-C while ``cellctl machine jog`` waits: the jog is cancelled on the controller (GRBL 0x85,
+    Modbus stop), not left running without the operator."""
+    import signal
+
+    from simulators.modbus.server import ModbusCutterSimulator, SimConfig
+
+    if kind == "grbl":
+        sim = sim_factory(time_scale=1.0, settings=dict(SLOW))
+        port, where = sim.path, lambda: sim.snapshot()
+    else:
+        msim = ModbusCutterSimulator(SimConfig(tcp=("127.0.0.1", 0), time_scale=1.0))
+        msim.start()
+        port = msim.url
+        where = lambda: {"state": {"idle": "Idle", "run": "Jog"}.get(msim.cutter.state, msim.cutter.state),  # noqa: E731
+                         "mpos": tuple(msim.cutter.planner.position)}
+    try:
+        p = subprocess.Popen(CELLCTL + ["machine", "jog", "--port", port, "-x", "-60", "--feed", "600"], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 20
+        while where()["mpos"][0] > -1.0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=20)
+        assert p.returncode == 130 and "interrupted" in err, err
+        deadline = time.monotonic() + 10
+        while where()["state"] != "Idle" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        x = where()["mpos"][0]
+        time.sleep(0.5)
+        assert where()["state"] == "Idle" and where()["mpos"][0] == x > -30.0    # stopped, far short of -60
+    finally:
+        if kind == "modbus":
+            msim.stop()
