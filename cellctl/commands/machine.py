@@ -95,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         elif args.action == "jog":
             if not (args.x or args.y or args.z):
                 raise ConfigError("jog: give a distance with -x, -y or -z (mm)")
+            actions.ready_for(ctl, "jog", args.timeout)          # $$ is answered only while Idle
             env = _envelope(ctl, profile, args.machine is not None and Path(args.machine).is_file()).envelope
             snap = actions.jog(ctl, args.x, args.y, args.z, args.feed, args.timeout, envelope=env)
         else:

@@ -42,7 +42,7 @@ def base_state(snap: MachineSnapshot) -> str:
 def ready_for(ctl: MachineController, action: str, timeout: float) -> MachineSnapshot:
     """Wait until the controller accepts ``action`` (see the module text); the snapshot it is in then."""
     url = ctl.backend.url
-    snap = ctl.wait(lambda s: s.state != "Unknown", ANSWER_S)
+    snap = _fresh(ctl)
     if base_state(snap) in MOVING:
         try:
             snap = ctl.wait(lambda s: base_state(s) not in MOVING or s.link != "connected", timeout)
@@ -63,6 +63,16 @@ def ready_for(ctl: MachineController, action: str, timeout: float) -> MachineSna
         raise DeviceError(f"{url}: {action} refused: the controller is in feed hold ({snap.state}); resume the job "
                           "or `cellctl machine reset` first")
     raise DeviceError(f"{url}: {action} refused: the controller is {snap.state}, not Idle")
+
+
+def _fresh(ctl: MachineController) -> MachineSnapshot:
+    """A snapshot from a status report requested after this call (a motion command sent just before
+    may not show in the last one); the latest one when the controller stays silent (homing)."""
+    seen = ctl.snapshot().status_count
+    try:
+        return ctl.wait(lambda s: s.status_count >= seen + 2 and s.state != "Unknown", ANSWER_S / 5)
+    except DeviceTimeout:
+        return ctl.wait(lambda s: s.state != "Unknown", ANSWER_S)
 
 
 def _answer(ctl: MachineController, what: str, submitted: Future[Any], timeout: float) -> Any:
