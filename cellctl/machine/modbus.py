@@ -173,6 +173,8 @@ class ModbusMachine(MachineBackend):
         """Convert the job (the interpreter starts at ``start``, default the controller's position)."""
         if self._job_state in (JOB_RUNNING, JOB_HOLD):
             raise DeviceError(f"{self.url}: a job is already running")
+        if self._jog is not None:
+            raise DeviceError(f"{self.url}: a jog is still moving; wait for it or cancel it")
         st = self._scratch().read_status()
         self.start_position = tuple(start) if start is not None else st.position
         interp = Interpreter(position=self.start_position, wcs={"G54": self.machine.work_origin})
