@@ -2,8 +2,8 @@
 
 ``cellctl job new OUT/job --sim sculpture`` then ``cellctl run OUT/job --cut`` against the GRBL
 simulator on a pty (dry run in check mode, then the cut), and a second job (``--sim cylinder``) cut
-on the Modbus cutter simulator (12 views at 1536x1024 px); each prints its stage table and where its report is, and each
-cut's executed-block log is compared with the program. ``--chain`` runs the per-command chain
+on the Modbus cutter simulator (12 views at 1536x1024 px); each prints its stage table and where
+its report is, and each cut's executed-block log is compared with the program. ``--chain`` runs the per-command chain
 instead (each stage its own ``cellctl`` command, :mod:`cellctl.demo_steps`). A stage that fails
 stops the demo with its one-line error and a non-zero exit.
 """
@@ -13,47 +13,15 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from cellctl.cli import command_modules
-
-PY = sys.executable
-
-
-@dataclass
-class Step:
-    """One demo stage: the CLI module it needs, how to run it, what it leaves behind."""
-
-    name: str
-    needs: tuple[str, ...]
-    run: Callable[[Path], list[str]]
-    outputs: Callable[[Path], list[Path]] = field(default=lambda out: [])
+from cellctl.demo_kit import cellctl
 
 
 def available() -> set[str]:
     return set(command_modules()) | set(command_modules("sim_"))
-
-
-def cellctl(*args: str, timeout: float = 900) -> subprocess.CompletedProcess[str]:
-    """Run ``cellctl ARGS`` in a subprocess; raise SystemExit with its error line on failure."""
-    cmd = [PY, "-m", "cellctl.cli", *args]
-    print("  $ cellctl " + " ".join(args), flush=True)
-    t0 = time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    dt = time.monotonic() - t0
-    for line in proc.stdout.strip().splitlines()[-14:]:
-        print("    " + line)
-    if proc.returncode != 0:
-        err = proc.stderr.strip().splitlines()
-        print("    " + (err[-1] if err else f"exit status {proc.returncode}"), file=sys.stderr)
-        raise SystemExit(proc.returncode)
-    print(f"    ({dt:.1f} s)")
-    return proc
 
 
 def summarise(path: Path) -> str:
