@@ -13,7 +13,7 @@ from cellctl.cell.job import CellJob
 from cellctl.errors import CaptureError, CellError, ConfigError
 from cellctl.fsio import atomic_write_bytes, atomic_write_text
 
-SIM_DEFAULTS = {"views": 24, "seed": 0, "resolution": [3072, 2048], "calib_views": 12}
+SIM_KEYS = ("views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radius", "spurious")
 
 
 def create_job(path: Path, *, frames: Path | None = None, camera: str | None = None, sim: str | None = None,
@@ -76,13 +76,14 @@ def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[s
 
     if scene not in SCENES:
         raise ConfigError(f"--sim {scene}: no such scene (scenes: {', '.join(sorted(SCENES))})")
-    unknown = set(opts) - {"views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radius", "spurious"}
+    unknown = set(opts) - set(SIM_KEYS)
     if unknown:
         raise ConfigError(f"sim options: unknown {', '.join(sorted(unknown))}")
-    settings = {**SIM_DEFAULTS, "views": views, **opts}
+    base = SimSettings()                       # the simulator's own defaults, written into job.toml
+    settings = {**{k: getattr(base, k) for k in SIM_KEYS}, "views": views, **opts}
     sim = SimSettings(scene=scene, views=int(settings["views"]), seed=int(settings["seed"]),
                       resolution=tuple(settings["resolution"]), calib_views=int(settings["calib_views"]),
-                      **{k: float(settings[k]) for k in ("dot_pitch", "dot_radius", "spurious") if k in settings})
+                      **{k: float(settings[k]) for k in ("dot_pitch", "dot_radius", "spurious")})
     simulate(out, sim)
     return {"kind": "sim", "scene": scene, **{k: v if not isinstance(v, tuple) else list(v) for k, v in settings.items()}}
 

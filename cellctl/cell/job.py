@@ -14,8 +14,6 @@ import fcntl
 import json
 import os
 import shutil
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -286,61 +284,12 @@ class CellJob:
 
     def _run_child(self, stage: str, staging: Path, emit: Progress, cancel: threading.Event,
                    options: dict[str, Any]) -> dict[str, Any]:
-        logs = self.root / LOGS
-        logs.mkdir(exist_ok=True)
-        with open(logs / f"{stage}.log", "w") as log:
-            proc = subprocess.Popen([sys.executable, "-m", "cellctl.cell.worker", str(self.root), stage, str(staging),
-                                     json.dumps(options)], stdout=subprocess.PIPE, stderr=log, text=True,
-                                    env={**os.environ, "CELLCTL_STAGE_PARENT": str(os.getpid())})
-            lines: list[str] = []
-            reader = threading.Thread(target=self._pump, args=(proc, stage, emit, lines), daemon=True)
-            reader.start()
-            try:
-                while proc.poll() is None:
-                    if cancel.is_set():
-                        proc.terminate()      # the cut stage stops the machine first
-                        try:
-                            proc.wait(30 if stage == "cut" else 5)
-                        except subprocess.TimeoutExpired:
-                            proc.kill()
-                            proc.wait()
-                        raise RunCancelled(f"{stage}: cancelled; the job is as it was before the stage")
-                    time.sleep(0.05)
-            except BaseException:          # Ctrl-C, or the caller's own error
-                if proc.poll() is None:
-                    if stage == "cut":          # let it stop the machine first
-                        proc.terminate()
-                        with contextlib.suppress(subprocess.TimeoutExpired):
-                            proc.wait(30)
-                    if proc.poll() is None:
-                        proc.kill()
-                        proc.wait()
-                raise
-            reader.join(5)
-        results = [json.loads(x) for x in lines]
-        for r in results:
-            if "result" in r:
-                return r["result"]
-        for r in results:
-            if "error" in r:
-                raise error_from(stage, r["error"]["type"], r["error"]["message"])
-        tail = (logs / f"{stage}.log").read_text().strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
-        raise CellError(f"{stage}: the stage process ended without a result ({tail[0]}; see {logs / (stage + '.log')})")
+        from cellctl.cell.process import run_stage_process
 
-    @staticmethod
-    def _pump(proc: subprocess.Popen, stage: str, emit: Progress, keep: list[str]) -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            try:
-                msg = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if "event" in msg:
-                ev = msg["event"]
-                with contextlib.suppress(Exception):  # a faulty progress callback must not stop the stage
-                    emit(ProgressEvent(stage, ev.get("fraction"), ev.get("message", ""), ev.get("data", {})))
-            else:
-                keep.append(line)
+        kind, value = run_stage_process(self.root, stage, staging, options, emit, cancel, self.root / LOGS)
+        if kind == "error":
+            raise error_from(stage, value["type"], value["message"])
+        return value
 
     def _run_inprocess(self, stage: str, staging: Path, emit: Progress, cancel: threading.Event,
                        options: dict[str, Any], controller: Any) -> dict[str, Any]:

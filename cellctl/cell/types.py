@@ -77,12 +77,3 @@ class ParamError(ConfigError):
     def __init__(self, stage: str, name: str, reason: str) -> None:
         super().__init__(f"{stage}.{name}: {reason}")
         self.stage, self.name, self.reason = stage, name, reason
-
-
-class StageFailed(CellError):
-    """A stage failed; ``str()`` is ``"STAGE: cause"``. ``cause`` the original error's class name."""
-
-    def __init__(self, stage: str, message: str, cause: str = "CellError", exit_code: int = 1) -> None:
-        super().__init__(f"{stage}: {message}")
-        self.stage, self.cause = stage, cause
-        self.exit_code = exit_code
