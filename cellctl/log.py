@@ -21,11 +21,21 @@ class _CurrentStderr(logging.StreamHandler):  # type: ignore[type-arg]
         pass
 
 
+#: loggers of this project; at verbosity 0 the console shows only these (a library's own warnings —
+#: ezdxf's by the hundred on a real drawing — go to the log file, and to the console with -v)
+OWN = ("cellctl", "drivers", "simulators")
+
+
+def _own(record: logging.LogRecord) -> bool:
+    return record.name.split(".", 1)[0] in OWN
+
+
 def setup_logging(verbosity: int = 0, logfile: str | os.PathLike[str] | None = None) -> list[logging.Handler]:
     """Configure the root logger.
 
     ``verbosity`` 0 shows warnings, 1 info, 2 debug. Warnings go to stderr as
-    one line each; a ``logfile`` additionally receives everything at debug level.
+    one line each (third-party loggers only from verbosity 1); a ``logfile`` additionally receives
+    everything at debug level.
     Returns the handlers installed (for :func:`teardown_logging`).
     """
     level = {0: logging.WARNING, 1: logging.INFO}.get(verbosity, logging.DEBUG)
@@ -34,6 +44,8 @@ def setup_logging(verbosity: int = 0, logfile: str | os.PathLike[str] | None = N
     root.setLevel(logging.DEBUG if logfile else level)
     console = _CurrentStderr()
     console.setLevel(level)
+    if verbosity == 0:
+        console.addFilter(_own)
     console.setFormatter(logging.Formatter("%(levelname)s: %(message)s" if verbosity == 0 else FORMAT))
     root.addHandler(console)
     if logfile:

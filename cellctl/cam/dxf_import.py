@@ -10,7 +10,9 @@ bulges exact and fits SPLINE/ELLIPSE with biarcs within the chord tolerance.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import re
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -87,21 +89,57 @@ def _check_complete(path: Path) -> list[str]:
     raise DxfError(f"{path}: truncated DXF: the file ends inside a section (no ENDSEC/EOF at the end)")
 
 
+class _LibraryNotes(logging.Handler):
+    """Collects what ezdxf logs (warnings and worse) while it reads, to report them as repairs in one
+    place; the records still reach the log file and, with -v, the console."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: Counter = Counter()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages[re.sub(r"#[0-9A-Fa-f]+\b", "#...", record.getMessage())] += 1
+
+    def repairs(self) -> list[str]:
+        out = []
+        for msg, n in self.messages.items():
+            if "non-unique entity handle" in msg:
+                out.append(f"{n} duplicate handle(s) given new handles by ezdxf")
+            else:
+                out.append(f"ezdxf: {msg}" + (f" ({n} times)" if n > 1 else ""))
+        return out
+
+
+@contextlib.contextmanager
+def _library_notes() -> Iterator[_LibraryNotes]:
+    notes = _LibraryNotes()
+    lib = logging.getLogger("ezdxf")
+    lib.addHandler(notes)
+    try:
+        yield notes
+    finally:
+        lib.removeHandler(notes)
+
+
 def read_document(path: str | Path) -> tuple[ezdxf.document.Drawing, list[str]]:
     """Open a DXF (text or binary); damaged files go through ``ezdxf.recover``. Returns (doc, repairs)."""
     p = Path(path)
     if not p.is_file():
         raise DxfError(f"{p}: no such DXF file")
     repairs = _check_complete(p)
-    try:
-        return ezdxf.readfile(p), repairs
-    except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError) as err:
-        first = f"{type(err).__name__}: {err}"
-    try:
-        doc, auditor = recover.readfile(p)
-    except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError, OSError) as err:
-        raise DxfError(f"{p}: not a DXF file or damaged beyond recovery: {type(err).__name__}: {err}") from err
+    with _library_notes() as notes:
+        try:
+            doc = ezdxf.readfile(p)
+            return doc, repairs + notes.repairs()
+        except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError) as err:
+            first = f"{type(err).__name__}: {err}"
+        notes.messages.clear()
+        try:
+            doc, auditor = recover.readfile(p)
+        except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError, OSError) as err:
+            raise DxfError(f"{p}: not a DXF file or damaged beyond recovery: {type(err).__name__}: {err}") from err
     repairs.append(f"read with ezdxf.recover ({first})")
+    repairs.extend(notes.repairs())
     repairs.extend(f"fixed: {fix.message}" for fix in auditor.fixes)
     repairs.extend(f"error: {e.message}" for e in auditor.errors)
     return doc, repairs

@@ -15,7 +15,7 @@ import numpy as np
 
 from cellctl.cam import PLACEMENTS
 from cellctl.cam.chaining import chain
-from cellctl.cam.contours import build_contours, nest
+from cellctl.cam.contours import Repairs, build_contours, merge_overlapping, nest
 from cellctl.cam.dxf_import import Drawing, load_drawing
 from cellctl.cam.kerf import compensate
 from cellctl.cam.operations import plan_marks, split_by_operation
@@ -119,8 +119,11 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
                         + (": cut as is" if opt.cut_open else ": not cut"))
     if len(open_chains) > 20:
         warnings.append(f"... and {len(open_chains) - 20} more open contours")
-    contours = build_contours(chains, drw.sources, tol.chord, str(path))
-    if not contours and not (opt.cut_open and open_chains) and len(pts) == 0 and not marks:
+    fixed = Repairs()
+    contours = build_contours(chains, drw.sources, tol.chord, str(path), fixed, tol.arc_fit)
+    contours = merge_overlapping(contours, drw.sources, tol.chord, tol.arc_fit, fixed, tol.duplicate)
+    warnings += [f"repaired: {note}" for note in fixed.notes]
+    if not contours and not (opt.cut_open and open_chains) and len(pts) == 0 and not marks and not fixed.as_drawn:
         if len(seg) == 0 and not open_chains:
             what = ", ".join(f"{n} {k}" for k, n in drw.ignored.most_common(4)) or "nothing"
             raise GeometryError(f"{path}: empty drawing: no cuttable entities on the selected layers "
@@ -130,7 +133,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         raise GeometryError(f"{path}: no closed contour: {len(open_chains)} open chain(s); the first ends open at "
                             f"({s[0]:.3f}, {s[1]:.3f}) mm at {drw.sources[int(c.seg.src[-1])].describe()} "
                             f"(gap tolerance {tol.gap} mm; use --gap or --cut-open)")
-    parts = nest(contours)
+    parts = nest(contours, tol.duplicate + 2 * tol.chord)
     offsets = compensate(contours, kerf, tol.chord, tol.arc_fit, drw.sources)
     # cut items: one per offset path; precedence: every contour before the contour around it
     cuts: list[Cut] = []
@@ -145,10 +148,10 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         for p, reg in zip(off.paths, off.regions or [None] * len(off.paths)):
             cuts.append(Cut(c.role, c.part, oriented(p, c.role), src=int(p.src[0]), region=reg))
             owner_contour.append(off.contour)
-    if opt.cut_open:
-        for c in open_chains:
-            cuts.append(Cut("open", -1, c.seg, src=int(c.seg.src[0])))
-            owner_contour.append(-1)
+    as_drawn = [c.seg for c in open_chains] if opt.cut_open else []
+    for seg_open in as_drawn + fixed.as_drawn:
+        cuts.append(Cut("open", -1, seg_open, src=int(seg_open.src[0])))
+        owner_contour.append(-1)
     first_cut_of: dict[int, int] = {}
     for k, oc in enumerate(owner_contour):
         first_cut_of.setdefault(oc, k)
@@ -213,7 +216,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "cuts": len(ordered), "marks": len(marks), "gcode_lines": len(prog.lines),
         "duplicates_removed": crep.exact_duplicates, "overlap_groups": crep.overlaps,
         "overlap_length_mm": crep.overlap_length, "endpoints_snapped": crep.snapped,
-        "vanished": vanished, "repairs": drw.repairs,
+        "vanished": vanished, "repairs": drw.repairs, "geometry_repairs": fixed.notes,
         "ignored_entities": dict(drw.ignored), "layers": drw.layers,
         "travel_file_order_mm": file_order,
         "travel_nearest_fixed_mm": nn_fixed.travel if opt.optimise and nn_fixed else None,
@@ -221,8 +224,23 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "travel_tour_mm": tour.travel if tour else file_order,
         "tolerances_mm": {"gap": tol.gap, "chord": tol.chord, "arc_fit": tol.arc_fit, "duplicate": tol.duplicate},
         "warnings": warnings,
+        "repair_summary": repair_summary(drw.repairs, fixed),
     })
     return CamResult(prog, ordered, drw, stats, warnings)
+
+
+def repair_summary(read: list[str], fixed: Repairs) -> str:
+    """One line for the operator on everything mended instead of refused ('' when nothing was)."""
+    parts = []
+    recovered = [r for r in read if r.startswith("read with ezdxf.recover")]
+    if recovered:
+        fixes = sum(r.startswith(("fixed:", "error:")) for r in read)
+        parts.append(f"damaged file read by ezdxf.recover ({fixes} fixes)")
+    parts += [r for r in read if not r.startswith(("read with ezdxf.recover", "fixed:", "error:"))]
+    if fixed.notes:
+        parts.append(fixed.notes[0] + (f"; {len(fixed.notes) - 1} more geometry repair(s)" if len(fixed.notes) > 1
+                                       else ""))
+    return "repaired: " + "; ".join(parts) if parts else ""
 
 
 def _start_with_lead(cut: Cut, cands: np.ndarray, choice: int, with_vertices: bool, opt: CamOptions,

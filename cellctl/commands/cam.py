@@ -116,11 +116,15 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_bytes(args.png or str(Path(args.preview).with_suffix(".png")), png)
     if args.report:
         atomic_write_text(args.report, json.dumps(stats, indent=2, default=float) + "\n")
-    for w in warnings[:10]:
-        log.warning("%s", w)
-    if len(warnings) > 10:
-        log.warning("... %d more warnings%s", len(warnings) - 10, " in the report" if args.report else
-                    " (use --report to keep them all)")
+    # a quiet console: one line for what was repaired, one for the rest; -v lists every warning
+    for w in warnings:
+        log.info("%s", w)
+    if stats["repair_summary"]:
+        log.warning("%s: %s", args.dxf, stats["repair_summary"])
+    other = [w for w in warnings if not w.startswith(("repair: ", "repaired: "))]
+    if other:
+        log.warning("%s: %s%s", args.dxf, other[0], f" (and {len(other) - 1} more warnings; -v or --report "
+                    "lists them)" if len(other) > 1 else "")
     s = stats
     eta = f", est. {est:.1f} s" if est is not None else ""
     print(f"{args.output}: {s['parts']} parts, {s['holes']} holes, {s['cuts']} cuts, "

@@ -89,7 +89,6 @@ EXPECT = {
     "truncated": "truncated.dxf: truncated DXF",
     "empty": "empty.dxf: empty drawing: no cuttable entities on the selected layers (found 1 TEXT)",
     "open": "open.dxf: no closed contour: 1 open chain(s); the first ends open at (10.000, 10.000) mm at LINE #",
-    "bowtie": "bowtie.dxf: self-intersecting contour at (5.000, 5.000) mm near LWPOLYLINE #",
     "nounits": "nounits.dxf: drawing has no units",
     "outside": "outside.dxf: ",
 }
@@ -110,6 +109,19 @@ def test_bad_input_one_line_nonzero_and_old_output_kept(tmp_path, capsys, h, cas
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
     if case == "outside":
         assert "leaves the machine envelope: " in lines[0] and "CIRCLE #" in lines[0]
+
+
+def test_self_intersecting_outline_is_repaired_with_one_line(tmp_path, capsys, h):
+    """A figure-eight polyline is cut as its two lobes; the console says so once, with the place."""
+    path = _bad_files(tmp_path, h)["bowtie"]
+    code, stdout, err = run([path, "-o", tmp_path / "b.nc", "--report", tmp_path / "r.json", "--lead", "none"],
+                            capsys)
+    assert code == 0, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "repaired: self-intersecting contour at (5.000, 5.000) mm near LWPOLYLINE #" in lines[0]
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["parts"] == 2 and rep["holes"] == 0
+    assert rep["cut_length_mm"] == pytest.approx(2 * (10 + 2 * 50 ** 0.5))  # two triangles, analytic
 
 
 def test_binary_garbage_with_a_dxf_header_is_refused(tmp_path, capsys):

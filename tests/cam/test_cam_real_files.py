@@ -20,13 +20,15 @@ CASES = {
     "ez_POLI-ALL210_12.DXF": ({"units": "mm", "place": "lower-left"}, ("ok", 12, 0)),
     "ez_bin_dxf_r12.dxf": ({"units": "mm", "place": "lower-left"}, (GeometryError, "no closed contour")),
     "ez_cc_dxflib.dxf": ({"units": "mm", "place": "lower-left"}, ("ok", 1, 0)),
-    "ez_custom_blocks.dxf": ({"place": "lower-left"}, ("ok", 8, 0)),
+    # a square inscribed in its circle, 4 times: the square touches the circle from inside, a hole
+    "ez_custom_blocks.dxf": ({"place": "lower-left"}, ("ok", 4, 4)),
     "ez_duplicate_handles.dxf": ({"units": "mm", "place": "lower-left"}, ("ok", 1, 2)),
     "ez_forms.dxf": ({"place": "lower-left"}, ("ok", 23, 17)),
     "ez_hatches_2.dxf": ({"place": "lower-left"}, (EnvelopeError, "X 1206.168 > 1200.000")),  # inches: too big
     "ez_issue1106.dxf": ({"units": "mm", "place": "lower-left"}, ("ok", 3, 0)),
     "ez_no_layouts.dxf": ({"place": "lower-left"}, ("ok", 1, 1)),
-    "ez_recover01.dxf": ({"units": "mm", "place": "lower-left"}, (GeometryError, "self-intersecting contour")),
+    # the straightest walk through its shared edges crosses itself once: repaired into simple contours
+    "ez_recover01.dxf": ({"units": "mm", "place": "lower-left"}, ("ok", 25, 13)),
 }
 
 
@@ -67,7 +69,9 @@ def test_units_are_asked_for_then_honoured(h, table):
 def test_metres_drawing_converts_on_a_large_machine(h, table):
     big = replace(table, envelope=Envelope((-1e6, 0), (-1e6, 0), (-100, 0)), work_origin=(-1e6, -1e6, -50))
     res = plan_job(str(h.DATA / "ez_1_polylines.dxf"), big, CamOptions(place="lower-left"))
-    assert res.stats["units"] == "m" and (res.stats["parts"], res.stats["holes"]) == (6, 2)
+    # five quadrilaterals drawn over each other: cut as the outline of their union (with 2 holes)
+    assert res.stats["units"] == "m" and (res.stats["parts"], res.stats["holes"]) == (4, 2)
+    assert any("overlapping contours" in w for w in res.warnings)
     assert res.stats["travel_length_mm"] < res.stats["travel_file_order_mm"]
 
 
