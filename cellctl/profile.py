@@ -84,6 +84,8 @@ class MachineProfile:
     envelope: Envelope = field(default_factory=Envelope)
     work_origin: tuple[float, float, float] = (-200.0, -200.0, -10.0)
     safe_z: float = 5.0
+    #: unit of drawings that carry no $INSUNITS (``[work] default_units``, e.g. "mm"); "" = the DXF rules
+    default_units: str = ""
     kinematics: Kinematics = field(default_factory=Kinematics)
     cutter: Cutter = field(default_factory=Cutter)
     #: optional ``[spindle]`` table, e.g. ``vfd = "rtu:///dev/ttyUSB1?baud=19200&id=2"`` (read by drivers.modbus)
@@ -169,6 +171,7 @@ def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachinePr
             envelope=env,
             work_origin=_triple(w.get("origin", list(base.work_origin)), f"{source}: work.origin"),
             safe_z=float(w.get("safe_z", base.safe_z)),
+            default_units=str(w.get("default_units", base.default_units)),
             kinematics=kin,
             cutter=cut,
             spindle=dict(data.get("spindle", {})),

@@ -53,13 +53,15 @@ class Drawing:
     points: np.ndarray                       # (P, 2) mm, POINT entities (pierce / drill marks)
     point_src: np.ndarray                    # (P,) index into sources
     units: str                               # unit of the file ("mm", "in", ...)
-    units_from: str                          # "$INSUNITS", "$MEASUREMENT" or "--units"
+    units_from: str                          # "$INSUNITS", "$MEASUREMENT", "profile" or "--units"
     scale: float                             # file units -> mm
     dxfversion: str = ""
     repairs: list[str] = field(default_factory=list)
     ignored: Counter = field(default_factory=Counter)   # entity types that are not cut
     notes: list[str] = field(default_factory=list)      # degenerate entities skipped, with handles
     layers: list[str] = field(default_factory=list)     # layers that held cut geometry
+    units_note: str = ""                                # "units: inches, from $MEASUREMENT = 0; no $INSUNITS"
+    space: str = "model space"                          # or "layout 'NAME'" (paper space)
 
 
 def _check_complete(path: Path) -> list[str]:
@@ -145,22 +147,44 @@ def read_document(path: str | Path) -> tuple[ezdxf.document.Drawing, list[str]]:
     return doc, repairs
 
 
-def drawing_units(doc: ezdxf.document.Drawing, path: str, override: str | None) -> tuple[str, str, float]:
-    """(unit name, where it came from, factor to mm); raises DxfError when the drawing says nothing."""
-    if override:
-        code = UNIT_CODES.get(override.lower())
+_LONG = {"in": "inches", "ft": "feet", "mi": "miles", "mm": "mm", "cm": "cm", "m": "metres", "km": "km",
+         "uin": "microinches", "mil": "mils", "yd": "yards", "um": "micrometres", "dm": "dm"}
+
+
+def drawing_units(doc: ezdxf.document.Drawing, path: str, override: str | None, default: str | None = None
+                  ) -> tuple[str, str, float, str]:
+    """(unit name, where it came from, factor to mm, one plain sentence of where it came from).
+
+    Precedence: ``override`` (--units), a length unit in $INSUNITS, ``default`` (the shop's unit for
+    unitless drawings, from the machine profile), $MEASUREMENT (0 inch, 1 mm); else DxfError.
+    """
+    def code_of(name: str, what: str) -> int:
+        code = UNIT_CODES.get(name.lower())
         if code is None:
-            raise DxfError(f"{path}: unknown unit '{override}' (use one of {', '.join(sorted(UNIT_CODES))})")
-        return _CODE_NAMES[code], "--units", float(ezdxf.units.conversion_factor(code, 4))
+            raise DxfError(f"{path}: unknown unit '{name}' in {what} (use one of {', '.join(sorted(UNIT_CODES))})")
+        return code
+
+    def result(code: int, how: str, note: str) -> tuple[str, str, float, str]:
+        name = _CODE_NAMES[code]
+        return name, how, float(ezdxf.units.conversion_factor(code, 4)), f"units: {_LONG[name]}, from {note}"
+
     ins = doc.header.get("$INSUNITS", None)
+    meas = doc.header.get("$MEASUREMENT", None)
+    told = f"$INSUNITS = {int(ins)}" if ins is not None else "no $INSUNITS"
+    told += f", $MEASUREMENT = {int(meas)}" if meas is not None else ", no $MEASUREMENT"
+    if override:
+        return result(code_of(override, "--units"), "--units", f"--units (the drawing says {told})")
     if ins is not None and int(ins) != 0:
         if int(ins) not in _CODE_NAMES:
             raise DxfError(f"{path}: $INSUNITS={ins} is not a length unit this stage supports; pass --units")
-        return _CODE_NAMES[int(ins)], "$INSUNITS", float(ezdxf.units.conversion_factor(int(ins), 4))
-    meas = doc.header.get("$MEASUREMENT", None)
+        return result(int(ins), "$INSUNITS", f"$INSUNITS = {int(ins)}")
+    if default:
+        return result(code_of(default, "the profile's work.default_units"), "profile",
+                      f"the machine profile's work.default_units ({told})")
     if meas is not None:
         code = 4 if int(meas) == 1 else 1
-        return _CODE_NAMES[code], "$MEASUREMENT", float(ezdxf.units.conversion_factor(code, 4))
+        return result(code, "$MEASUREMENT", f"$MEASUREMENT = {int(meas)}; "
+                      + ("$INSUNITS = 0 (unitless)" if ins is not None else "no $INSUNITS"))
     raise DxfError(f"{path}: drawing has no units ($INSUNITS unset or unitless, no $MEASUREMENT); "
                    f"pass --units mm|in|cm|m|ft")
 
@@ -340,26 +364,84 @@ def _walk(col: _Collector, entities: Iterable[DXFGraphic], top: DXFGraphic | Non
 
 
 def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | None = None,
-                 layers: Iterable[str] | None = None) -> Drawing:
-    """Read ``path`` into a :class:`Drawing` (segments in mm, work XY = DXF WCS XY)."""
+                 layers: Iterable[str] | None = None, layout: str | None = None,
+                 default_units: str | None = None) -> Drawing:
+    """Read ``path`` into a :class:`Drawing` (segments in mm, work XY = DXF WCS XY).
+
+    Model space, or the paper-space ``layout`` named (case-insensitive); when model space holds nothing
+    to cut, the first layout (tab order) that does. A layout's geometry is in its paper units and, when
+    it has one scaled viewport (1:N), drawn at that scale: it is cut N times larger.
+    """
     tol = tol or Tolerances()
     doc, repairs = read_document(path)
-    name, how, scale = drawing_units(doc, str(path), units)
     wanted = {lay.lower() for lay in layers} if layers else None
+    if layout is not None:
+        chosen = _layout_named(doc, layout, str(path))
+        spaces = [chosen] if chosen is not None else [doc.modelspace()]
+    else:
+        spaces = [doc.modelspace(), *(doc.layouts.get(n) for n in doc.layouts.names_in_taborder()
+                                      if n.lower() != "model")]
     if wanted is not None:
-        known = {lay.dxf.name.lower() for lay in doc.layers} | {e.dxf.get("layer", "0").lower() for e in doc.modelspace()}
+        known = {lay.dxf.name.lower() for lay in doc.layers}
+        for sp in spaces:
+            known |= {e.dxf.get("layer", "0").lower() for e in sp}
         missing = sorted(wanted - known)
         if missing:
             raise DxfError(f"{path}: no layer named {', '.join(repr(m) for m in missing)} "
                            f"(layers: {', '.join(sorted(known))})")
-    col = _Collector(tol, scale)
-    try:
-        _walk(col, doc.modelspace(), None, None, wanted, 0)
-    except DxfError as err:
-        raise DxfError(f"{path}: {err}") from err
+    first: tuple | None = None
+    for sp in spaces:
+        name, how, scale, note = _space_units(doc, sp, str(path), units, default_units)
+        col = _Collector(tol, scale)
+        try:
+            _walk(col, sp, None, None, wanted, 0)
+        except DxfError as err:
+            raise DxfError(f"{path}: {err}") from err
+        found = (name, how, scale, note, col, sp)
+        first = first or found
+        if col.s or col.parts or col.points or layout is not None:
+            break
+    else:
+        found = first  # nothing anywhere: report model space (its ignored entities)
+    assert found is not None
+    name, how, scale, note, col, sp = found
     seg, pts, psrc = col.result()
+    where = "model space" if sp.is_modelspace else f"layout '{sp.name}'"
+    if not sp.is_modelspace and layout is None:
+        col.notes.insert(0, f"model space is empty: cut {where} (choose another with --layout)")
     return Drawing(str(path), seg, col.sources, pts, psrc, name, how, scale, doc.dxfversion, repairs,
-                   col.ignored, col.notes, sorted(col.layers))
+                   col.ignored, col.notes, sorted(col.layers), note, where)
+
+
+def _layout_named(doc: ezdxf.document.Drawing, name: str, path: str):  # type: ignore[no-untyped-def]
+    """The paper-space layout called ``name`` (case-insensitive); None for model space."""
+    names = doc.layouts.names_in_taborder()
+    for n in names:
+        if n.lower() == name.lower():
+            return None if n.lower() == "model" else doc.layouts.get(n)
+    raise DxfError(f"{path}: no layout named '{name}' (layouts: {', '.join(names)})")
+
+
+def _space_units(doc: ezdxf.document.Drawing, space, path: str, override: str | None,  # type: ignore[no-untyped-def]
+                 default: str | None) -> tuple[str, str, float, str]:
+    """Units of model space (header), or of a layout: its paper units (mm or inches) times 1/viewport scale."""
+    if space.is_modelspace:
+        return drawing_units(doc, path, override, default)
+    dl = space.dxf_layout.dxf
+    if override:
+        name, how, scale, note = drawing_units(doc, path, override)
+    else:
+        inch = int(dl.get("plot_paper_units", 1)) == 0
+        name, how = ("in", "layout") if inch else ("mm", "layout")
+        scale = 25.4 if inch else 1.0
+        note = f"units: {_LONG[name]}, from the paper units of layout '{space.name}'"
+    views = [v for v in space.viewports() if v.dxf.get("id", 2) != 1 and v.dxf.get("view_height", 0) > 0]
+    if len(views) == 1:
+        vs = float(views[0].dxf.height) / float(views[0].dxf.view_height)  # paper per model
+        if vs > 0 and abs(vs - 1.0) > 1e-9:
+            scale /= vs
+            note += f"; viewport scale 1:{1 / vs:g}, so the drawing is cut {1 / vs:g} times its paper size"
+    return name, how, scale, note
 
 
 def iter_layers(doc: ezdxf.document.Drawing) -> Iterator[str]:

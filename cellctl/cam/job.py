@@ -24,7 +24,7 @@ from cellctl.cam.post import CutSettings, Program, emit_program, program_stats
 from cellctl.cam.segments import Segments, bounds
 from cellctl.cam.tolerances import Tolerances
 from cellctl.cam.toolpath import Cut, add_leads, add_leads_batch, add_tabs, candidates_many, oriented, rotate_to
-from cellctl.errors import ConfigError, GeometryError
+from cellctl.errors import ConfigError, EnvelopeError, GeometryError
 from cellctl.profile import CUTTER_MODES, MachineProfile, load_profile
 
 log = logging.getLogger("cellctl.cam")
@@ -50,6 +50,7 @@ class CamOptions:
     margin: float = 5.0             # lower-left placement: distance from the envelope corner
     optimise: bool = True           # False: file order, first vertex (for comparisons)
     layer_ops: tuple[tuple[str, str], ...] = ()  # (layer, cut|mark|ignore); other layers are cut
+    layout: str | None = None       # paper-space layout to cut (default: model space, else the first layout)
     tol: Tolerances = field(default_factory=Tolerances)
 
 
@@ -102,7 +103,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     if opt.lead not in ("arc", "line", "none"):
         raise ConfigError(f"unknown lead '{opt.lead}' (use arc, line or none)")
     tol = opt.tol
-    drw = load_drawing(path, tol, opt.units, opt.layers)
+    drw = load_drawing(path, tol, opt.units, opt.layers, opt.layout, prof.default_units or None)
     warnings: list[str] = list(drw.notes)
     warnings += [f"repair: {r}" for r in drw.repairs]
     shift = _placement(drw.segments, drw.points, prof, opt)
@@ -201,12 +202,16 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         add_tabs(cut, opt.tabs, opt.tab_width)
     warnings += [f"{drw.sources[c.src].describe()}: {c.note}" for c in ordered if c.note]
     points = [(float(x), float(y), int(s)) for (x, y), s in zip(pts, pt_src)]
-    prog = emit_program(marks + ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
+    try:
+        prog = emit_program(marks + ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
+    except EnvelopeError as err:
+        raise EnvelopeError(f"{err}; {_size_hint(drw, prof, opt)}") from err
     stats: dict[str, Any] = dict(program_stats(prog))
     allcut = Segments.concat([c.path for c in ordered])
     stats.update({
         "file": str(path),
-        "units": drw.units, "units_from": drw.units_from, "scale_to_mm": drw.scale,
+        "units": drw.units, "units_from": drw.units_from, "scale_to_mm": drw.scale, "units_note": drw.units_note,
+        "space": drw.space,
         "mode": st.mode, "post": opt.post, "kerf_mm": kerf, "placement_shift_mm": list(shift),
         "pierces": prog.pierces,
         "estimated_time_s": None,
@@ -227,6 +232,26 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "repair_summary": repair_summary(drw.repairs, fixed),
     })
     return CamResult(prog, ordered, drw, stats, warnings)
+
+
+def _size_hint(drw: Drawing, prof: MachineProfile, opt: CamOptions) -> str:
+    """Where the unit came from, the drawing's size, and whether it would fit read in mm."""
+    if len(drw.segments) == 0 and len(drw.points) == 0:
+        return drw.units_note
+    x0, y0, x1, y1 = bounds(drw.segments) if len(drw.segments) else (np.inf, np.inf, -np.inf, -np.inf)
+    if len(drw.points):
+        x0, y0 = min(x0, drw.points[:, 0].min()), min(y0, drw.points[:, 1].min())
+        x1, y1 = max(x1, drw.points[:, 0].max()), max(y1, drw.points[:, 1].max())
+    w, h = x1 - x0, y1 - y0
+    env = prof.work_envelope()
+    room_w = env.x[1] - env.x[0] - (opt.margin if opt.place == "lower-left" else 0.0)
+    room_h = env.y[1] - env.y[0] - (opt.margin if opt.place == "lower-left" else 0.0)
+    text = f"{drw.units_note}; the drawing is {w:.1f} x {h:.1f} mm"
+    if drw.units != "mm" and w / drw.scale <= room_w and h / drw.scale <= room_h:
+        text += (f"; read in mm it would be {w / drw.scale:.1f} x {h / drw.scale:.1f} mm and fit the "
+                 f"{env.x[1] - env.x[0]:.0f} x {env.y[1] - env.y[0]:.0f} mm table: if it was drawn in mm, "
+                 "pass --units mm" + ("" if opt.place != "as-is" else " (and --place lower-left)"))
+    return text
 
 
 def repair_summary(read: list[str], fixed: Repairs) -> str:

@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kerf", type=float, metavar="MM", help="cut width; the path is offset by half (default: profile)")
     p.add_argument("--feed", type=float, metavar="MM_PER_MIN", help="cutting feed (default: profile)")
     p.add_argument("--units", metavar="UNIT", help="drawing units when the file says none or lies: mm, cm, m, in, ft ...")
+    p.add_argument("--layout", metavar="NAME",
+                   help="cut this paper-space layout (default: model space; when that is empty, the first "
+                        "layout holding geometry)")
     p.add_argument("--layers", metavar="A,B", help="only these layers (comma separated, case-insensitive)")
     p.add_argument("--layer-op", metavar="LAYER=OP,...",
                    help="operation per layer: cut (default), mark (as drawn, no kerf, first) or ignore, "
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
     opt = CamOptions(kerf=args.kerf, mode=args.mode, feed=args.feed, units=args.units, layers=layers,
                      lead=args.lead, lead_length=args.lead_length, tabs=args.tabs, tab_width=args.tab_width,
                      tab_height=args.tab_height, post=args.post, cut_open=args.cut_open, place=args.place,
-                     optimise=not args.no_optimise, tol=tol, layer_ops=parse_layer_ops(args.layer_op))
+                     optimise=not args.no_optimise, tol=tol, layer_ops=parse_layer_ops(args.layer_op),
+                     layout=args.layout)
     with _gc_paused():
         result = plan_job(args.dxf, prof, opt)
         text = result.gcode
@@ -129,5 +133,6 @@ def run(args: argparse.Namespace) -> int:
     eta = f", est. {est:.1f} s" if est is not None else ""
     print(f"{args.output}: {s['parts']} parts, {s['holes']} holes, {s['cuts']} cuts, "
           f"cut {s['cut_length_mm']:.1f} mm, travel {s['travel_length_mm']:.1f} mm, {s['pierces']} pierces{eta}"
-          + (f"; {len(warnings)} warnings" if warnings else ""))
+          + (f"; {len(warnings)} warnings" if warnings else "")
+          + (f"; {s['space']}" if s["space"] != "model space" else "") + f"; {s['units_note']}")
     return 0
