@@ -9,6 +9,7 @@ from ezdxf.math import BSpline, Vec3
 
 from cellctl.cam.biarc import fit_curve
 from cellctl.cam.segments import Segments
+from cellctl.cam.splinefit import SplineJob, fit_splines
 
 
 def _smooth_spans(bs: BSpline) -> list[tuple[float, float]]:
@@ -22,18 +23,17 @@ def _smooth_spans(bs: BSpline) -> list[tuple[float, float]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b - a > 1e-12]
 
 
+def spline_jobs(bs: BSpline, src: int) -> list[SplineJob]:
+    """The smooth spans of a B-spline (rational or not, any degree) as jobs for :func:`fit_splines`."""
+    knots = np.asarray(bs.knots(), dtype=float)
+    ctrl = np.array([(p.x, p.y) for p in bs.control_points], dtype=float).reshape(-1, 2)
+    w = np.asarray(bs.weights(), dtype=float) if bs.is_rational else np.ones(len(ctrl))
+    return [SplineJob(knots, ctrl, w, bs.degree, a, b, src) for a, b in _smooth_spans(bs)]
+
+
 def bspline_segments(bs: BSpline, tol: float, src: int) -> Segments:
     """Biarcs (else chords) within ``tol`` of a B-spline (rational or not, any degree), projected to XY."""
-
-    def fn(ts: np.ndarray) -> np.ndarray:
-        lo, hi = float(knots[deg]), float(knots[len(knots) - deg - 1])
-        pts = bs.points(np.clip(ts, lo, hi).tolist())
-        return np.array([(p.x, p.y) for p in pts], dtype=float).reshape(-1, 2)
-
-    knots = np.asarray(bs.knots(), dtype=float)
-    deg = bs.degree
-    parts = [fit_curve(fn, a, b, tol, src) for a, b in _smooth_spans(bs)]
-    return Segments.concat(parts)
+    return fit_splines(spline_jobs(bs, src), tol)
 
 
 def ellipse_segments(ent: DXFGraphic, tol: float, src: int) -> Segments:
@@ -77,4 +77,4 @@ def path_segments(ent: DXFGraphic, tol: float, src: int) -> Segments:
     return Segments(s[keep], e[keep], np.zeros(int(keep.sum())), np.full(int(keep.sum()), src, dtype=np.int64))
 
 
-__all__ = ["bspline_segments", "ellipse_segments", "polyline_spline_segments", "path_segments"]
+__all__ = ["spline_jobs", "bspline_segments", "ellipse_segments", "polyline_spline_segments", "path_segments"]

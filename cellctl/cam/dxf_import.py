@@ -25,7 +25,8 @@ from ezdxf.entities import DXFGraphic
 from ezdxf.lldxf.const import DXFError as EzDXFError
 from ezdxf.math import Vec3
 
-from cellctl.cam.curves import bspline_segments, ellipse_segments, path_segments, polyline_spline_segments
+from cellctl.cam.curves import ellipse_segments, path_segments, polyline_spline_segments, spline_jobs
+from cellctl.cam.splinefit import SplineJob, fit_splines
 from cellctl.cam.segments import Segments, Source, point_at, split_bulge
 from cellctl.cam.tolerances import Tolerances
 from cellctl.errors import DxfError
@@ -201,6 +202,7 @@ class _Collector:
         self.b: list[float] = []
         self.src: list[int] = []
         self.parts: list[Segments] = []
+        self.splines: list[SplineJob] = []   # fitted all at once in result()
         self.points: list[tuple[float, float]] = []
         self.point_src: list[int] = []
         self.ignored: Counter = Counter()
@@ -232,7 +234,8 @@ class _Collector:
     def result(self) -> tuple[Segments, np.ndarray, np.ndarray]:
         own = Segments(np.array(self.s, dtype=float).reshape(-1, 2), np.array(self.e, dtype=float).reshape(-1, 2),
                        np.array(self.b, dtype=float), np.array(self.src, dtype=np.int64))
-        seg = Segments.concat([own, *self.parts]).transformed(self.scale)
+        fitted = fit_splines(self.splines, self.tol.chord / self.scale)
+        seg = Segments.concat([own, *self.parts, fitted]).transformed(self.scale)
         pts = np.array(self.points, dtype=float).reshape(-1, 2) * self.scale
         return seg, pts, np.array(self.point_src, dtype=np.int64)
 
@@ -293,7 +296,7 @@ def _add_entity(col: _Collector, ent: DXFGraphic, top: DXFGraphic | None, layer:
             bs = ent.construction_tool()
         except (EzDXFError, ValueError, IndexError, ZeroDivisionError) as err:
             raise DxfError(f"{col.sources[src].describe()}: invalid spline: {err}") from err
-        col.parts.append(bspline_segments(bs, tol, src))
+        col.splines.extend(spline_jobs(bs, src))
     elif kind == "ELLIPSE":
         src = col.source(ent, top, layer)
         col.parts.append(ellipse_segments(ent, tol, src))
@@ -399,7 +402,7 @@ def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | N
             raise DxfError(f"{path}: {err}") from err
         found = (name, how, scale, note, col, sp)
         first = first or found
-        if col.s or col.parts or col.points or layout is not None:
+        if col.s or col.parts or col.splines or col.points or layout is not None:
             break
     else:
         found = first  # nothing anywhere: report model space (its ignored entities)

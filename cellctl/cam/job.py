@@ -171,7 +171,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     start = np.asarray(mark_end, dtype=float)
     if opt.optimise:
         tour = plan_tour(items, mark_end, budget_s=min(1.0, 0.2 + 5e-5 * len(items)))
-        small = len(items) <= 5000  # the comparison tours are for the report, skipped on huge jobs
+        # the comparison tours are for the report, skipped on huge jobs (many contours or entry points)
+        small = len(items) <= 5000 and sum(len(it.cands) for it in items) <= 50_000
         nn_fixed = nearest_neighbour(items, start, fixed_start=True) if small else None
         nn_free = nearest_neighbour(items, start) if small else None
     else:
