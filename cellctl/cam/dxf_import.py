@@ -25,6 +25,7 @@ from ezdxf.entities import DXFGraphic
 from ezdxf.lldxf.const import DXFError as EzDXFError
 from ezdxf.math import Vec3
 
+from cellctl.cam.dxf_fast import _Header, read_fast
 from cellctl.cam.curves import ellipse_segments, path_segments, polyline_spline_segments, spline_jobs
 from cellctl.cam.splinefit import SplineJob, fit_splines
 from cellctl.cam.segments import Segments, Source, point_at, split_bulge
@@ -368,16 +369,23 @@ def _walk(col: _Collector, entities: Iterable[DXFGraphic], top: DXFGraphic | Non
 
 def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | None = None,
                  layers: Iterable[str] | None = None, layout: str | None = None,
-                 default_units: str | None = None) -> Drawing:
+                 default_units: str | None = None, fast: bool = True) -> Drawing:
     """Read ``path`` into a :class:`Drawing` (segments in mm, work XY = DXF WCS XY).
+
+    A plain drawing (only LINE, ARC, CIRCLE, LWPOLYLINE, POINT in model space) is read by the array
+    fast path of :mod:`cellctl.cam.dxf_fast` unless ``fast`` is False; anything else by ezdxf.
 
     Model space, or the paper-space ``layout`` named (case-insensitive); when model space holds nothing
     to cut, the first layout (tab order) that does. A layout's geometry is in its paper units and, when
     it has one scaled viewport (1:N), drawn at that scale: it is cut N times larger.
     """
     tol = tol or Tolerances()
-    doc, repairs = read_document(path)
     wanted = {lay.lower() for lay in layers} if layers else None
+    if layout is None and fast:
+        drw = _load_fast(Path(path), wanted, units, default_units)
+        if drw is not None:
+            return drw
+    doc, repairs = read_document(path)
     if layout is not None:
         chosen = _layout_named(doc, layout, str(path))
         spaces = [chosen] if chosen is not None else [doc.modelspace()]
@@ -414,6 +422,30 @@ def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | N
         col.notes.insert(0, f"model space is empty: cut {where} (choose another with --layout)")
     return Drawing(str(path), seg, col.sources, pts, psrc, name, how, scale, doc.dxfversion, repairs,
                    col.ignored, col.notes, sorted(col.layers), note, where)
+
+
+def _load_fast(path: Path, wanted: set[str] | None, units: str | None, default_units: str | None
+               ) -> Drawing | None:
+    if not path.is_file():
+        raise DxfError(f"{path}: no such DXF file")
+    repairs = _check_complete(path)
+    try:
+        fd = read_fast(path.read_bytes(), wanted)
+    except OSError as err:
+        raise DxfError(f"{path}: cannot read: {err.strerror}") from err
+    if fd is None or (len(fd.segments) == 0 and len(fd.points) == 0 and wanted is None):
+        return None
+    if wanted is not None:
+        known = {n.lower() for n in fd.layer_names} | {n.lower() for n in fd.entity_layers}
+        missing = sorted(wanted - known)
+        if missing:
+            raise DxfError(f"{path}: no layer named {', '.join(repr(m) for m in missing)} "
+                           f"(layers: {', '.join(sorted(known))})")
+    hdr = _Header(fd.header)
+    name, how, scale, note = drawing_units(hdr, str(path), units, default_units)  # type: ignore[arg-type]
+    pts = fd.points * scale
+    return Drawing(str(path), fd.segments.transformed(scale), fd.sources, pts, fd.point_src, name, how, scale,
+                   hdr.dxfversion, repairs, fd.ignored, fd.notes, fd.layers, note, "model space")
 
 
 def _layout_named(doc: ezdxf.document.Drawing, name: str, path: str):  # type: ignore[no-untyped-def]
