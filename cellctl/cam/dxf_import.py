@@ -188,7 +188,7 @@ def drawing_units(doc: ezdxf.document.Drawing, path: str, override: str | None, 
         return result(code, "$MEASUREMENT", f"$MEASUREMENT = {int(meas)}; "
                       + ("$INSUNITS = 0 (unitless)" if ins is not None else "no $INSUNITS"))
     raise DxfError(f"{path}: drawing has no units ($INSUNITS unset or unitless, no $MEASUREMENT); "
-                   f"pass --units mm|in|cm|m|ft")
+                   f"pass --units mm|in|cm|m|ft (or set [work] default_units in the machine profile)")
 
 
 class _Collector:
