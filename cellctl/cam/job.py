@@ -129,6 +129,11 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
             what = ", ".join(f"{n} {k}" for k, n in drw.ignored.most_common(4)) or "nothing"
             raise GeometryError(f"{path}: empty drawing: no cuttable entities on the selected layers "
                                 f"(found {what})")
+        if not open_chains:  # closed chains that enclose no area (there and back), nothing else
+            c = next(ch for ch in chains if ch.closed)
+            s = c.seg.start[0]
+            raise GeometryError(f"{path}: nothing to cut: every closed chain encloses no area; the first starts at "
+                                f"({s[0]:.3f}, {s[1]:.3f}) mm at {drw.sources[int(c.seg.src[0])].describe()}")
         c = open_chains[0]
         s = c.seg.end[-1]
         raise GeometryError(f"{path}: no closed contour: {len(open_chains)} open chain(s); the first ends open at "

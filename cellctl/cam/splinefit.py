@@ -3,7 +3,7 @@
 The recursive one-biarc-at-a-time fit of :func:`cellctl.cam.biarc.fit_curve` costs a few hundred
 Python calls per biarc; an artwork trace of a thousand splines needs a hundred thousand biarcs. Here
 every pending parameter interval of every spline is one row of a numpy array: each level of the
-subdivision evaluates all splines (scipy's C B-spline evaluator, rational splines through
+subdivision evaluates all splines (a vectorised de Boor over the rows, rational splines through
 homogeneous coordinates), builds all biarcs, measures all samples against their own two arcs, and
 splits only the intervals that missed. Same acceptance rule as ``fit_curve``: 31 samples per
 interval within 80 % of the tolerance, each arc sweeping at most 90 deg; chords where no biarc fits.
@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BSpline as SciSpline
 
 from cellctl.cam.segments import Segments, arc_geometry
 
@@ -38,41 +37,58 @@ class SplineJob:
     src: int
 
 
-class _Curve:
-    """A (rational) B-spline and its derivative as scipy splines over homogeneous coordinates."""
+class _Splines:
+    """Every job's (rational) B-spline in flat arrays, evaluated by a vectorised de Boor over rows.
 
-    def __init__(self, job: SplineJob) -> None:
-        w = job.weights
-        c = np.column_stack([job.ctrl * w[:, None], w])
-        self.f = SciSpline(job.knots, c, job.degree, extrapolate=False)
-        self.df = self.f.derivative() if job.degree > 0 else None
-        self.lo = float(job.knots[job.degree])
-        self.hi = float(job.knots[len(job.knots) - job.degree - 1])
+    Each row of a batch names its job and the knot span ``i`` it lies in (an interval never leaves
+    the knot interval it started from), so no search is needed: the p + 1 control points of the
+    span are gathered and blended in homogeneous coordinates, and the derivative comes from the
+    last two points before the final blend.
+    """
 
-    def points(self, t: np.ndarray) -> np.ndarray:
-        h = self.f(np.clip(t, self.lo, self.hi))
-        return h[..., :2] / h[..., 2:3]
+    def __init__(self, jobs: list[SplineJob]) -> None:
+        self.deg = np.array([j.degree for j in jobs], dtype=np.int64)
+        self.koff = np.concatenate([[0], np.cumsum([len(j.knots) for j in jobs])[:-1]]).astype(np.int64)
+        self.coff = np.concatenate([[0], np.cumsum([len(j.ctrl) for j in jobs])[:-1]]).astype(np.int64)
+        self.knots = np.concatenate([j.knots for j in jobs]).astype(float)
+        self.h = np.concatenate([np.column_stack([j.ctrl * j.weights[:, None], j.weights]) for j in jobs])
 
-    def tangents(self, t: np.ndarray) -> np.ndarray:
-        """Direction of the curve (not unit), d/dt of (x, y) = (N' w - N w') / w^2 (sign kept)."""
-        tt = np.clip(t, self.lo, self.hi)
-        h = self.f(tt)
-        d = self.df(tt) if self.df is not None else np.zeros_like(h)
-        return d[..., :2] * h[..., 2:3] - h[..., :2] * d[..., 2:3]
+    def eval(self, job: np.ndarray, span: np.ndarray, t: np.ndarray, deriv: bool = False
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """Points (M, K, 2) at params ``t`` (M, K) and, with ``deriv``, tangent directions (M, K, 2)."""
+        pts = np.empty((*t.shape, 2))
+        tan = np.zeros((*t.shape, 2))
+        deg = self.deg[job]
+        for p in np.unique(deg).tolist():
+            rows = np.flatnonzero(deg == p)
+            for lo in range(0, len(rows), 4096):
+                r = rows[lo:lo + 4096]
+                pts[r], dd = self._de_boor(p, job[r], span[r], t[r], deriv)
+                if deriv:
+                    tan[r] = dd
+        return pts, tan
 
-
-def _eval(curves: list[_Curve], job: np.ndarray, params: np.ndarray, what: str) -> np.ndarray:
-    """Evaluate rows of ``params`` (M, K) on the spline of each row's ``job`` (M,): (M, K, 2)."""
-    out = np.empty((*params.shape, 2))
-    order = np.argsort(job, kind="stable")
-    js = job[order]
-    cuts = np.flatnonzero(np.diff(js)) + 1
-    for grp in np.split(order, cuts):
-        if len(grp) == 0:
-            continue
-        c = curves[int(job[grp[0]])]
-        out[grp] = c.points(params[grp]) if what == "p" else c.tangents(params[grp])
-    return out
+    def _de_boor(self, p: int, job: np.ndarray, i: np.ndarray, t: np.ndarray, deriv: bool
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        kb = self.koff[job] + i            # global index of knot i of each row
+        cb = self.coff[job] + i - p        # global index of the span's first control point
+        d = [np.repeat(self.h[cb + r][:, None, :], t.shape[1], axis=1) for r in range(p + 1)]
+        tt = t[..., None]
+        der = None
+        for lev in range(1, p + 1):
+            if lev == p and deriv:        # the two points left blend to the point; their difference is the slope
+                der = d[p] - d[p - 1]
+            for j in range(p, lev - 1, -1):
+                k0 = self.knots[kb - p + j][:, None, None]
+                k1 = self.knots[kb + 1 + j - lev][:, None, None]
+                alpha = (tt - k0) / np.where(k1 > k0, k1 - k0, 1.0)
+                d[j] = d[j - 1] + alpha * (d[j] - d[j - 1])
+        hp = d[p]
+        pts = hp[..., :2] / hp[..., 2:3]
+        if der is None:                   # no slope asked for, or degree 0
+            return pts, np.zeros_like(pts)
+        # d/dt (x, y) of the rational curve, up to a positive factor: N' w - N w'
+        return pts, der[..., :2] * hp[..., 2:3] - hp[..., :2] * der[..., 2:3]
 
 
 def _unit(v: np.ndarray, tiny: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
@@ -152,41 +168,45 @@ def _dist_own(pts: np.ndarray, s: np.ndarray, e: np.ndarray, b: np.ndarray) -> n
     return out
 
 
-def _initial(jobs: list[SplineJob]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Knot intervals inside each job's span: (job, a, b)."""
-    js, aa, bb = [], [], []
+def _initial(jobs: list[SplineJob]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Knot intervals inside each job's span: (job, knot span index, a, b)."""
+    js, ii, aa, bb = [], [], [], []
     for k, jb in enumerate(jobs):
         inner = np.unique(jb.knots[(jb.knots > jb.t0 + 1e-12) & (jb.knots < jb.t1 - 1e-12)])
         edges = np.concatenate([[jb.t0], inner, [jb.t1]])
         keep = np.diff(edges) > 1e-12
+        a = edges[:-1][keep]
+        span = np.searchsorted(jb.knots, a, side="right") - 1
+        ii.append(np.clip(span, jb.degree, len(jb.ctrl) - 1))
         js.append(np.full(int(keep.sum()), k))
-        aa.append(edges[:-1][keep])
+        aa.append(a)
         bb.append(edges[1:][keep])
-    return np.concatenate(js).astype(np.int64), np.concatenate(aa), np.concatenate(bb)
+    return (np.concatenate(js).astype(np.int64), np.concatenate(ii).astype(np.int64), np.concatenate(aa),
+            np.concatenate(bb))
 
 
 def fit_splines(jobs: list[SplineJob], tol: float) -> Segments:
     """Biarcs (else chords) within ``tol`` of every job's curve, projected to XY, all in one pass."""
     if not jobs:
         return Segments.empty()
-    curves = [_Curve(j) for j in jobs]
-    job, a, b = _initial(jobs)
+    curves = _Splines(jobs)
+    job, knot, a, b = _initial(jobs)
     depth = np.zeros(len(job), dtype=np.int64)
     out_s, out_e, out_b, out_j, out_t = [], [], [], [], []
-    chord_job, chord_a, chord_b = [], [], []
+    chord_job, chord_k, chord_a, chord_b = [], [], [], []
     frac = np.linspace(0.0, 1.0, _SAMPLES)
     while len(job):
         span = b - a
         params = a[:, None] + span[:, None] * frac[None, :]
-        pts = _eval(curves, job, params, "p")
+        pts, _ = curves.eval(job, knot, params)
         p0, p1 = pts[:, 0], pts[:, -1]
-        tan = _eval(curves, job, np.stack([a, b], axis=1), "t")
+        _, tan = curves.eval(job, knot, np.stack([a, b], axis=1), deriv=True)
         t0, ok0 = _unit(tan[:, 0])
         t1, ok1 = _unit(tan[:, 1])
         cusp = np.flatnonzero(~(ok0 & ok1))
         if len(cusp):  # zero derivative (a cusp, repeated control points): the limit of the secant
             h = span[cusp] * 1e-2  # (the curve moves like h^3 there: a shorter secant drowns in rounding)
-            near = _eval(curves, job[cusp], np.stack([a[cusp] + h, b[cusp] - h], axis=1), "p")
+            near, _ = curves.eval(job[cusp], knot[cusp], np.stack([a[cusp] + h, b[cusp] - h], axis=1))
             u0, v0 = _unit(near[:, 0] - p0[cusp], 0.0)
             u1, v1 = _unit(p1[cusp] - near[:, 1], 0.0)
             t0[cusp] = np.where(ok0[cusp, None], t0[cusp], u0)
@@ -209,14 +229,16 @@ def fit_splines(jobs: list[SplineJob], tol: float) -> Segments:
         split = bad & (depth < _MAX_DEPTH) & (span > 1e-9)
         give_up = bad & ~split
         chord_job.append(job[give_up])
+        chord_k.append(knot[give_up])
         chord_a.append(a[give_up])
         chord_b.append(b[give_up])
         m = 0.5 * (a + b)
         job = np.concatenate([job[split], job[split]])
+        knot = np.concatenate([knot[split], knot[split]])
         a, b = np.concatenate([a[split], m[split]]), np.concatenate([m[split], b[split]])
         depth = np.concatenate([depth[split], depth[split]]) + 1
-    cs, ce, cj, ct = _chords(curves, np.concatenate(chord_job), np.concatenate(chord_a),
-                             np.concatenate(chord_b), tol)
+    cs, ce, cj, ct = _chords(curves, np.concatenate(chord_job), np.concatenate(chord_k),
+                             np.concatenate(chord_a), np.concatenate(chord_b), tol)
     src = np.array([j.src for j in jobs], dtype=np.int64)
     s = np.concatenate([*out_s, cs]).reshape(-1, 2)
     e = np.concatenate([*out_e, ce]).reshape(-1, 2)
@@ -228,14 +250,14 @@ def fit_splines(jobs: list[SplineJob], tol: float) -> Segments:
     return Segments(s[order], e[order], bl[order], src[jj[order]])
 
 
-def _chords(curves: list[_Curve], job: np.ndarray, a: np.ndarray, b: np.ndarray, tol: float
+def _chords(curves: _Splines, job: np.ndarray, knot: np.ndarray, a: np.ndarray, b: np.ndarray, tol: float
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Chords within ``tol`` (9 samples each) by bisection, for intervals no biarc fits."""
     out_s, out_e, out_j, out_t = [np.zeros((0, 2))], [np.zeros((0, 2))], [np.zeros(0, dtype=np.int64)], [np.zeros(0)]
     frac = np.linspace(0.0, 1.0, 9)
     depth = 0
     while len(job):
-        pts = _eval(curves, job, a[:, None] + (b - a)[:, None] * frac[None, :], "p")
+        pts, _ = curves.eval(job, knot, a[:, None] + (b - a)[:, None] * frac[None, :])
         p0, p1 = pts[:, 0], pts[:, -1]
         dev = _dist_own(pts, p0, p1, np.zeros(len(job))).max(axis=1)
         ok = (dev <= tol) | (depth >= _CHORD_DEPTH)
@@ -246,6 +268,7 @@ def _chords(curves: list[_Curve], job: np.ndarray, a: np.ndarray, b: np.ndarray,
         m = 0.5 * (a + b)
         nk = ~ok
         job = np.concatenate([job[nk], job[nk]])
+        knot = np.concatenate([knot[nk], knot[nk]])
         a, b = np.concatenate([a[nk], m[nk]]), np.concatenate([m[nk], b[nk]])
         depth += 1
     return np.concatenate(out_s), np.concatenate(out_e), np.concatenate(out_j), np.concatenate(out_t)
