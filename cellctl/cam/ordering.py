@@ -77,10 +77,10 @@ def nearest_neighbour(items: list[Item], start: np.ndarray, fixed_start: bool = 
             kk = min(k, len(tree_idx))
             _, nn = tree.query(p, k=kk)
             nn = np.atleast_1d(nn)
-            for j in tree_idx[nn[nn < len(tree_idx)]]:
-                if alive[j] and pending[owner[j]] == 0:
-                    found = int(j)
-                    break
+            cand = tree_idx[nn[nn < len(tree_idx)]]
+            free = alive[cand] & (pending[owner[cand]] == 0)  # the nearest free one, in distance order
+            if free.any():
+                found = int(cand[int(np.argmax(free))])
             if found < 0:
                 if kk >= len(tree_idx):
                     ok = np.nonzero(alive & (pending[owner] == 0))[0]
