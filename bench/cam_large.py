@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -98,6 +99,7 @@ def main() -> int:
                     help="also time one run with the cut-time estimate (cellctl.motion planner simulation)")
     args = ap.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
+    load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
         dxf = t / "large.dxf"
@@ -140,6 +142,8 @@ def main() -> int:
         "estimated_time_s": rep["estimated_time_s"], "plan_seconds_last": round(rep["plan_seconds"], 3),
         "pipeline_with_estimate_s": round(timed[0][0], 3) if timed else None,
         "pipeline_with_estimate_peak_mb": round(timed[0][1], 1) if timed else None,
+        "loadavg_1_5_15_at_start": [round(x, 2) for x in load0],
+        "loadavg_1_5_15_at_end": [round(x, 2) for x in os.getloadavg()],
         "note": "both timed in a fresh process from before their imports: bare = import ezdxf + readfile; "
                 "pipeline = cellctl cam --no-estimate end to end (imports, read, chain, nest, order, leads, "
                 "G-code, preview-free report); the estimate (shared cellctl.motion planner) is timed separately",
