@@ -26,6 +26,7 @@ from ezdxf.lldxf.const import DXFError as EzDXFError
 from ezdxf.math import Vec3
 
 from cellctl.cam.dxf_fast import _Header, read_fast
+from cellctl.cam.dxf_units import UNIT_CODES, drawing_units, layout_named, space_units
 from cellctl.cam.curves import ellipse_segments, path_segments, polyline_spline_segments, spline_jobs
 from cellctl.cam.splinefit import SplineJob, fit_splines
 from cellctl.cam.segments import Segments, Source, point_at, split_bulge
@@ -34,13 +35,6 @@ from cellctl.errors import DxfError
 
 log = logging.getLogger("cellctl.cam")
 
-#: unit names an operator may give with ``--units``, to ezdxf InsertUnits codes
-UNIT_CODES: dict[str, int] = {
-    "in": 1, "inch": 1, "ft": 2, "mi": 3, "mm": 4, "cm": 5, "m": 6, "km": 7, "uin": 8, "mil": 9,
-    "yd": 10, "um": 13, "dm": 14,
-}
-_CODE_NAMES = {1: "in", 2: "ft", 3: "mi", 4: "mm", 5: "cm", 6: "m", 7: "km", 8: "uin", 9: "mil", 10: "yd",
-               13: "um", 14: "dm"}
 CUTTABLE = {"LINE", "ARC", "CIRCLE", "LWPOLYLINE", "POLYLINE", "SPLINE", "ELLIPSE", "POINT", "INSERT"}
 _FLAT = 1e-9
 
@@ -147,48 +141,6 @@ def read_document(path: str | Path) -> tuple[ezdxf.document.Drawing, list[str]]:
     repairs.extend(f"fixed: {fix.message}" for fix in auditor.fixes)
     repairs.extend(f"error: {e.message}" for e in auditor.errors)
     return doc, repairs
-
-
-_LONG = {"in": "inches", "ft": "feet", "mi": "miles", "mm": "mm", "cm": "cm", "m": "metres", "km": "km",
-         "uin": "microinches", "mil": "mils", "yd": "yards", "um": "micrometres", "dm": "dm"}
-
-
-def drawing_units(doc: ezdxf.document.Drawing, path: str, override: str | None, default: str | None = None
-                  ) -> tuple[str, str, float, str]:
-    """(unit name, where it came from, factor to mm, one plain sentence of where it came from).
-
-    Precedence: ``override`` (--units), a length unit in $INSUNITS, ``default`` (the shop's unit for
-    unitless drawings, from the machine profile), $MEASUREMENT (0 inch, 1 mm); else DxfError.
-    """
-    def code_of(name: str, what: str) -> int:
-        code = UNIT_CODES.get(name.lower())
-        if code is None:
-            raise DxfError(f"{path}: unknown unit '{name}' in {what} (use one of {', '.join(sorted(UNIT_CODES))})")
-        return code
-
-    def result(code: int, how: str, note: str) -> tuple[str, str, float, str]:
-        name = _CODE_NAMES[code]
-        return name, how, float(ezdxf.units.conversion_factor(code, 4)), f"units: {_LONG[name]}, from {note}"
-
-    ins = doc.header.get("$INSUNITS", None)
-    meas = doc.header.get("$MEASUREMENT", None)
-    told = f"$INSUNITS = {int(ins)}" if ins is not None else "no $INSUNITS"
-    told += f", $MEASUREMENT = {int(meas)}" if meas is not None else ", no $MEASUREMENT"
-    if override:
-        return result(code_of(override, "--units"), "--units", f"--units (the drawing says {told})")
-    if ins is not None and int(ins) != 0:
-        if int(ins) not in _CODE_NAMES:
-            raise DxfError(f"{path}: $INSUNITS={ins} is not a length unit this stage supports; pass --units")
-        return result(int(ins), "$INSUNITS", f"$INSUNITS = {int(ins)}")
-    if default:
-        return result(code_of(default, "the profile's work.default_units"), "profile",
-                      f"the machine profile's work.default_units ({told})")
-    if meas is not None:
-        code = 4 if int(meas) == 1 else 1
-        return result(code, "$MEASUREMENT", f"$MEASUREMENT = {int(meas)}; "
-                      + ("$INSUNITS = 0 (unitless)" if ins is not None else "no $INSUNITS"))
-    raise DxfError(f"{path}: drawing has no units ($INSUNITS unset or unitless, no $MEASUREMENT); "
-                   f"pass --units mm|in|cm|m|ft (or set [work] default_units in the machine profile)")
 
 
 class _Collector:
@@ -387,7 +339,7 @@ def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | N
             return drw
     doc, repairs = read_document(path)
     if layout is not None:
-        chosen = _layout_named(doc, layout, str(path))
+        chosen = layout_named(doc, layout, str(path))
         spaces = [chosen] if chosen is not None else [doc.modelspace()]
     else:
         spaces = [doc.modelspace(), *(doc.layouts.get(n) for n in doc.layouts.names_in_taborder()
@@ -402,7 +354,7 @@ def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | N
                            f"(layers: {', '.join(sorted(known))})")
     first: tuple | None = None
     for sp in spaces:
-        name, how, scale, note = _space_units(doc, sp, str(path), units, default_units)
+        name, how, scale, note = space_units(doc, sp, str(path), units, default_units)
         col = _Collector(tol, scale)
         try:
             _walk(col, sp, None, None, wanted, 0)
@@ -446,37 +398,6 @@ def _load_fast(path: Path, wanted: set[str] | None, units: str | None, default_u
     pts = fd.points * scale
     return Drawing(str(path), fd.segments.transformed(scale), fd.sources, pts, fd.point_src, name, how, scale,
                    hdr.dxfversion, repairs, fd.ignored, fd.notes, fd.layers, note, "model space")
-
-
-def _layout_named(doc: ezdxf.document.Drawing, name: str, path: str):  # type: ignore[no-untyped-def]
-    """The paper-space layout called ``name`` (case-insensitive); None for model space."""
-    names = doc.layouts.names_in_taborder()
-    for n in names:
-        if n.lower() == name.lower():
-            return None if n.lower() == "model" else doc.layouts.get(n)
-    raise DxfError(f"{path}: no layout named '{name}' (layouts: {', '.join(names)})")
-
-
-def _space_units(doc: ezdxf.document.Drawing, space, path: str, override: str | None,  # type: ignore[no-untyped-def]
-                 default: str | None) -> tuple[str, str, float, str]:
-    """Units of model space (header), or of a layout: its paper units (mm or inches) times 1/viewport scale."""
-    if space.is_modelspace:
-        return drawing_units(doc, path, override, default)
-    dl = space.dxf_layout.dxf
-    if override:
-        name, how, scale, note = drawing_units(doc, path, override)
-    else:
-        inch = int(dl.get("plot_paper_units", 1)) == 0
-        name, how = ("in", "layout") if inch else ("mm", "layout")
-        scale = 25.4 if inch else 1.0
-        note = f"units: {_LONG[name]}, from the paper units of layout '{space.name}'"
-    views = [v for v in space.viewports() if v.dxf.get("id", 2) != 1 and v.dxf.get("view_height", 0) > 0]
-    if len(views) == 1:
-        vs = float(views[0].dxf.height) / float(views[0].dxf.view_height)  # paper per model
-        if vs > 0 and abs(vs - 1.0) > 1e-9:
-            scale /= vs
-            note += f"; viewport scale 1:{1 / vs:g}, so the drawing is cut {1 / vs:g} times its paper size"
-    return name, how, scale, note
 
 
 def iter_layers(doc: ezdxf.document.Drawing) -> Iterator[str]:
