@@ -183,7 +183,8 @@ def merge_overlapping(contours: list[Contour], sources: list[Source], chord: flo
     a, b = STRtree(polys).query(polys, predicate="intersects")
     sel = a < b
     a, b = a[sel], b[sel]
-    near = np.abs(areas[a] - areas[b]) <= 1e-6 * np.maximum(areas[a], areas[b]) + 2 * chord * 1e-3
+    # outlines within a distance d of each other differ in area by at most d times their length
+    near = np.abs(areas[a] - areas[b]) <= (duplicate + 2 * chord) * shapely.length(polys[a]) + 1e-9
     same = np.zeros(len(a), dtype=bool)
     if near.any():
         hd = shapely.hausdorff_distance(polys[a[near]], polys[b[near]])
