@@ -35,6 +35,8 @@ from cellctl.errors import DxfError
 
 log = logging.getLogger("cellctl.cam")
 
+#: fit the splines of a block once and place them per INSERT (similarity transforms); False: per copy
+BLOCK_SPLINE_CACHE = True
 CUTTABLE = {"LINE", "ARC", "CIRCLE", "LWPOLYLINE", "POLYLINE", "SPLINE", "ELLIPSE", "POINT", "INSERT"}
 _FLAT = 1e-9
 
@@ -156,6 +158,11 @@ class _Collector:
         self.src: list[int] = []
         self.parts: list[Segments] = []
         self.splines: list[SplineJob] = []   # fitted all at once in result()
+        # splines of blocks, fitted once per (block, spline, insert scale) in block coordinates and placed
+        # by each INSERT's similarity transform: cache key -> index; per index its jobs and local tolerance
+        self.block_keys: dict[tuple[str, str, float], int] = {}
+        self.block_jobs: list[tuple[list[SplineJob], float]] = []
+        self.block_uses: list[tuple[int, np.ndarray, int]] = []  # (index, 2x3 affine, source)
         self.points: list[tuple[float, float]] = []
         self.point_src: list[int] = []
         self.ignored: Counter = Counter()
@@ -188,9 +195,57 @@ class _Collector:
         own = Segments(np.array(self.s, dtype=float).reshape(-1, 2), np.array(self.e, dtype=float).reshape(-1, 2),
                        np.array(self.b, dtype=float), np.array(self.src, dtype=np.int64))
         fitted = fit_splines(self.splines, self.tol.chord / self.scale)
-        seg = Segments.concat([own, *self.parts, fitted]).transformed(self.scale)
+        seg = Segments.concat([own, *self.parts, fitted, *self._placed_block_splines()]).transformed(self.scale)
         pts = np.array(self.points, dtype=float).reshape(-1, 2) * self.scale
         return seg, pts, np.array(self.point_src, dtype=np.int64)
+
+
+    def block_spline(self, block: str, sp: DXFGraphic, aff: np.ndarray, src: int) -> None:
+        """A SPLINE of ``block`` placed by the similarity ``aff`` (2x3, block -> WCS file units)."""
+        scale = float(np.sqrt(abs(np.linalg.det(aff[:, :2]))))
+        key = (block, str(sp.dxf.handle), round(scale, 12))
+        k = self.block_keys.get(key)
+        if k is None:
+            try:
+                bs = sp.construction_tool()
+            except (EzDXFError, ValueError, IndexError, ZeroDivisionError) as err:
+                raise DxfError(f"{self.sources[src].describe()}: invalid spline: {err}") from err
+            k = self.block_keys[key] = len(self.block_jobs)
+            self.block_jobs.append((spline_jobs(bs, k), self.tol.chord / self.scale / scale))
+        self.block_uses.append((k, aff, src))
+
+    def _placed_block_splines(self) -> list[Segments]:
+        if not self.block_uses:
+            return []
+        fits: list[Segments | None] = [None] * len(self.block_jobs)
+        for tol in sorted({t for _, t in self.block_jobs}):
+            ks = [k for k, (_, t) in enumerate(self.block_jobs) if t == tol]
+            seg = fit_splines([j for k in ks for j in self.block_jobs[k][0]], tol)
+            for k in ks:
+                fits[k] = seg.take(np.flatnonzero(seg.src == k))
+        out = []
+        for k, aff, src in self.block_uses:
+            f = fits[k]
+            assert f is not None
+            a, o = aff[:, :2], aff[:, 2]
+            mirror = np.linalg.det(a) < 0
+            out.append(Segments(f.start @ a.T + o, f.end @ a.T + o, -f.bulge if mirror else f.bulge.copy(),
+                                np.full(len(f), src, dtype=np.int64)))
+        return out
+
+
+def _similarity(insert: DXFGraphic) -> np.ndarray | None:
+    """The INSERT's block -> WCS transform as a 2x3 affine when it is a plane similarity (uniform scale,
+    rotation, mirror, translation, Z up), else None."""
+    m = insert.matrix44()
+    ux, uy, uz = (m.transform_direction(Vec3(v)) for v in ((1, 0, 0), (0, 1, 0), (0, 0, 1)))
+    o = m.transform(Vec3(0, 0, 0))
+    if abs(ux.z) > 1e-9 * ux.magnitude or abs(uy.z) > 1e-9 * uy.magnitude or \
+            abs(uz.x) + abs(uz.y) > 1e-9 * uz.magnitude:
+        return None
+    if abs(ux.magnitude - uy.magnitude) > 1e-9 * ux.magnitude or abs(ux.dot(uy)) > 1e-9 * ux.magnitude ** 2:
+        return None
+    return np.array([[ux.x, uy.x, o.x], [ux.y, uy.y, o.y]], dtype=float)
 
 
 def _planar(ent: DXFGraphic) -> tuple[bool, float]:
@@ -309,7 +364,17 @@ def _walk(col: _Collector, entities: Iterable[DXFGraphic], top: DXFGraphic | Non
                 raise DxfError(f"INSERT #{(top or ent).dxf.handle}: blocks nested deeper than 32 levels")
             try:
                 for vi in ent.multi_insert():
-                    _walk(col, vi.virtual_entities(), top or ent, layer, layers, depth + 1)
+                    aff = _similarity(vi) if BLOCK_SPLINE_CACHE else None
+                    if aff is None:
+                        _walk(col, vi.virtual_entities(), top or ent, layer, layers, depth + 1)
+                        continue
+                    _walk(col, (v for v in vi.virtual_entities() if v.dxftype() != "SPLINE"), top or ent,
+                          layer, layers, depth + 1)
+                    for sp in vi.block().query("SPLINE"):  # fitted once per block, placed per INSERT
+                        sp_layer = sp.dxf.get("layer", "0")
+                        sp_layer = layer if sp_layer == "0" else sp_layer
+                        if layers is None or sp_layer.lower() in layers:
+                            col.block_spline(vi.dxf.name, sp, aff, col.source(sp, top or ent, sp_layer))
             except (EzDXFError, ValueError, KeyError, ZeroDivisionError) as err:
                 raise DxfError(f"INSERT #{(top or ent).dxf.handle} of block '{ent.dxf.name}' on layer "
                                f"'{layer}': cannot expand: {err}") from err
@@ -362,7 +427,7 @@ def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | N
             raise DxfError(f"{path}: {err}") from err
         found = (name, how, scale, note, col, sp)
         first = first or found
-        if col.s or col.parts or col.splines or col.points or layout is not None:
+        if col.s or col.parts or col.splines or col.block_uses or col.points or layout is not None:
             break
     else:
         found = first  # nothing anywhere: report model space (its ignored entities)

@@ -347,3 +347,33 @@ def test_overlapping_arcs_are_cut_once(tmp_path, h, table):
     assert res.stats["cut_length_mm"] == pytest.approx(2 * math.pi * 20, rel=1e-9)
     assert res.stats["overlap_length_mm"] == pytest.approx(20 * math.radians(90 + 90), rel=1e-6)
     _assert_cut_once(h.trace(res.gcode, table), [_arc((50, 50), 20, 0, 360)], 2 * math.pi * 20)
+
+
+def test_block_splines_fitted_once_and_placed_per_insert(tmp_path, h, monkeypatch):
+    """A block of splines inserted rotated, scaled, mirrored and non-uniformly scaled: the cached fit
+    placed per INSERT stays within the chord tolerance of ezdxf's own transformed copies."""
+    import cellctl.cam.dxf_import as di
+
+    def build(doc):
+        blk = doc.blocks.new("ART", base_point=(2, 1))
+        blk.add_open_spline([(0, 0), (10, 15), (20, -5), (30, 10), (0, 0)], degree=3)
+        blk.add_spline([(0, 20), (8, 28), (16, 20), (24, 30)], dxfattribs={"layer": "MARK"})
+        msp = doc.modelspace()
+        for k, (sx, sy, rot) in enumerate([(1, 1, 0), (2, 2, 30), (-1, 1, 75), (0.5, 0.5, 200), (2, 1, 10)]):
+            msp.add_blockref("ART", (100 * k, 50), dxfattribs={"xscale": sx, "yscale": sy, "rotation": rot,
+                                                                "layer": "CUT"})
+    path = h.make_dxf(tmp_path / "art.dxf", build)
+    d = load_drawing(path)
+    assert len(d.sources) == 10 and {s.dxftype for s in d.sources} == {"INSERT/SPLINE"}
+    assert sorted({s.layer for s in d.sources}) == ["CUT", "MARK"]
+    truth = []
+    for ins in ezdxf.readfile(path).modelspace().query("INSERT"):
+        for sp in ins.virtual_entities():
+            bs = sp.construction_tool()
+            ts = np.linspace(bs.knots()[0], bs.knots()[-1], 4001)
+            truth.append(np.array([(p.x, p.y) for p in bs.points(ts.tolist())]))
+    assert distance_to_segments(np.vstack(truth), d.segments).max() <= 0.01 + 1e-6
+    monkeypatch.setattr(di, "BLOCK_SPLINE_CACHE", False)
+    ref = load_drawing(path)
+    assert [s.describe() for s in ref.sources] == [s.describe() for s in d.sources]
+    assert abs(len(ref.segments) - len(d.segments)) <= 0.2 * len(ref.segments)
