@@ -307,7 +307,6 @@ def _split_large_bulges(seg: Segments) -> Segments:
     big = np.flatnonzero(np.abs(seg.bulge) > 1.0 + 1e-12)
     if len(big) == 0:
         return seg
-    s, e, b, src = [seg.start], [seg.end], [seg.bulge], [seg.src]
     keep = np.ones(len(seg), dtype=bool)
     keep[big] = False
     out_s, out_e, out_b, out_src = [], [], [], []
@@ -318,7 +317,6 @@ def _split_large_bulges(seg: Segments) -> Segments:
         out_e += [m, seg.end[k]]
         out_b += [b1, b2]
         out_src += [seg.src[k], seg.src[k]]
-    del s, e, b, src
     # keep the drawing order: each split arc's halves where the arc was
     pos = np.concatenate([np.flatnonzero(keep), np.repeat(big, 2)]).astype(float)
     pos[int(keep.sum()):] += np.tile([0.0, 0.5], len(big))
