@@ -1,13 +1,19 @@
 """Benchmark: the real disk meshes of /work/shared/data/meshes (boundary-first-flattening inputs).
 
 For each mesh: wall time, start layout, Table-2 figures initial -> final, flipped triangles, the
-share of edges beyond a 2 % stretch limit; with libigl installed, its ARAP (100 iterations, harmonic
-start, libigl tutorial 503) side by side. Writes bench/results/flatten_meshes.json.
+share of edges beyond a 2 % stretch limit; with libigl installed (the ``bench`` extra), side by side
+in the same run: its ARAP (100 iterations, harmonic start, libigl tutorial 503; may fold) and its SLIM
+(symmetric Dirichlet, locally injective: the best fold-free anchor; harmonic start on a circle as in
+libigl tutorial 710, ``SLIM_ITERATIONS`` iterations - by then its mean edge error changes by less than
+1 % per 10 iterations on these meshes). Time ratios ours / SLIM are of medians of ``REPEATS`` runs.
+Usage: ``bench/flatten_meshes.py [MESH_NAME ...]``. Writes bench/results/flatten_meshes.json.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -45,15 +51,48 @@ def igl_arap(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, float]:
     return uv, time.perf_counter() - t
 
 
+SLIM_ITERATIONS = 10
+REPEATS = 3
+
+
+def igl_slim(v: np.ndarray, f: np.ndarray, iterations: int = SLIM_ITERATIONS) -> tuple[np.ndarray, float]:
+    t = time.perf_counter()
+    area = float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+    scale = np.sqrt(area / np.pi)          # unit circle boundary: the same area as the mesh
+    vs = np.asfortranarray(v / scale)
+    fi = np.asfortranarray(f, dtype=np.int32)
+    bnd = igl.boundary_loop(fi)
+    start = np.asfortranarray(igl.harmonic(vs, fi, bnd, igl.map_vertices_to_circle(vs, bnd), 1))
+    data = igl.slim_precompute(vs, fi, start, igl.MappingEnergyType.SYMMETRIC_DIRICHLET,
+                               np.zeros(0, dtype=np.int32), np.zeros((0, 2)), 0.0)
+    uv = np.asarray(igl.slim_solve(data, iterations))[:, :2] * scale
+    return uv, time.perf_counter() - t
+
+
+def _side(name: str, energy, uv: np.ndarray, secs: float) -> tuple[dict, str]:
+    d = np.abs(energy.distance_strain(uv)) * 100
+    nflip = len(energy.flipped(uv))
+    nflip = min(nflip, len(energy.faces) - nflip)                  # libigl may return a mirror image
+    row = {"seconds": secs, "dist_mean": float(d.mean()), "dist_max": float(d.max()), "flipped": nflip}
+    return row, f"\n{'':20s} {name:11s} {secs:6.2f} s  dist mean {d.mean():7.3f} %  max {d.max():8.3f} %  flips {nflip}"
+
+
 def main() -> int:
     rows = []
+    names = sys.argv[1:]
     for path in sorted(DATA.glob("*.obj")):
+        if names and path.stem not in names:
+            continue
         m = load_geometry(path)
-        fl = flatten_mesh(m.vertices, m.faces, name=path.name)
+        times = []
+        for _ in range(REPEATS):
+            fl = flatten_mesh(m.vertices, m.faces, name=path.name)
+            times.append(fl.seconds)
+        fl.seconds = statistics.median(times)
         first, last = fl.solve.rows[0], fl.solve.rows[-1]
         st = stretch_report(fl, 0.02)
         row = {"mesh": path.name, "vertices": len(m.vertices), "faces": len(m.faces), "start": fl.start,
-               "seconds": fl.seconds, "iterations": last.iteration, "initial": first.as_dict(),
+               "seconds": fl.seconds, "seconds_all": times, "load_average": os.getloadavg()[0], "iterations": last.iteration, "initial": first.as_dict(),
                "final": last.as_dict(), "flipped": last.flipped,
                "edges_over_2pct": st["edges_over"], "edges": st["edges_total"]}
         line = (f"{path.name:20s} {len(m.vertices):6d} v  {fl.seconds:6.2f} s  start {fl.start:18s} "
@@ -61,12 +100,15 @@ def main() -> int:
                 f"{last.dist_max:8.3f} %  flips {last.flipped}  >2%: {st['edges_over']}/{st['edges_total']}")
         if igl is not None:
             uv, secs = igl_arap(m.vertices, m.faces)
-            d = np.abs(fl.energy.distance_strain(uv)) * 100
-            nflip = len(fl.energy.flipped(uv))
-            nflip = min(nflip, len(m.faces) - nflip)
-            row["igl_arap100"] = {"seconds": secs, "dist_mean": float(d.mean()), "dist_max": float(d.max()),
-                                  "flipped": nflip}
-            line += f"\n{'':20s} igl ARAP100 {secs:6.2f} s  dist mean {d.mean():7.3f} %  max {d.max():8.3f} %  flips {nflip}"
+            row["igl_arap100"], text = _side("igl ARAP100", fl.energy, uv, secs)
+            line += text
+            runs = [igl_slim(m.vertices, m.faces) for _ in range(REPEATS)]
+            secs = statistics.median(r[1] for r in runs)
+            row["igl_slim"], text = _side(f"igl SLIM{SLIM_ITERATIONS}", fl.energy, runs[0][0], secs)
+            row["igl_slim"]["iterations"] = SLIM_ITERATIONS
+            row["time_ratio_ours_over_slim"] = fl.seconds / secs
+            row["mean_no_worse_than_slim"] = last.dist_mean <= row["igl_slim"]["dist_mean"]
+            line += text + f"  time ratio ours/SLIM {fl.seconds / secs:.2f}"
         rows.append(row)
         print(line, flush=True)
     out = Path(__file__).resolve().parent / "results" / "flatten_meshes.json"

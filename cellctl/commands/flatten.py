@@ -20,7 +20,8 @@ if TYPE_CHECKING:
 # the stage's modules (numpy, scipy, trimesh, ezdxf) are imported in the handler, not here: the CLI
 # imports every command module to build its parser, and `cellctl profile` should not pay for them
 
-#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal)
+#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal);
+#: the angle weight is automatic unless --angle-weight is given, this is the meshes' first weight
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0
 
@@ -61,8 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--map", metavar="DISTORTION.png", help="write the distortion map")
     p.add_argument("--flat-mesh", metavar="FLAT.obj", help="write the flat mesh (same vertex order, z = 0)")
     p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: report where exceeded")
-    p.add_argument("--angle-weight", type=float, default=DEFAULT_ANGLE_WEIGHT,
-                   help=f"weight of the angular term against the distance term (default {DEFAULT_ANGLE_WEIGHT})")
+    p.add_argument("--angle-weight", type=float, default=None,
+                   help="weight of the angular term against the distance term (default: automatic per "
+                        "surface, never worse than the start; the weights used are in the report)")
     p.add_argument("--curve-weight", type=float, default=DEFAULT_CURVE_WEIGHT,
                    help="grids: weight of each curve's turning-angle term (geodesic curvature, rad); "
                         f"default {DEFAULT_CURVE_WEIGHT} = off, e.g. 0.1 (about 1.5x the time)")
@@ -87,7 +89,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
         parse_grid(args.grid)                     # refuse a bad option before any work is done
     if args.stretch_limit:
         parse_percent(args.stretch_limit)
-    if args.angle_weight < 0 or args.curve_weight < 0:
+    if (args.angle_weight is not None and args.angle_weight < 0) or args.curve_weight < 0:
         raise ConfigError("--angle-weight and --curve-weight must be >= 0")
     if args.max_iter < 0:
         raise ConfigError("--max-iter must be >= 0")
@@ -128,7 +130,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         "grid": list(fl.grid_shape) if fl.grid_shape else None,
         "vertices": int(len(fl.vertices)), "faces": int(len(fl.faces)),
         "edges": int(len(fl.energy.edges)), "angles": int(len(fl.energy.triples)),
-        "angle_weight": args.angle_weight,
+        "angle_weight": fl.weights.get("angle"),
+        "weights": fl.weights,
         "curve_weight": args.curve_weight if fl.kind == "grid" else None,
         "distance_term": "log(l/L)" if fl.energy.log_strain else "(l-L)/L",
         "plate_points_dropped": dropped,

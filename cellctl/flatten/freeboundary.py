@@ -5,7 +5,8 @@
   pinned, solved on scipy.sparse; then scaled so the flat area equals the 3D area.
 * :func:`arap` - as-rigid-as-possible local/global iterations, optionally with a fold-free step;
 * :func:`tutte` - boundary on a circle (by arc length), interior vertices at the average of their
-  neighbours: provably fold-free (Tutte/Floater), used when LSCM folds.
+  neighbours: provably fold-free (Tutte/Floater), used when LSCM folds;
+* SLIM (:mod:`cellctl.flatten.slim`, symmetric Dirichlet) when the start has nearly collapsed triangles.
 Lengths mm.
 """
 
@@ -18,6 +19,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from cellctl.flatten.energy import signed_areas
+from cellctl.flatten.slim import Slim
 from cellctl.flatten.solve import max_fold_free_step
 
 
@@ -167,11 +169,19 @@ def arap(vertices: np.ndarray, faces: np.ndarray, x0: np.ndarray, iterations: in
     return x
 
 
+#: a start whose symmetric Dirichlet energy exceeds this multiple of the isometric minimum (4 x area)
+#: has nearly collapsed triangles that pin the energy minimisation against the fold barrier: SLIM first
+SLIM_THRESHOLD = 100.0
+
+
 def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.ndarray,
-                        score: Callable[[np.ndarray], float] | None = None) -> tuple[np.ndarray, str]:
+                        score: Callable[[np.ndarray], float] | None = None,
+                        slim_iterations: int = 12) -> tuple[np.ndarray, str]:
     """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then ARAP
     iterations from it, kept if they fold nothing and ``score(x)`` (lower is better; default none:
-    ARAP preferred) says they are better."""
+    ARAP preferred) says they are better. If that layout's symmetric Dirichlet energy is above
+    :data:`SLIM_THRESHOLD` x its minimum, SLIM iterations (locally injective) from the better of it and
+    the Tutte layout follow."""
     f = np.asarray(faces)
     x = lscm(vertices, faces, boundary)
     name = "lscm"
@@ -179,7 +189,17 @@ def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.nd
         x, name = tutte(vertices, faces, boundary), "tutte"
     xa = arap(vertices, faces, x)
     if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
-        return xa, f"arap (from {name})"
+        x, name = xa, f"arap (from {name})"
     # (a fold-free ARAP variant, arap(..., fold_free=True), ends with triangles pressed against the
     # fold limit, from which the energy minimisation cannot move: measured worse on bff_face/cowhead)
-    return x, name
+    loc, area = local_frames(np.asarray(vertices, dtype=float), f)
+    slim = Slim(loc, area, f, len(x))
+    ideal = 4.0 * float(area.sum())
+    if slim.energy(x) <= SLIM_THRESHOLD * ideal:
+        return x, name
+    if name != "tutte":
+        xt = tutte(vertices, faces, boundary)
+        if slim.energy(xt) < slim.energy(x):
+            x, name = xt, "tutte"
+    x, history = slim.run(x, slim_iterations, rtol=1e-3)
+    return x, f"slim {len(history) - 1} iterations (from {name})"

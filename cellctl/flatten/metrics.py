@@ -40,6 +40,7 @@ class DistortionRow:
     flipped: int
     turn_mean_deg: float = 0.0
     turn_max_deg: float = 0.0
+    w_angle: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -52,7 +53,7 @@ def distortion_row(energy: Energy, x: np.ndarray, iteration: int) -> DistortionR
     t = np.degrees(np.abs(energy.turn_error(x))) if len(energy.turns) else np.zeros(1)
     return DistortionRow(iteration, float(d.mean()), float(d.max()), float(a.mean()), float(a.max()),
                          float(d.mean() + a.mean()), energy.cost(x), int(len(energy.flipped(x))),
-                         float(t.mean()), float(t.max()))
+                         float(t.mean()), float(t.max()), float(np.mean(energy.w_angle)))
 
 
 def format_table(rows: list[DistortionRow]) -> str:

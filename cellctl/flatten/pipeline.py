@@ -11,6 +11,7 @@ and moved so its bounding box starts at (0, 0). Lengths mm.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -48,6 +49,7 @@ class Flattening:
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
     fit: dict = field(default_factory=dict)
+    weights: dict = field(default_factory=dict)
 
 
 def _orient(fl: Flattening, direction: np.ndarray) -> None:
@@ -84,7 +86,40 @@ def grid_boundary(shape: tuple[int, int]) -> np.ndarray:
     return np.concatenate([idx[:-1, 0], idx[-1, :-1], idx[:0:-1, -1], idx[0, :0:-1]])
 
 
-def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
+def normalised_angle_weight(energy: Energy, x0: np.ndarray) -> float:
+    """``w_a = sqrt(sum r_d^2 / sum r_a^2)`` at ``x0``: the angle weight that gives both terms the same
+    energy at the start (each term normalised by its start value)."""
+    r = dataclasses.replace(energy, w_dist=1.0, w_angle=1.0, w_turn=0.0).residuals(x0)
+    nd = len(energy.edges)
+    sd, sa = float(np.dot(r[:nd], r[:nd])), float(np.dot(r[nd:], r[nd:]))
+    return float(np.sqrt(sd / sa)) if sa > 0 and sd > 0 else DEFAULT_ANGLE_WEIGHT
+
+
+def minimise_weighted(energy: Energy, x0: np.ndarray, angle_weight: float | None, options: SolveOptions,
+                      ordering: np.ndarray | None = None, rule: str = "total",
+                      first_weight: float | None = None) -> tuple[Energy, SolveResult, dict]:
+    """Minimise ``energy`` from ``x0``. A number ``angle_weight`` is the operator's weight, used as it is.
+    ``None`` (automatic): start from ``first_weight`` (default the normalised weight,
+    :func:`normalised_angle_weight`) and let the solver raise it while the layout is worse than the
+    start by ``rule`` (``"total"``: the Table-2 total; ``"both"``: either mean), see
+    :class:`~cellctl.flatten.solve.SolveOptions`. Returns the energy with the final weight, the
+    result and the weights record for the report."""
+    if angle_weight is not None:
+        e = dataclasses.replace(energy, w_angle=float(angle_weight))
+        return e, minimise(e, x0, options, ordering), {"distance": 1.0, "angle": float(angle_weight),
+                                                       "mode": "operator (--angle-weight)"}
+    w_norm = normalised_angle_weight(energy, x0)
+    w0 = w_norm if first_weight is None else first_weight
+    e = dataclasses.replace(energy, w_angle=w0)
+    res = minimise(e, x0, dataclasses.replace(options, never_worse=rule), ordering)
+    text = {"total": "the Table-2 total", "both": "each of the mean distance and mean angle"}[rule]
+    return dataclasses.replace(e, w_angle=res.angle_weight), res, {
+        "distance": 1.0, "angle": res.angle_weight, "mode": "auto", "first": w0, "normalised": w_norm,
+        "rule": f"{text} at most the start's; the angle weight rises x1.5 per step while it is not",
+        "raises": res.weight_raises, "reverted_to_last_good": res.reverted}
+
+
+def flatten_grid(grid: IsoGrid, angle_weight: float | None = None,
                  options: SolveOptions = SolveOptions(), n_marks: int = 8, log_strain: bool = False,
                  curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
     """Develop an isoparametric grid strip by strip, then minimise the energy: distances, the angles
@@ -93,10 +128,11 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
     t0 = time.perf_counter()
     faces = grid.faces()
     normals = grid.normals()
-    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain,
+    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), log_strain=log_strain,
                           turns=grid.curve_turns(), normals=normals.reshape(-1, 3), w_turn=curve_weight)
     x0 = develop_grid(grid, normals)
-    res = minimise(energy, x0, options, grid_nested_dissection(*grid.shape, width=2 if curve_weight > 0 else 1))
+    order = grid_nested_dissection(*grid.shape, width=2 if curve_weight > 0 else 1)
+    energy, res, weights = minimise_weighted(energy, x0, angle_weight, options, order, rule="both")
     nu, nv = grid.shape
     x = res.x
     xg = x.reshape(nu, nv, 2)
@@ -105,13 +141,13 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
     step_j = max(1, (nv - 1) // n_marks)
     marks = [xg[:, j] for j in range(step_j, nv - 1, step_j)] + [xg[i, :] for i in range(step_i, nu - 1, step_i)]
     fl = Flattening(grid.vertices, faces, x, energy, res, "grid", "strip development", x[grid_boundary(grid.shape)],
-                    marks, _grain_arrow(x, u_dir), grid.shape)
+                    marks, _grain_arrow(x, u_dir), grid.shape, weights=weights)
     _orient(fl, u_dir)
     fl.seconds = time.perf_counter() - t0
     return fl
 
 
-def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
+def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float | None = None,
                  options: SolveOptions = SolveOptions(), name: str = "mesh", log_strain: bool = True) -> Flattening:
     """Flatten any disk-topology triangle mesh (vertices (n, 3) mm): free-boundary start + energy
     (by default with the log-strain distance term, see :class:`~cellctl.flatten.energy.Energy`)."""
@@ -119,9 +155,10 @@ def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = 
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
-    energy = Energy.build(v, f, w_angle=angle_weight, log_strain=log_strain)
+    energy = Energy.build(v, f, w_angle=DEFAULT_ANGLE_WEIGHT if angle_weight is None else angle_weight,
+                          log_strain=log_strain)
     x0, start = free_boundary_start(v, f, boundary, energy.cost)
-    res = minimise(energy, x0, options)
+    energy, res, weights = minimise_weighted(energy, x0, angle_weight, options, first_weight=DEFAULT_ANGLE_WEIGHT)
     x = res.x
     # grain: the surface's first principal axis, as laid flat (edge directions weighted by alignment)
     axis = np.linalg.svd(v - v.mean(0), full_matrices=False)[2][0]
@@ -131,7 +168,8 @@ def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = 
     direction = (d2 * d3[:, None]).sum(0)
     if not np.any(direction):
         direction = np.array([1.0, 0.0])
-    fl = Flattening(v, f, x, energy, res, "mesh", start, x[boundary], [], _grain_arrow(x, direction))
+    fl = Flattening(v, f, x, energy, res, "mesh", start, x[boundary], [], _grain_arrow(x, direction),
+                    weights=weights)
     _orient(fl, direction)
     fl.seconds = time.perf_counter() - t0
     return fl
@@ -160,7 +198,7 @@ def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.n
 
 
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
-                    angle_weight: float = DEFAULT_ANGLE_WEIGHT, options: SolveOptions = SolveOptions(),
+                    angle_weight: float | None = None, options: SolveOptions = SolveOptions(),
                     name: str = "points", log_strain: bool = False,
                     curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
     """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.

@@ -11,7 +11,7 @@ start stays fold-free.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -27,7 +27,13 @@ class SolveOptions:
     """Stopping rules: at most ``max_iter`` accepted steps; stop when the relative energy decrease of a
     step falls below ``ftol`` or the energy below ``cost_floor`` (an exact development); ``max_rejects``
     consecutive rejected steps end the run. ``mu0`` the initial damping, ``backtracks`` the step
-    halvings tried before a step is rejected."""
+    halvings tried before a step is rejected.
+
+    ``never_worse`` (automatic weights): ``"total"`` - the result's Table-2 total (mean distance +
+    mean angle, %) must not exceed the start's; ``"both"`` - neither mean may exceed its start value.
+    While the current layout breaks that rule the angle weight is multiplied by ``weight_factor``
+    (up to ``max_weight``) and the minimisation goes on; a run that ends breaking it returns the last
+    layout that kept it (the start at worst)."""
 
     max_iter: int = 30
     ftol: float = 1e-4
@@ -35,6 +41,9 @@ class SolveOptions:
     mu0: float = 1e-6
     max_rejects: int = 8
     backtracks: int = 10
+    never_worse: str | None = None
+    weight_factor: float = 1.5
+    max_weight: float = 1e3
 
 
 @dataclass
@@ -46,12 +55,16 @@ class SolveResult:
     rejected_steps: int = 0
     fold_rejections: int = 0
     factorisations: int = 0
+    angle_weight: float = 0.0
+    weight_raises: int = 0
+    reverted: bool = False
 
 
-class _LaggedSolver:
+class LaggedSolver:
     """Solves the damped normal equations: a sparse LU factorisation, reused as the preconditioner
     of conjugate gradients for later systems (the Jacobian changes little from step to step) and
-    refreshed only when CG does not converge in ``max_cg`` iterations."""
+    refreshed only when CG does not converge in ``max_cg`` iterations (``max_cg = 0``: factor every
+    system)."""
 
     def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8) -> None:
         self.lu: spla.SuperLU | None = None
@@ -69,7 +82,7 @@ class _LaggedSolver:
         return out
 
     def solve(self, a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
-        if self.lu is not None:
+        if self.lu is not None and self.max_cg > 0:
             pre = spla.LinearOperator(a.shape, matvec=self._lu_solve, dtype=float)
             x, info = spla.cg(a, b, x0=self._lu_solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
             if info == 0 and np.all(np.isfinite(x)):
@@ -154,23 +167,35 @@ def max_fold_free_step(faces: np.ndarray, x: np.ndarray, dx: np.ndarray) -> floa
     return float(t.min()) if len(t) else np.inf
 
 
+def _keeps(rule: str | None, row: DistortionRow, first: DistortionRow) -> bool:
+    if rule is None:
+        return True
+    if rule == "both":
+        return row.dist_mean <= first.dist_mean and row.angle_mean <= first.angle_mean
+    return row.total <= first.total
+
+
 def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOptions(),
              ordering: np.ndarray | None = None) -> SolveResult:
     """Minimise ``energy`` from the fold-free layout ``x0`` (n, 2) mm; never accepts a fold.
 
     ``ordering``: an elimination order of the 2n unknowns for the sparse factorisation (e.g. the
     grid's nested dissection, :func:`grid_nested_dissection`); default SuperLU's minimum degree.
+    With ``options.never_worse`` the angle weight adapts (see :class:`SolveOptions`); the weight
+    used at each row is in the row, the final one in ``angle_weight``.
     """
     x = np.array(x0, dtype=float)
     flipped = energy.flipped(x)
     if len(flipped):
         raise GeometryError(f"flattening: the start layout has {len(flipped)} folded triangles "
                             f"(first: face {int(flipped[0])})")
-    out = SolveResult(x=x, rows=[distortion_row(energy, x, 0)])
+    first = distortion_row(energy, x, 0)
+    out = SolveResult(x=x, rows=[first])
+    kept_x, kept_row = x, first
     r = energy.residuals(x)
     cost = energy.cost(x)
     mu = options.mu0
-    linear = _LaggedSolver(ordering)
+    linear = LaggedSolver(ordering)
     rejects = 0
     it = 0
     while it < options.max_iter and cost > options.cost_floor:
@@ -203,17 +228,31 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
             rejects += 1
             mu *= 10.0
             if rejects > options.max_rejects:
-                out.x = x
-                out.factorisations = linear.factorisations
-                return out
+                break
+        if not accepted:
+            break
         rejects = 0
         it += 1
         decrease = (cost - cn) / cost
         x, r, cost = xn, rn, cn
         mu = max(mu / 10.0, 1e-12)
-        out.rows.append(distortion_row(energy, x, it))
+        row = distortion_row(energy, x, it)
+        out.rows.append(row)
+        if _keeps(options.never_worse, row, first):
+            kept_x, kept_row = x, row
+        elif energy.w_angle * options.weight_factor <= options.max_weight:
+            energy = replace(energy, w_angle=energy.w_angle * options.weight_factor)
+            r = energy.residuals(x)
+            cost = energy.cost(x)
+            out.weight_raises += 1
+            continue
         if decrease < options.ftol:
             break
+    if kept_row is not out.rows[-1]:                 # the run ended breaking the rule: back to the last good
+        x = kept_x
+        out.rows.append(replace(kept_row, iteration=it + 1, cost=energy.cost(x), w_angle=float(energy.w_angle)))
+        out.reverted = True
     out.x = x
+    out.angle_weight = float(energy.w_angle)
     out.factorisations = linear.factorisations
     return out

@@ -63,7 +63,7 @@ def test_cone_patch_equals_its_analytic_sector() -> None:
 
 def test_sphere_17deg_patch_meets_the_distortion_targets() -> None:
     g = sphere_patch(1000.0, np.radians(17), np.radians(17), 40, 40)
-    fl = flatten_grid(g)
+    fl = flatten_grid(g, angle_weight=0.05)                         # the operator's distance-first weight
     first, last = fl.solve.rows[0], fl.solve.rows[-1]
     assert last.dist_mean <= 0.08 and last.dist_max <= 0.4          # %
     assert last.dist_mean < first.dist_mean and last.dist_max < first.dist_max

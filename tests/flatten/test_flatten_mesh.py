@@ -25,7 +25,7 @@ def test_real_meshes_flatten_without_folds(mesh_dir: Path, name: str) -> None:
     assert np.all(signed_areas(fl.flat, fl.faces) > 0)             # zero flipped triangles
     assert all(r.flipped == 0 for r in fl.solve.rows)
     first, last = fl.solve.rows[0], fl.solve.rows[-1]
-    assert last.cost <= first.cost
+    assert last.total <= first.total                               # never worse than the start
     # strongly curved: far from isometric, and the report says so where a 2 % material would fail
     st = stretch_report(fl, 0.02)
     assert st["exceeded"] and st["edges_over"] > 0
