@@ -88,6 +88,8 @@ class MachineProfile:
     cutter: Cutter = field(default_factory=Cutter)
     #: optional ``[spindle]`` table, e.g. ``vfd = "rtu:///dev/ttyUSB1?baud=19200&id=2"`` (read by drivers.modbus)
     spindle: dict[str, Any] = field(default_factory=dict)
+    #: optional ``[material]`` table, e.g. ``stretch_limit = "2%"`` (read by cellctl flatten)
+    material: dict[str, Any] = field(default_factory=dict)
     source: str = "<built-in>"
 
     def to_machine(self, work_point: tuple[float, float, float] | list[float]) -> tuple[float, float, float]:
@@ -137,7 +139,7 @@ def _pair(value: Any, what: str) -> tuple[float, float]:
 def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachineProfile:
     """Build a profile from parsed TOML; missing keys take the defaults, unknown ones are errors."""
     base = MachineProfile()
-    known = {"machine", "envelope", "work", "kinematics", "cutter", "spindle"}
+    known = {"machine", "envelope", "work", "kinematics", "cutter", "spindle", "material"}
     unknown = set(data) - known
     if unknown:
         raise ConfigError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}")
@@ -172,6 +174,7 @@ def profile_from_dict(data: dict[str, Any], source: str = "<dict>") -> MachinePr
             kinematics=kin,
             cutter=cut,
             spindle=dict(data.get("spindle", {})),
+            material=dict(data.get("material", {})),
             source=source,
         )
     except TypeError as err:  # unknown key in [cutter]

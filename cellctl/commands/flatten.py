@@ -61,7 +61,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report", metavar="FLATTEN.json", help="write the Table-2 style report")
     p.add_argument("--map", metavar="DISTORTION.png", help="write the distortion map")
     p.add_argument("--flat-mesh", metavar="FLAT.obj", help="write the flat mesh (same vertex order, z = 0)")
-    p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: report where exceeded")
+    p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: where the pattern "
+                   "exceeds it, cut darts until it does not (default: the --machine profile's [material] "
+                   "stretch_limit, if any)")
+    p.add_argument("--max-darts", type=int, default=24, metavar="N",
+                   help="most darts to cut for the stretch limit (default 24; 0 = only report where it is exceeded)")
+    p.add_argument("--machine", metavar="PROFILE.toml", help="machine profile whose [material] gives the stretch limit")
     p.add_argument("--angle-weight", type=float, default=None,
                    help="weight of the angular term against the distance term (default: automatic per "
                         "surface, never worse than the start; the weights used are in the report)")
@@ -89,6 +94,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         parse_grid(args.grid)                     # refuse a bad option before any work is done
     if args.stretch_limit:
         parse_percent(args.stretch_limit)
+    if args.max_darts < 0:
+        raise ConfigError("--max-darts must be >= 0")
     if (args.angle_weight is not None and args.angle_weight < 0) or args.curve_weight < 0:
         raise ConfigError("--angle-weight and --curve-weight must be >= 0")
     if args.max_iter < 0:
@@ -99,7 +106,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.metrics import DEFINITIONS
-    from cellctl.flatten.pipeline import flatten_mesh, flatten_surface, stretch_report, summary
+    from cellctl.flatten.pipeline import (darts_report, flatten_mesh, flatten_surface, flatten_with_darts,
+                                          stretch_report, summary)
     from cellctl.flatten.solve import SolveOptions
     from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
 
@@ -145,9 +153,29 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         "notes": fl.notes,
         "units": {"length": "mm", "area": "mm^2", "distortion": "%"},
     }
-    if args.stretch_limit:
-        report["stretch"] = stretch_report(fl, parse_percent(args.stretch_limit))
+    limit = stretch_limit(args)
+    if limit is not None:
+        report["stretch"] = stretch_report(fl, limit)
+        if report["stretch"]["exceeded"] and args.max_darts > 0:
+            cut, darts = flatten_with_darts(fl, limit, args.max_darts)
+            report["darts"] = darts_report(fl, cut, darts, limit)
+            report["stretch_after_darts"] = stretch_report(cut, limit)
+            report["notes"] = report["notes"] + cut.notes
+            fl = cut
     return fl, report
+
+
+def stretch_limit(args: argparse.Namespace) -> float | None:
+    """The stretch limit (fraction): --stretch-limit, else the --machine profile's [material] stretch_limit."""
+    if args.stretch_limit:
+        return parse_percent(args.stretch_limit)
+    if args.machine:
+        from cellctl.profile import load_profile
+
+        value = load_profile(args.machine).material.get("stretch_limit")
+        if value is not None:
+            return parse_percent(str(value))
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -175,7 +203,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"{fl.kind} ({fl.start}): {len(fl.vertices)} vertices, {len(fl.faces)} triangles, "
           f"{s['flipped_triangles']} flipped; pattern {s['size_mm'][0]:.1f} x {s['size_mm'][1]:.1f} mm, "
           f"area change {s['area_change_pct']:+.4f} %; {fl.seconds:.2f} s -> {args.output}")
-    st = report.get("stretch")
+    st = report.get("stretch_after_darts") or report.get("stretch")
+    if "darts" in report:
+        d = report["darts"]
+        print(f"darts: {len(d['cuts'])} cut ({d['total_cut_length_mm']:.1f} mm in all); max distance deformation "
+              f"{d['before']['dist_max_pct']:.3f} % -> {d['after']['dist_max_pct']:.3f} %")
     if st and st["exceeded"]:
         w = st["worst"][0]
         print(f"stretch limit {st['limit_pct']:g} % exceeded on {st['edges_over']} of {st['edges_total']} edges; "

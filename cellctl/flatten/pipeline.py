@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl.flatten.bspline import fit_bspline
+from cellctl.flatten.darts import DartResult, propose_darts, seam_marks
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
@@ -251,3 +252,43 @@ def summary(fl: Flattening) -> dict:
     return {"area_3d_mm2": a3, "area_flat_mm2": a2, "area_change_pct": (a2 - a3) / a3 * 100,
             "outline_length_mm": perim, "flipped_triangles": int(len(fl.energy.flipped(x))),
             "size_mm": (x.max(0) - x.min(0)).round(4).tolist()}
+
+
+def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24,
+                       angle_weight: float | None = DEFAULT_ANGLE_WEIGHT) -> tuple[Flattening, DartResult]:
+    """Cut ``fl``'s surface with darts until no edge strains more than ``limit`` (fraction), see
+    :mod:`cellctl.flatten.darts`; each cut mesh is flattened as a general mesh (distance first:
+    ``angle_weight`` 0.05 by default, the limit being on distance). Returns the flattening of the cut
+    mesh - its outline the cut mesh's boundary (darts open as V notches), its marks the matching seam
+    ticks on both sides of every dart plus the grain arrow - and the dart record."""
+    res = propose_darts(fl.vertices, fl.faces, limit,
+                        lambda v, f: flatten_mesh(v, f, angle_weight),
+                        lambda g: (g.energy.edges, g.energy.distance_strain(g.flat)), max_darts=max_darts)
+    out: Flattening = res.flattening
+    if res.darts:
+        ext = float(np.linalg.norm(out.flat.max(0) - out.flat.min(0)))
+        for d in res.darts:
+            out.marks += seam_marks(out.flat, res.vertices, res.origin, d, spacing=d.length_mm / 4,
+                                    tick=0.01 * ext)
+        out.notes.append(f"{len(res.darts)} dart(s) cut to keep every edge within the "
+                         f"{limit * 100:g} % stretch limit; seam ticks on the MARK layer")
+    out.seconds += fl.seconds
+    return out, res
+
+
+def darts_report(before: Flattening, after: Flattening, res: DartResult, limit: float) -> dict:
+    """The cuts and the distortion before and after them, for the report (mm, %)."""
+    def figures(g: Flattening) -> dict:
+        s = np.abs(g.energy.distance_strain(g.flat)) * 100
+        return {"dist_mean_pct": float(s.mean()), "dist_max_pct": float(s.max()),
+                "edges_over_limit": int((s > limit * 100).sum()), "vertices": int(len(g.vertices))}
+
+    v = res.vertices
+    return {"limit_pct": limit * 100, "method": "darts from the boundary (greedy, shortest first)",
+            "pieces": 1, "before": figures(before), "after": figures(after),
+            "within_limit": bool(np.abs(after.energy.distance_strain(after.flat)).max() <= limit),
+            "total_cut_length_mm": float(sum(d.length_mm for d in res.darts)),
+            "cuts": [{"kind": "dart", "length_mm": d.length_mm, "mouth_3d_mm": v[d.path[0]].round(3).tolist(),
+                      "tip_3d_mm": v[d.path[-1]].round(3).tolist(), "path_vertices": d.path}
+                     for d in res.darts],
+            "history": res.history}
