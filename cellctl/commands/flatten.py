@@ -7,6 +7,7 @@ failure leaves no half-written file and does not touch existing ones.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -106,7 +107,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.metrics import DEFINITIONS
-    from cellctl.flatten.pipeline import (darts_report, flatten_mesh, flatten_surface, flatten_with_darts,
+    from cellctl.flatten.pipeline import (MESH_OPTIONS, darts_report, flatten_mesh, flatten_surface, flatten_with_darts,
                                           stretch_report, summary)
     from cellctl.flatten.solve import SolveOptions
     from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
@@ -129,6 +130,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
                              log_strain=args.distance_term == "log", curve_weight=args.curve_weight)
     else:
+        opts = dataclasses.replace(MESH_OPTIONS, max_iter=args.max_iter)
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
                           log_strain=(args.distance_term or "log") == "log")
     report = {

@@ -165,10 +165,11 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
         acted = False
         for k in np.argsort(-np.abs(eps))[:500]:               # the worst edges first
             at = int(res.origin[edges[k][0]])                  # in uncut indices
-            near = [i for i, t in enumerate(tips) if np.linalg.norm(v0[at] - v0[t]) < 0.2 * reach]
-            if near:                                           # the strain sits at a dart's tip: lengthen it
-                if fractions[near[0]] < max_fraction:
-                    fractions[near[0]] = min(max_fraction, fractions[near[0]] + step_fraction)
+            gaps = [float(np.linalg.norm(v0[at] - v0[t])) for t in tips]
+            if gaps and min(gaps) < 0.2 * reach:              # the strain sits at a dart's tip: lengthen it
+                i = int(np.argmin(gaps))
+                if fractions[i] < max_fraction:
+                    fractions[i] = min(max_fraction, fractions[i] + step_fraction)
                     acted = True
                     break
                 continue

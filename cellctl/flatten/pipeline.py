@@ -29,6 +29,9 @@ from cellctl.flatten.topology import check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x the time)
+#: general meshes stop at a 0.1 % energy decrease per step: past it the 15-17k-vertex meshes gain
+#: < 0.05 % of distance deformation per (second-long) step
+MESH_OPTIONS = SolveOptions(ftol=1e-3)
 
 
 @dataclass
@@ -149,7 +152,7 @@ def flatten_grid(grid: IsoGrid, angle_weight: float | None = None,
 
 
 def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float | None = None,
-                 options: SolveOptions = SolveOptions(), name: str = "mesh", log_strain: bool = True) -> Flattening:
+                 options: SolveOptions = MESH_OPTIONS, name: str = "mesh", log_strain: bool = True) -> Flattening:
     """Flatten any disk-topology triangle mesh (vertices (n, 3) mm): free-boundary start + energy
     (by default with the log-strain distance term, see :class:`~cellctl.flatten.energy.Energy`)."""
     t0 = time.perf_counter()

@@ -53,3 +53,25 @@ def saddle_patch(size: float, scale: float, n_u: int, n_v: int) -> IsoGrid:
     y = np.linspace(-size / 2, size / 2, n_v)
     xx, yy = np.meshgrid(x, y, indexing="ij")
     return IsoGrid(np.stack([xx, yy, (xx ** 2 - yy ** 2) / (4 * scale)], -1))
+
+
+def spherical_cap(radius: float, apex_angle: float, rings: int) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh (vertices (n, 3) mm, faces (F, 3) counter-clockwise seen from outside) of a
+    spherical cap of ``radius`` mm whose rim subtends ``apex_angle`` rad at the centre (a 60 deg cap:
+    half-angle 30 deg), ``rings`` rings of vertices around the pole, about equal spacing."""
+    from scipy.spatial import Delaunay
+
+    pts = [np.zeros(2)]
+    for k in range(1, rings + 1):
+        m = 6 * k
+        t = np.arange(m) * 2 * np.pi / m + (k % 2) * np.pi / m
+        pts.append(np.stack([k * np.cos(t), k * np.sin(t)], 1) / rings)
+    uv = np.vstack(pts)                                      # unit disc; radius = polar angle / max
+    faces = Delaunay(uv).simplices
+    theta = np.linalg.norm(uv, axis=1) * apex_angle / 2
+    phi = np.arctan2(uv[:, 1], uv[:, 0])
+    v = radius * np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], 1)
+    a, b, c = uv[faces[:, 0]], uv[faces[:, 1]], uv[faces[:, 2]]
+    ccw = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]) > 0
+    faces = np.where(ccw[:, None], faces, faces[:, [0, 2, 1]])
+    return v, faces.astype(np.int64)
