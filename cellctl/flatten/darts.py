@@ -125,19 +125,81 @@ def _truncate(v: np.ndarray, path: list[int], fraction: float) -> list[int]:
     return path[:max(2, min(k + 1, len(path)))]
 
 
+def _circular(a: np.ndarray, b: float, perimeter: float) -> np.ndarray:
+    gap = np.abs(np.asarray(a, dtype=float) - b)
+    return np.minimum(gap, perimeter - gap)
+
+
+def _clear(mouths: np.ndarray, at: float, perimeter: float, spacing: float) -> bool:
+    return not len(mouths) or float(_circular(mouths, at, perimeter).min()) >= spacing
+
+
 def _length(v: np.ndarray, path: list[int]) -> float:
     return float(np.linalg.norm(np.diff(v[path], axis=0), axis=1).sum())
+
+
+def regular_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
+                  flatten: Callable[[np.ndarray, np.ndarray], object],
+                  strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
+                  counts: tuple[int, ...] = (2, 3, 4, 6, 8, 12, 16, 20, 24),
+                  fractions: tuple[float, ...] = (0.4, 0.55, 0.7, 0.85, 0.95),
+                  first: object = None) -> DartResult:
+    """``n`` darts evenly spaced along the boundary (the first at the boundary point nearest the worst
+    strain of the uncut layout), all ``fraction`` of the way to the centre: the layouts are tried in
+    order of growing cut length (``n * fraction``) and the first within ``limit`` is returned, else
+    the one with the lowest maximum strain. ``first``: the uncut mesh's flattening, if already done."""
+    v0 = np.asarray(vertices, dtype=float)
+    f0 = np.asarray(faces, dtype=np.int64)
+    dist0, src0, b0 = _boundary_info(v0, f0)
+    centre = int(np.argmax(dist0))
+    loop = boundary_loops(f0)[0]
+    seg = np.linalg.norm(v0[np.roll(loop, -1)] - v0[loop], axis=1)
+    perimeter = float(seg.sum())
+    arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    base = flatten(v0, f0) if first is None else first
+    edges, eps = strain(base)
+    worst = float(np.abs(eps).max())
+    best = DartResult(v0, f0, np.arange(len(v0)), flattening=base,
+                      history=[{"darts": 0, "max_strain_pct": worst * 100, "cut_length_mm": 0.0}])
+    if worst <= limit:
+        return best
+    phase = arc[int(np.flatnonzero(loop == src0[edges[int(np.argmax(np.abs(eps)))][0]])[0])]
+    best_max = worst
+    for n, fr in sorted(((n, fr) for n in counts for fr in fractions), key=lambda c: (c[0] * c[1], c[0])):
+        if n > len(loop) // 3:
+            continue
+        full: list[list[int]] = []
+        for k in range(n):
+            target = (phase + k * perimeter / n) % perimeter
+            start = int(loop[int(np.argmin(_circular(arc, target, perimeter)))])
+            path = _dart_path(v0, f0, start, centre, b0, {q for p in full for q in p})
+            if path:
+                full.append(path)
+        cuts = [_truncate(v0, p, fr) for p in full]
+        vc, fc, oc = cut_mesh(v0, f0, cuts)
+        fl = flatten(vc, fc)
+        m = float(np.abs(strain(fl)[1]).max())
+        length = sum(_length(v0, c) for c in cuts)
+        best.history.append({"darts": len(cuts), "fraction": fr, "max_strain_pct": m * 100, "cut_length_mm": length})
+        if m < best_max:
+            best_max = m
+            best = DartResult(vc, fc, oc, [Dart([int(i) for i in c], _length(v0, c)) for c in cuts], fl,
+                              best.history)
+        if m <= limit:
+            break
+    return best
 
 
 def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
                   flatten: Callable[[np.ndarray, np.ndarray], object],
                   strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
                   max_darts: int = 24, first_fraction: float = 0.5, step_fraction: float = 0.2,
-                  max_fraction: float = 0.95) -> DartResult:
+                  max_fraction: float = 0.95, first: object = None) -> DartResult:
     """Greedy darts until the max ``|strain|`` is at most ``limit`` (fraction) or ``max_darts``.
 
     ``flatten(vertices, faces)`` lays a (cut) mesh flat; ``strain(result)`` returns its edges (E, 2)
-    and their signed strains (E,). The uncut mesh is flattened first; darts are added one at a time.
+    and their signed strains (E,). The uncut mesh is flattened first (or ``first`` given); darts are
+    added one at a time.
     """
     v0 = np.asarray(vertices, dtype=float)
     f0 = np.asarray(faces, dtype=np.int64)
@@ -151,7 +213,7 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
     arc[loop] = np.concatenate([[0.0], np.cumsum(seg)[:-1]])    # arc length of each boundary vertex
     fractions: list[float] = []
     full_paths: list[list[int]] = []
-    res = DartResult(v0, f0, np.arange(len(v0)), flattening=flatten(v0, f0))
+    res = DartResult(v0, f0, np.arange(len(v0)), flattening=flatten(v0, f0) if first is None else first)
     for _ in range(4 * max_darts):
         edges, eps = strain(res.flattening)
         worst = float(np.abs(eps).max())
@@ -174,8 +236,13 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
                     break
                 continue
             start = int(src0[at])
-            gap = np.abs(mouths - arc[start])
-            clear = not len(gap) or float(np.min(np.minimum(gap, perimeter - gap))) >= spacing
+            if not _clear(mouths, arc[start], perimeter, spacing):
+                # the strain lies along a dart: try a new dart beside it, a spacing away on the strained side
+                m = mouths[int(np.argmin(_circular(mouths, arc[start], perimeter)))]
+                beside = [int(loop[np.argmin(_circular(arc[loop], (m + sgn * 1.01 * spacing) % perimeter,
+                                                       perimeter))]) for sgn in (1, -1)]
+                start = min(beside, key=lambda q: float(np.linalg.norm(v0[q] - v0[at])))
+            clear = _clear(mouths, arc[start], perimeter, spacing)
             if len(full_paths) < max_darts and clear:
                 path = _dart_path(v0, f0, start, centre, b0, {q for p in full_paths for q in p})
                 if path:

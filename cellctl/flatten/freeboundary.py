@@ -179,24 +179,26 @@ def free_boundary_start(vertices: np.ndarray, faces: np.ndarray, boundary: np.nd
                         slim_iterations: int = 12) -> tuple[np.ndarray, str]:
     """A fold-free start, returns (x, method name): LSCM (the Tutte layout if LSCM folds), then ARAP
     iterations from it, kept if they fold nothing and ``score(x)`` (lower is better; default none:
-    ARAP preferred) says they are better. If that layout's symmetric Dirichlet energy is above
-    :data:`SLIM_THRESHOLD` x its minimum, SLIM iterations (locally injective) from the better of it and
-    the Tutte layout follow."""
+    ARAP preferred) says they are better. If the layout's symmetric Dirichlet energy is above
+    :data:`SLIM_THRESHOLD` x its minimum (nearly collapsed triangles; checked before ARAP too, which
+    does not mend them), SLIM iterations (locally injective) from the better of it and the Tutte
+    layout follow."""
     f = np.asarray(faces)
+    loc, area = local_frames(np.asarray(vertices, dtype=float), f)
+    slim = Slim(loc, area, f, len(vertices))
+    ideal = 4.0 * float(area.sum())
     x = lscm(vertices, faces, boundary)
     name = "lscm"
     if not np.all(signed_areas(x, f) > 0):
         x, name = tutte(vertices, faces, boundary), "tutte"
-    xa = arap(vertices, faces, x)
-    if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
-        x, name = xa, f"arap (from {name})"
-    # (a fold-free ARAP variant, arap(..., fold_free=True), ends with triangles pressed against the
-    # fold limit, from which the energy minimisation cannot move: measured worse on bff_face/cowhead)
-    loc, area = local_frames(np.asarray(vertices, dtype=float), f)
-    slim = Slim(loc, area, f, len(x))
-    ideal = 4.0 * float(area.sum())
     if slim.energy(x) <= SLIM_THRESHOLD * ideal:
-        return x, name
+        xa = arap(vertices, faces, x)
+        if np.all(signed_areas(xa, f) > 0) and (score is None or score(xa) < score(x)):
+            x, name = xa, f"arap (from {name})"
+        # (a fold-free ARAP variant, arap(..., fold_free=True), ends with triangles pressed against the
+        # fold limit, from which the energy minimisation cannot move: measured worse on bff_face/cowhead)
+        if slim.energy(x) <= SLIM_THRESHOLD * ideal:
+            return x, name
     if name != "tutte":
         xt = tutte(vertices, faces, boundary)
         if slim.energy(xt) < slim.energy(x):

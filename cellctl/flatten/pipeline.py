@@ -18,14 +18,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl.flatten.bspline import fit_bspline
-from cellctl.flatten.darts import DartResult, propose_darts, seam_marks
+from cellctl.flatten.darts import DartResult, propose_darts, regular_darts, seam_marks
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
 from cellctl.flatten.grid import IsoGrid
 from cellctl.flatten.solve import SolveOptions, SolveResult, grid_nested_dissection, minimise
 from cellctl.flatten.surface import delaunay_mesh
-from cellctl.flatten.topology import check_disk
+from cellctl.flatten.topology import boundary_loops, check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x the time)
@@ -257,6 +257,30 @@ def summary(fl: Flattening) -> dict:
             "size_mm": (x.max(0) - x.min(0)).round(4).tolist()}
 
 
+def refine_to_limit(fl: Flattening, limit: float, rounds: int = 6) -> Flattening:
+    """Lower the largest strains towards ``limit`` (fraction): rounds of the energy minimisation with
+    each edge's distance weight raised where its strain nears or passes the limit (``1 + 10 *
+    max(0, |strain| / limit - 0.7)``, compounding), from the current layout. Kept only if the maximum
+    strain drops; the mean may rise a little. Returns a new flattening (or ``fl`` if nothing improved)."""
+    x = fl.flat
+    e = fl.energy
+    w = np.ones(len(e.edges))
+    best = float(np.abs(e.distance_strain(x)).max())
+    start = best
+    for _ in range(rounds):
+        if best <= limit:
+            break
+        w = w * (1.0 + 10.0 * np.maximum(0.0, np.abs(e.distance_strain(x)) / limit - 0.7))
+        res = minimise(dataclasses.replace(e, w_dist=w / w.mean()), x, SolveOptions(max_iter=8, ftol=1e-3))
+        worst = float(np.abs(e.distance_strain(res.x)).max())
+        if worst < best:
+            x, best = res.x, worst
+    if best >= start:
+        return fl
+    return dataclasses.replace(fl, flat=x, outline=x[boundary_loops(fl.faces)[0]], notes=fl.notes + [
+        f"strain-limit refinement: max distance deformation {start * 100:.3f} -> {best * 100:.3f} %"])
+
+
 def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24,
                        angle_weight: float | None = DEFAULT_ANGLE_WEIGHT) -> tuple[Flattening, DartResult]:
     """Cut ``fl``'s surface with darts until no edge strains more than ``limit`` (fraction), see
@@ -264,9 +288,21 @@ def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24,
     ``angle_weight`` 0.05 by default, the limit being on distance). Returns the flattening of the cut
     mesh - its outline the cut mesh's boundary (darts open as V notches), its marks the matching seam
     ticks on both sides of every dart plus the grain arrow - and the dart record."""
-    res = propose_darts(fl.vertices, fl.faces, limit,
-                        lambda v, f: flatten_mesh(v, f, angle_weight),
-                        lambda g: (g.energy.edges, g.energy.distance_strain(g.flat)), max_darts=max_darts)
+    def lay(v: np.ndarray, f: np.ndarray) -> Flattening:
+        return refine_to_limit(flatten_mesh(v, f, angle_weight), limit)
+
+    def strains(g: Flattening) -> tuple[np.ndarray, np.ndarray]:
+        return g.energy.edges, g.energy.distance_strain(g.flat)
+
+    first = refine_to_limit(fl, limit) if fl.kind == "mesh" else lay(fl.vertices, fl.faces)
+    if np.abs(strains(first)[1]).max() <= limit:
+        return first, DartResult(fl.vertices, fl.faces, np.arange(len(fl.vertices)), flattening=first)
+    res = propose_darts(fl.vertices, fl.faces, limit, lay, strains, max_darts=max_darts, first=first)
+    if np.abs(strains(res.flattening)[1]).max() > limit:
+        reg = regular_darts(fl.vertices, fl.faces, limit, lay, strains, first=first)
+        if np.abs(strains(reg.flattening)[1]).max() < np.abs(strains(res.flattening)[1]).max():
+            reg.history = res.history + reg.history
+            res = reg
     out: Flattening = res.flattening
     if res.darts:
         ext = float(np.linalg.norm(out.flat.max(0) - out.flat.min(0)))
