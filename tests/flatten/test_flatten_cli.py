@@ -42,7 +42,7 @@ def test_points_to_pattern_writes_everything(tmp_path: Path, capsys, write_ply, 
     out = tmp_path / "out"
     rc = main(["flatten", str(model), "-o", str(out / "p.dxf"), "--report", str(out / "r.json"),
                "--map", str(out / "m.png"), "--flat-mesh", str(out / "f.obj"), "--grid", "24x20",
-               "--stretch-limit", "0.1%"])
+               "--stretch-limit", "0.1%", "--max-darts", "0"])      # report where exceeded, no darts
     assert rc == 0
     printed = capsys.readouterr().out
     assert "initial" in printed and "stretch limit 0.1 % exceeded" in printed
