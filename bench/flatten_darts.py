@@ -1,4 +1,4 @@
-"""Benchmark: darts under a 2 % stretch limit (issue 12) on the 60 deg spherical cap (R = 1 m, rim 30 deg
+"""Benchmark: darts or seams (pieces) under a 2 % stretch limit (issue 12) on the 60 deg spherical cap (R = 1 m, rim 30 deg
 from the pole) and bff_hemisphere: max / mean distance deformation before and after, darts, cut length,
 time. Writes bench/results/flatten_darts.json. Usage: ``bench/flatten_darts.py [LIMIT_PCT]``.
 """
@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
-from cellctl.flatten.pipeline import darts_report, flatten_mesh, flatten_with_darts  # noqa: E402
+from cellctl.flatten.pipeline import cuts_report, flatten_mesh, flatten_with_darts  # noqa: E402
 from cellctl.flatten.shapes import spherical_cap  # noqa: E402
 
 
@@ -30,16 +30,16 @@ def main() -> int:
     for name, (v, f) in cases.items():
         t = time.perf_counter()
         fl = flatten_mesh(v, f)
-        cut, res = flatten_with_darts(fl, limit)
+        cut, record = flatten_with_darts(fl, limit)
         secs = time.perf_counter() - t
-        rep = darts_report(fl, cut, res, limit)
-        rep.pop("history")
+        rep = cuts_report(fl, cut, record, limit)
+        rep.pop("piece_vertices", None)
         for c in rep["cuts"]:
             c.pop("path_vertices")
         rows.append({"surface": name, "seconds": secs, **rep})
         b, a = rep["before"], rep["after"]
         print(f"{name:30s} max {b['dist_max_pct']:7.3f} -> {a['dist_max_pct']:6.3f} %  mean {b['dist_mean_pct']:6.3f} -> "
-              f"{a['dist_mean_pct']:6.3f} %  darts {len(rep['cuts']):2d}  cut {rep['total_cut_length_mm']:9.2f}  "
+              f"{a['dist_mean_pct']:6.3f} %  {rep['cuts'][0]['kind'] if rep['cuts'] else 'cut'}s {len(rep['cuts']):2d}  pieces {rep['pieces']:2d}  cut {rep['total_cut_length_mm']:9.2f}  "
               f"within {limit * 100:g} %: {rep['within_limit']}  {secs:6.1f} s", flush=True)
     out = Path(__file__).resolve().parent / "results" / "flatten_darts.json"
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -107,7 +107,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.metrics import DEFINITIONS
-    from cellctl.flatten.pipeline import (MESH_OPTIONS, darts_report, flatten_mesh, flatten_surface, flatten_with_darts,
+    from cellctl.flatten.pipeline import (MESH_OPTIONS, cuts_report, flatten_mesh, flatten_surface, flatten_with_darts,
                                           stretch_report, summary)
     from cellctl.flatten.solve import SolveOptions
     from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
@@ -159,8 +159,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     if limit is not None:
         report["stretch"] = stretch_report(fl, limit)
         if report["stretch"]["exceeded"] and args.max_darts > 0:
-            cut, darts = flatten_with_darts(fl, limit, args.max_darts)
-            report["darts"] = darts_report(fl, cut, darts, limit)
+            cut, record = flatten_with_darts(fl, limit, args.max_darts)
+            report["darts"] = cuts_report(fl, cut, record, limit)
             report["stretch_after_darts"] = stretch_report(cut, limit)
             report["notes"] = report["notes"] + cut.notes
             fl = cut
@@ -190,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
 
     _check_outputs(args)
     fl, report = compute(args)
-    pattern = Pattern(fl.outline, [], fl.marks, fl.grain)
+    pattern = Pattern(fl.outline, fl.cuts, fl.marks, fl.grain)
     dxf = dxf_text(pattern, args.tolerance)
     png = render_png(fl.vertices, fl.faces, fl.flat) if args.map else None
     atomic_write_text(args.output, dxf)
@@ -208,7 +208,8 @@ def run(args: argparse.Namespace) -> int:
     st = report.get("stretch_after_darts") or report.get("stretch")
     if "darts" in report:
         d = report["darts"]
-        print(f"darts: {len(d['cuts'])} cut ({d['total_cut_length_mm']:.1f} mm in all); max distance deformation "
+        kind = "darts" if d["pieces"] == 1 else f"seams ({d['pieces']} pieces)"
+        print(f"{kind}: {len(d['cuts'])} cut ({d['total_cut_length_mm']:.1f} mm in all); max distance deformation "
               f"{d['before']['dist_max_pct']:.3f} % -> {d['after']['dist_max_pct']:.3f} %")
     if st and st["exceeded"]:
         w = st["worst"][0]

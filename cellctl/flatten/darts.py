@@ -1,4 +1,4 @@
-"""Darts under a material stretch limit: cut the surface where the sheet cannot stretch enough.
+"""Darts and seams under a material stretch limit: cut the surface where the sheet cannot stretch enough.
 
 When the best flat layout still strains some edge by more than the limit (``|l_2D / l_3D - 1|``),
 cuts are proposed greedily, each a dart from the boundary into the surface along mesh edges:
@@ -13,6 +13,10 @@ cuts are proposed greedily, each a dart from the boundary into the surface along
    or ``max_darts`` are used.
 
 Shortest darts first and lengthening only where the strain stays keeps the total cut length low.
+Where darts do not get there (a strongly curved surface: the strain gathers at the dart tips), seams
+split the surface into pieces (:func:`split_to_limit`: recursive bisection of the worst piece along
+the shortest interior path between its boundary point nearest the worst edge and the boundary point
+half its perimeter away), each piece laid flat on its own.
 Each dart's two sides get matching seam marks (short ticks across the cut at equal 3D arc length on
 both sides) so the pieces can be joined. Lengths mm.
 """
@@ -24,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from cellctl.flatten.energy import mesh_edges
 from cellctl.flatten.topology import boundary_loops
@@ -138,58 +142,6 @@ def _length(v: np.ndarray, path: list[int]) -> float:
     return float(np.linalg.norm(np.diff(v[path], axis=0), axis=1).sum())
 
 
-def regular_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
-                  flatten: Callable[[np.ndarray, np.ndarray], object],
-                  strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
-                  counts: tuple[int, ...] = (2, 3, 4, 6, 8, 12, 16, 20, 24),
-                  fractions: tuple[float, ...] = (0.4, 0.55, 0.7, 0.85, 0.95),
-                  first: object = None) -> DartResult:
-    """``n`` darts evenly spaced along the boundary (the first at the boundary point nearest the worst
-    strain of the uncut layout), all ``fraction`` of the way to the centre: the layouts are tried in
-    order of growing cut length (``n * fraction``) and the first within ``limit`` is returned, else
-    the one with the lowest maximum strain. ``first``: the uncut mesh's flattening, if already done."""
-    v0 = np.asarray(vertices, dtype=float)
-    f0 = np.asarray(faces, dtype=np.int64)
-    dist0, src0, b0 = _boundary_info(v0, f0)
-    centre = int(np.argmax(dist0))
-    loop = boundary_loops(f0)[0]
-    seg = np.linalg.norm(v0[np.roll(loop, -1)] - v0[loop], axis=1)
-    perimeter = float(seg.sum())
-    arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
-    base = flatten(v0, f0) if first is None else first
-    edges, eps = strain(base)
-    worst = float(np.abs(eps).max())
-    best = DartResult(v0, f0, np.arange(len(v0)), flattening=base,
-                      history=[{"darts": 0, "max_strain_pct": worst * 100, "cut_length_mm": 0.0}])
-    if worst <= limit:
-        return best
-    phase = arc[int(np.flatnonzero(loop == src0[edges[int(np.argmax(np.abs(eps)))][0]])[0])]
-    best_max = worst
-    for n, fr in sorted(((n, fr) for n in counts for fr in fractions), key=lambda c: (c[0] * c[1], c[0])):
-        if n > len(loop) // 3:
-            continue
-        full: list[list[int]] = []
-        for k in range(n):
-            target = (phase + k * perimeter / n) % perimeter
-            start = int(loop[int(np.argmin(_circular(arc, target, perimeter)))])
-            path = _dart_path(v0, f0, start, centre, b0, {q for p in full for q in p})
-            if path:
-                full.append(path)
-        cuts = [_truncate(v0, p, fr) for p in full]
-        vc, fc, oc = cut_mesh(v0, f0, cuts)
-        fl = flatten(vc, fc)
-        m = float(np.abs(strain(fl)[1]).max())
-        length = sum(_length(v0, c) for c in cuts)
-        best.history.append({"darts": len(cuts), "fraction": fr, "max_strain_pct": m * 100, "cut_length_mm": length})
-        if m < best_max:
-            best_max = m
-            best = DartResult(vc, fc, oc, [Dart([int(i) for i in c], _length(v0, c)) for c in cuts], fl,
-                              best.history)
-        if m <= limit:
-            break
-    return best
-
-
 def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
                   flatten: Callable[[np.ndarray, np.ndarray], object],
                   strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
@@ -214,9 +166,11 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
     fractions: list[float] = []
     full_paths: list[list[int]] = []
     res = DartResult(v0, f0, np.arange(len(v0)), flattening=flatten(v0, f0) if first is None else first)
-    for _ in range(4 * max_darts):
+    for _ in range(2 * max_darts):
         edges, eps = strain(res.flattening)
         worst = float(np.abs(eps).max())
+        if len(res.history) > 6 and worst > 0.95 * min(h["max_strain_pct"] for h in res.history[:-6]) / 100:
+            break                                            # stalled: no 5 % gain in six steps
         res.history.append({"darts": len(res.darts), "max_strain_pct": worst * 100,
                             "cut_length_mm": sum(d.length_mm for d in res.darts)})
         if worst <= limit:
@@ -284,3 +238,94 @@ def _sides(origin: np.ndarray, path: list[int]) -> list[list[int]]:
     a = [int(c[0]) for c in copies[:-1]] + [int(copies[-1][0])]
     b = [int(c[-1]) for c in copies[:-1]] + [int(copies[-1][0])]
     return [a, b]
+
+
+@dataclass
+class Pieces:
+    """The surface split along seams into pieces: per piece its vertex indices into the uncut mesh
+    (``vertex_sets``) and faces in the piece's own indices; the seams as vertex paths (uncut
+    indices, boundary to centre); each piece's flattening (whatever ``flatten`` returned)."""
+
+    vertex_sets: list[np.ndarray]
+    faces: list[np.ndarray]
+    seams: list[list[int]]
+    flattenings: list[object] = field(default_factory=list)
+    max_strain: float = np.inf
+    history: list[dict] = field(default_factory=list)
+
+
+def split_pieces(faces: np.ndarray, seams: list[list[int]]) -> list[np.ndarray]:
+    """Face index sets of the pieces a mesh falls into when cut along the ``seams`` (vertex paths):
+    faces sharing an edge that is not on a seam stay together."""
+    f = np.asarray(faces, dtype=np.int64)
+    cut = {tuple(sorted((int(a), int(b)))) for s in seams for a, b in zip(s[:-1], s[1:])}
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    t = np.tile(np.arange(len(f)), 3)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    k, t = key[order], t[order]
+    same = np.all(k[1:] == k[:-1], axis=1)
+    keep = np.array([tuple(p) not in cut for p in k[:-1][same]], dtype=bool)
+    a, b = t[:-1][same][keep], t[1:][same][keep]
+    adj = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(f), len(f)))
+    n, labels = connected_components(adj, directed=False)
+    return [np.flatnonzero(labels == i) for i in range(n)]
+
+
+def split_to_limit(vertices: np.ndarray, faces: np.ndarray, limit: float,
+                   flatten: Callable[[np.ndarray, np.ndarray], object],
+                   strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
+                   max_pieces: int = 32, first: object = None) -> Pieces:
+    """Seams that split the piece: while a piece strains an edge beyond ``limit`` (and there are fewer
+    than ``max_pieces``), the worst piece is cut in two along the shortest interior path from the
+    boundary vertex nearest its worst edge to the boundary vertex half its perimeter away (recursive
+    bisection); each piece is flattened on its own. ``first``: the whole surface's flattening."""
+    v0 = np.asarray(vertices, dtype=float)
+    f0 = np.asarray(faces, dtype=np.int64)
+    whole = flatten(v0, f0) if first is None else first
+    out = Pieces([np.arange(len(v0))], [f0], [], [whole])
+    stuck: set[int] = set()
+
+    def worst_of(fl: object) -> float:
+        return float(np.abs(strain(fl)[1]).max())
+
+    while len(out.faces) < max_pieces:
+        worsts = [worst_of(fl) if i not in stuck else -1.0 for i, fl in enumerate(out.flattenings)]
+        out.history.append({"pieces": len(out.faces), "max_strain_pct": max(worst_of(g) for g in out.flattenings) * 100,
+                            "seam_length_mm": float(sum(_length(v0, s) for s in out.seams))})
+        i = int(np.argmax(worsts))
+        if worsts[i] <= limit:
+            break
+        used, pf = out.vertex_sets[i], out.faces[i]
+        lv = v0[used]
+        loop = boundary_loops(pf)[0]
+        dist, src, b = _boundary_info(lv, pf)
+        edges, eps = strain(out.flattenings[i])
+        a = int(src[edges[int(np.argmax(np.abs(eps)))][0]])
+        seg = np.linalg.norm(lv[np.roll(loop, -1)] - lv[loop], axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        at = arc[int(np.flatnonzero(loop == a)[0])]
+        far = int(loop[int(np.argmin(_circular(arc, (at + seg.sum() / 2) % seg.sum(), seg.sum())))])
+        allowed = np.ones(len(lv), bool)
+        allowed[b] = False
+        allowed[[a, far]] = True
+        _, pred = dijkstra(_graph(lv, pf, allowed), indices=a, return_predecessors=True)
+        path = [far]
+        while path[-1] != a and pred[path[-1]] >= 0:
+            path.append(int(pred[path[-1]]))
+        parts = split_pieces(pf, [path]) if path[-1] == a and len(path) > 2 else []
+        if len(parts) < 2:
+            stuck.add(i)
+            if len(stuck) == len(out.faces):
+                break
+            continue
+        out.seams.append([int(used[q]) for q in path[::-1]])
+        del out.vertex_sets[i], out.faces[i], out.flattenings[i]
+        stuck = {j - (j > i) for j in stuck if j != i}
+        for fs in parts:
+            sub, local = np.unique(pf[fs], return_inverse=True)
+            out.vertex_sets.append(used[sub])
+            out.faces.append(local.reshape(-1, 3))
+            out.flattenings.append(flatten(v0[used[sub]], out.faces[-1]))
+    out.max_strain = max(worst_of(g) for g in out.flattenings)
+    return out

@@ -18,11 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl.flatten.bspline import fit_bspline
-from cellctl.flatten.darts import DartResult, propose_darts, regular_darts, seam_marks
+from cellctl.flatten.darts import propose_darts, seam_marks, split_to_limit
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
 from cellctl.flatten.grid import IsoGrid
+from cellctl.flatten.metrics import distortion_row
 from cellctl.flatten.solve import SolveOptions, SolveResult, grid_nested_dissection, minimise
 from cellctl.flatten.surface import delaunay_mesh
 from cellctl.flatten.topology import boundary_loops, check_disk
@@ -54,6 +55,7 @@ class Flattening:
     notes: list[str] = field(default_factory=list)
     fit: dict = field(default_factory=dict)
     weights: dict = field(default_factory=dict)
+    cuts: list[np.ndarray] = field(default_factory=list)
 
 
 def _orient(fl: Flattening, direction: np.ndarray) -> None:
@@ -257,77 +259,110 @@ def summary(fl: Flattening) -> dict:
             "size_mm": (x.max(0) - x.min(0)).round(4).tolist()}
 
 
-def refine_to_limit(fl: Flattening, limit: float, rounds: int = 6) -> Flattening:
-    """Lower the largest strains towards ``limit`` (fraction): rounds of the energy minimisation with
-    each edge's distance weight raised where its strain nears or passes the limit (``1 + 10 *
-    max(0, |strain| / limit - 0.7)``, compounding), from the current layout. Kept only if the maximum
-    strain drops; the mean may rise a little. Returns a new flattening (or ``fl`` if nothing improved)."""
-    x = fl.flat
-    e = fl.energy
-    w = np.ones(len(e.edges))
-    best = float(np.abs(e.distance_strain(x)).max())
-    start = best
-    for _ in range(rounds):
-        if best <= limit:
-            break
-        w = w * (1.0 + 10.0 * np.maximum(0.0, np.abs(e.distance_strain(x)) / limit - 0.7))
-        res = minimise(dataclasses.replace(e, w_dist=w / w.mean()), x, SolveOptions(max_iter=8, ftol=1e-3))
-        worst = float(np.abs(e.distance_strain(res.x)).max())
-        if worst < best:
-            x, best = res.x, worst
-    if best >= start:
-        return fl
-    return dataclasses.replace(fl, flat=x, outline=x[boundary_loops(fl.faces)[0]], notes=fl.notes + [
-        f"strain-limit refinement: max distance deformation {start * 100:.3f} -> {best * 100:.3f} %"])
-
-
-def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24,
-                       angle_weight: float | None = DEFAULT_ANGLE_WEIGHT) -> tuple[Flattening, DartResult]:
-    """Cut ``fl``'s surface with darts until no edge strains more than ``limit`` (fraction), see
-    :mod:`cellctl.flatten.darts`; each cut mesh is flattened as a general mesh (distance first:
-    ``angle_weight`` 0.05 by default, the limit being on distance). Returns the flattening of the cut
-    mesh - its outline the cut mesh's boundary (darts open as V notches), its marks the matching seam
-    ticks on both sides of every dart plus the grain arrow - and the dart record."""
+def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24, max_pieces: int = 32,
+                       angle_weight: float | None = DEFAULT_ANGLE_WEIGHT) -> tuple[Flattening, dict]:
+    """Cut ``fl``'s surface until no edge strains more than ``limit`` (fraction), see
+    :mod:`cellctl.flatten.darts`: greedy darts from the boundary first (one piece); if they do not get
+    there, seams that split it into pieces (recursive bisection), whichever is within the limit with
+    the least cut length, else the lower maximum strain. Each cut mesh or piece is flattened as a
+    general mesh (distance first: ``angle_weight`` 0.05 by default, the limit being on distance).
+    Returns the flattening of the result - for pieces one mesh of all pieces laid side by side (its
+    ``outline`` the first piece's, ``cuts`` the others'), marks the matching seam ticks plus the grain
+    arrow - and the cut record for the report (:func:`cuts_report`)."""
     def lay(v: np.ndarray, f: np.ndarray) -> Flattening:
-        return refine_to_limit(flatten_mesh(v, f, angle_weight), limit)
+        return flatten_mesh(v, f, angle_weight)
 
     def strains(g: Flattening) -> tuple[np.ndarray, np.ndarray]:
         return g.energy.edges, g.energy.distance_strain(g.flat)
 
-    first = refine_to_limit(fl, limit) if fl.kind == "mesh" else lay(fl.vertices, fl.faces)
-    if np.abs(strains(first)[1]).max() <= limit:
-        return first, DartResult(fl.vertices, fl.faces, np.arange(len(fl.vertices)), flattening=first)
-    res = propose_darts(fl.vertices, fl.faces, limit, lay, strains, max_darts=max_darts, first=first)
-    if np.abs(strains(res.flattening)[1]).max() > limit:
-        reg = regular_darts(fl.vertices, fl.faces, limit, lay, strains, first=first)
-        if np.abs(strains(reg.flattening)[1]).max() < np.abs(strains(res.flattening)[1]).max():
-            reg.history = res.history + reg.history
-            res = reg
+    first = lay(fl.vertices, fl.faces) if fl.kind != "mesh" else fl
+    v0 = fl.vertices
+    t0 = time.perf_counter()
+    res = propose_darts(v0, fl.faces, limit, lay, strains, max_darts=max_darts, first=first)
     out: Flattening = res.flattening
-    if res.darts:
+    worst = float(np.abs(strains(out)[1]).max())
+    record = {"method": "darts from the boundary (greedy, shortest first)", "pieces": 1,
+              "cuts": [{"kind": "dart", "length_mm": d.length_mm, "mouth_3d_mm": v0[d.path[0]].round(3).tolist(),
+                        "tip_3d_mm": v0[d.path[-1]].round(3).tolist(), "path_vertices": d.path} for d in res.darts],
+              "history": res.history, "piece_max_strain_pct": [worst * 100]}
+    if worst > limit:
+        pcs = split_to_limit(v0, fl.faces, limit, lay, strains, max_pieces=max_pieces, first=first)
+        if pcs.max_strain < worst:
+            out = _lay_out_pieces(fl, pcs)
+            record = {"method": "seams splitting the surface into pieces (recursive bisection)",
+                      "pieces": len(pcs.faces),
+                      "cuts": [{"kind": "seam", "length_mm": _path_length(v0, sm),
+                                "from_3d_mm": v0[sm[0]].round(3).tolist(), "to_3d_mm": v0[sm[-1]].round(3).tolist(),
+                                "path_vertices": sm} for sm in pcs.seams],
+                      "history": res.history + pcs.history,
+                      "piece_max_strain_pct": [float(np.abs(strains(g)[1]).max() * 100) for g in pcs.flattenings],
+                      "piece_vertices": [vs.tolist() for vs in pcs.vertex_sets]}
+    elif res.darts:
         ext = float(np.linalg.norm(out.flat.max(0) - out.flat.min(0)))
         for d in res.darts:
-            out.marks += seam_marks(out.flat, res.vertices, res.origin, d, spacing=d.length_mm / 4,
-                                    tick=0.01 * ext)
-        out.notes.append(f"{len(res.darts)} dart(s) cut to keep every edge within the "
-                         f"{limit * 100:g} % stretch limit; seam ticks on the MARK layer")
-    out.seconds += fl.seconds
-    return out, res
+            out.marks += seam_marks(out.flat, res.vertices, res.origin, d, spacing=d.length_mm / 4, tick=0.01 * ext)
+    if record["cuts"]:
+        out.notes.append(f"{len(record['cuts'])} {record['cuts'][0]['kind']}(s) cut to keep every edge within the "
+                         f"{limit * 100:g} % stretch limit ({record['pieces']} piece(s)); seam ticks on MARK")
+    out.seconds = fl.seconds + time.perf_counter() - t0
+    return out, record
 
 
-def darts_report(before: Flattening, after: Flattening, res: DartResult, limit: float) -> dict:
+def _path_length(v: np.ndarray, path: list[int]) -> float:
+    return float(np.linalg.norm(np.diff(v[path], axis=0), axis=1).sum())
+
+
+def _lay_out_pieces(fl: Flattening, pcs) -> Flattening:
+    """All pieces in one flattening: side by side along +x (gap 5 % of the largest), ticks across
+    every seam edge at the same 3D arc length on both pieces it borders."""
+    v0 = fl.vertices
+    verts, faces, flats, loops = [], [], [], []
+    gap = 0.05 * max(float(np.ptp(g.flat, axis=0).max()) for g in pcs.flattenings)
+    x_at, base = 0.0, 0
+    where: dict[int, list[tuple[int, int]]] = {}          # uncut vertex -> (piece, global index)
+    for k, (vs, pf, g) in enumerate(zip(pcs.vertex_sets, pcs.faces, pcs.flattenings)):
+        q = g.flat - g.flat.min(0) + [x_at, 0.0]
+        x_at = float(q[:, 0].max()) + gap
+        verts.append(v0[vs])
+        faces.append(pf + base)
+        flats.append(q)
+        loops.append(q[boundary_loops(pf)[0]])
+        for j, u in enumerate(vs):
+            where.setdefault(int(u), []).append((k, base + j))
+        base += len(vs)
+    v, f, x = np.vstack(verts), np.vstack(faces), np.vstack(flats)
+    energy = Energy.build(v, f, w_angle=DEFAULT_ANGLE_WEIGHT, log_strain=True)
+    piece_of = np.concatenate([np.full(len(vs), k) for k, vs in enumerate(pcs.vertex_sets)])
+    edge_set = {tuple(e) for e in energy.edges.tolist()}
+    marks = []
+    tick = 0.01 * float(np.ptp(x, axis=0).max())
+    for seam in pcs.seams:
+        s3 = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(v0[seam], axis=0), axis=1))])
+        for s in np.linspace(0.0, s3[-1], 6)[1:-1]:
+            i = min(int(np.searchsorted(s3, s, side="right")) - 1, len(seam) - 2)
+            t = (s - s3[i]) / max(s3[i + 1] - s3[i], 1e-12)
+            for ka, ga in where[seam[i]]:
+                for kb, gb in where[seam[i + 1]]:
+                    if ka == kb and tuple(sorted((ga, gb))) in edge_set and piece_of[ga] == ka:
+                        p, d = (1 - t) * x[ga] + t * x[gb], x[gb] - x[ga]
+                        n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
+                        marks.append(np.array([p - 0.5 * tick * n, p + 0.5 * tick * n]))
+    res = SolveResult(x=x, rows=[distortion_row(energy, x, 0)])
+    out = Flattening(v, f, x, energy, res, "pieces", f"{len(pcs.faces)} pieces", loops[0], marks,
+                     _grain_arrow(flats[0], np.array([1.0, 0.0])), weights=fl.weights)
+    out.cuts = loops[1:]
+    return out
+
+
+def cuts_report(before: Flattening, after: Flattening, record: dict, limit: float) -> dict:
     """The cuts and the distortion before and after them, for the report (mm, %)."""
     def figures(g: Flattening) -> dict:
         s = np.abs(g.energy.distance_strain(g.flat)) * 100
         return {"dist_mean_pct": float(s.mean()), "dist_max_pct": float(s.max()),
                 "edges_over_limit": int((s > limit * 100).sum()), "vertices": int(len(g.vertices))}
 
-    v = res.vertices
-    return {"limit_pct": limit * 100, "method": "darts from the boundary (greedy, shortest first)",
-            "pieces": 1, "before": figures(before), "after": figures(after),
+    return {"limit_pct": limit * 100, **{k: v for k, v in record.items() if k not in ("history",)},
+            "before": figures(before), "after": figures(after),
             "within_limit": bool(np.abs(after.energy.distance_strain(after.flat)).max() <= limit),
-            "total_cut_length_mm": float(sum(d.length_mm for d in res.darts)),
-            "cuts": [{"kind": "dart", "length_mm": d.length_mm, "mouth_3d_mm": v[d.path[0]].round(3).tolist(),
-                      "tip_3d_mm": v[d.path[-1]].round(3).tolist(), "path_vertices": d.path}
-                     for d in res.darts],
-            "history": res.history}
+            "total_cut_length_mm": float(sum(c["length_mm"] for c in record["cuts"])),
+            "history": record["history"]}

@@ -84,8 +84,8 @@ def test_60deg_cap_gets_darts_under_a_2pct_limit(tmp_path: Path) -> None:
     assert len(cut) == 1 and cut[0].closed
     assert len(ticks) >= 2 * len(d["cuts"]) and len(ticks) % 2 == 0
     ring = shapely.LinearRing([p[:2] for p in cut[0].get_points()])
-    size = float(np.ptp(np.asarray(ring.coords), axis=0).max())
-    assert max(ring.distance(shapely.Point(t.mean(0))) for t in ticks) < 1e-3 * size   # ticks sit on the cut
+    # ticks sit on the cut edge (within the outline's 0.01 mm simplification tolerance)
+    assert max(ring.distance(shapely.Point(t.mean(0))) for t in ticks) <= 0.01 + 1e-9
 
 
 def test_stretch_limit_from_the_machine_profile(tmp_path: Path) -> None:
@@ -99,3 +99,37 @@ def test_stretch_limit_from_the_machine_profile(tmp_path: Path) -> None:
                  "--machine", str(prof), "--max-darts", "0"]) == 0
     st = json.loads(rep.read_text())["stretch"]
     assert st["limit_pct"] == pytest.approx(0.5) and "darts" not in json.loads(rep.read_text())
+
+
+@pytest.mark.slow
+def test_hemisphere_splits_into_pieces_under_a_2pct_limit(tmp_path: Path, mesh_dir: Path) -> None:
+    src = mesh_dir / "bff_hemisphere.obj"
+    out, flat_obj, rep_path = tmp_path / "h.dxf", tmp_path / "h.obj", tmp_path / "h.json"
+    # the mesh is a unit-diameter hemisphere: a finer outline tolerance than the default 0.01
+    assert main(["flatten", str(src), "-o", str(out), "--report", str(rep_path), "--flat-mesh", str(flat_obj),
+                 "--stretch-limit", "2%", "--tolerance", "1e-5"]) == 0
+    d = json.loads(rep_path.read_text())["darts"]
+    assert d["before"]["dist_max_pct"] > 40                   # a hemisphere: far beyond any sheet's stretch
+    assert d["pieces"] > 1 and all(c["kind"] == "seam" for c in d["cuts"])
+    # re-measure every piece from the flat mesh against the 3D hemisphere
+    m = trimesh.load(str(src), process=False)
+    v3 = np.asarray(m.vertices)
+    origin = np.concatenate([np.asarray(p) for p in d["piece_vertices"]])
+    flat, faces = _flat_obj(flat_obj)
+    assert len(flat) == len(origin)
+    e = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1), axis=0)
+    l3 = np.linalg.norm(v3[origin[e[:, 0]]] - v3[origin[e[:, 1]]], axis=1)
+    l2 = np.linalg.norm(flat[e[:, 0]] - flat[e[:, 1]], axis=1)
+    assert np.abs(l2 / l3 - 1).max() < 0.02 and d["within_limit"]
+    # every 3D triangle is in exactly one piece
+    assert len(faces) == len(m.faces)
+    # the DXF: one closed CUT loop per piece; seam ticks on MARK, each on a piece's edge, in pairs
+    doc = ezdxf.readfile(out)
+    loops = [shapely.LinearRing([p[:2] for p in e.get_points()]) for e in doc.modelspace().query("LWPOLYLINE")
+             if e.dxf.layer == "CUT"]
+    assert len(loops) == d["pieces"]
+    ticks = [np.array([p[:2] for p in e.get_points()]) for e in doc.modelspace().query("LWPOLYLINE")
+             if e.dxf.layer == "MARK" and len(e) == 2]
+    assert len(ticks) >= 2 * len(d["cuts"]) and len(ticks) % 2 == 0
+    for t in ticks:                                           # within the outline simplification tolerance
+        assert min(r.distance(shapely.Point(t.mean(0))) for r in loops) <= 1e-5 + 1e-9
