@@ -1,5 +1,5 @@
-"""Benchmark: darts or seams (pieces) under a 2 % stretch limit (issue 12) on the 60 deg spherical cap (R = 1 m, rim 30 deg
-from the pole) and bff_hemisphere: max / mean distance deformation before and after, darts, cut length,
+"""Benchmark: darts or seams (pieces) under a 2 % stretch limit (issue 12) on the 60 deg spherical cap
+(R = 1 m, rim 30 deg from the pole) and bff_hemisphere: max / mean distance deformation before and after, darts, cut length,
 time. Writes bench/results/flatten_darts.json. Usage: ``bench/flatten_darts.py [LIMIT_PCT]``.
 """
 
@@ -38,8 +38,10 @@ def main() -> int:
             c.pop("path_vertices")
         rows.append({"surface": name, "seconds": secs, **rep})
         b, a = rep["before"], rep["after"]
+        kind = rep["cuts"][0]["kind"] if rep["cuts"] else "cut"
         print(f"{name:30s} max {b['dist_max_pct']:7.3f} -> {a['dist_max_pct']:6.3f} %  mean {b['dist_mean_pct']:6.3f} -> "
-              f"{a['dist_mean_pct']:6.3f} %  {rep['cuts'][0]['kind'] if rep['cuts'] else 'cut'}s {len(rep['cuts']):2d}  pieces {rep['pieces']:2d}  cut {rep['total_cut_length_mm']:9.2f}  "
+              f"{a['dist_mean_pct']:6.3f} %  {kind}s {len(rep['cuts']):2d}  pieces {rep['pieces']:2d}  "
+              f"cut {rep['total_cut_length_mm']:9.2f}  "
               f"within {limit * 100:g} %: {rep['within_limit']}  {secs:6.1f} s", flush=True)
     out = Path(__file__).resolve().parent / "results" / "flatten_darts.json"
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -92,7 +92,8 @@ def main() -> int:
         first, last = fl.solve.rows[0], fl.solve.rows[-1]
         st = stretch_report(fl, 0.02)
         row = {"mesh": path.name, "vertices": len(m.vertices), "faces": len(m.faces), "start": fl.start,
-               "seconds": fl.seconds, "seconds_all": times, "load_average": os.getloadavg()[0], "iterations": last.iteration, "initial": first.as_dict(),
+               "seconds": fl.seconds, "seconds_all": times, "load_average": os.getloadavg()[0],
+               "iterations": last.iteration, "initial": first.as_dict(),
                "final": last.as_dict(), "flipped": last.flipped,
                "edges_over_2pct": st["edges_over"], "edges": st["edges_total"]}
         line = (f"{path.name:20s} {len(m.vertices):6d} v  {fl.seconds:6.2f} s  start {fl.start:18s} "

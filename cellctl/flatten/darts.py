@@ -66,7 +66,8 @@ def _graph(v: np.ndarray, f: np.ndarray, allowed: np.ndarray | None = None) -> s
                           np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n)).tocsr()
 
 
-def cut_mesh(vertices: np.ndarray, faces: np.ndarray, paths: list[list[int]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cut_mesh(vertices: np.ndarray, faces: np.ndarray,
+             paths: list[list[int]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cut a disk mesh along vertex-disjoint paths, each from a boundary vertex into the interior (its
     vertices but the tip are doubled; the faces on the path's left take the copies). Returns
     (vertices, faces, origin) of the cut mesh, ``origin[i]`` the input vertex that vertex i copies."""

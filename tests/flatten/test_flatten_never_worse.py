@@ -51,7 +51,8 @@ def measured(v3: np.ndarray, faces: np.ndarray, flat: np.ndarray, grid: tuple[in
     a3 = _angle(v3, o, a, b)
     f3 = np.column_stack([flat, np.zeros(len(flat))])
     a2 = _angle(f3, o, a, b)
-    cross = ((flat[a] - flat[o])[:, 0] * (flat[b] - flat[o])[:, 1] - (flat[a] - flat[o])[:, 1] * (flat[b] - flat[o])[:, 0])
+    ua, ub = flat[a] - flat[o], flat[b] - flat[o]
+    cross = ua[:, 0] * ub[:, 1] - ua[:, 1] * ub[:, 0]
     a2 = np.where(cross >= 0, a2, -a2)                 # counter-clockwise positive: a fold counts fully
     return float(dist), float((np.abs(a2 - a3) / a3).mean() * 100)
 
