@@ -33,6 +33,9 @@ DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x 
 #: general meshes stop at a 0.1 % energy decrease per step: past it the 15-17k-vertex meshes gain
 #: < 0.05 % of distance deformation per (second-long) step
 MESH_OPTIONS = SolveOptions(ftol=1e-3)
+#: darts are tried while the uncut pattern's maximum strain is at most this multiple of the stretch
+#: limit (the 60 deg cap: 1.8x, 3-4 darts); beyond it the surface is split into pieces directly
+DARTS_REACH = 5.0
 
 
 @dataclass
@@ -278,7 +281,10 @@ def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24, max_pi
     first = lay(fl.vertices, fl.faces) if fl.kind != "mesh" else fl
     v0 = fl.vertices
     t0 = time.perf_counter()
-    res = propose_darts(v0, fl.faces, limit, lay, strains, max_darts=max_darts, first=first)
+    uncut = float(np.abs(strains(first)[1]).max())
+    # darts relieve a few times the limit; far beyond it (a hemisphere: 23x) only seams will do
+    darts = max_darts if uncut <= DARTS_REACH * limit else 0
+    res = propose_darts(v0, fl.faces, limit, lay, strains, max_darts=darts, first=first)
     out: Flattening = res.flattening
     worst = float(np.abs(strains(out)[1]).max())
     record = {"method": "darts from the boundary (greedy, shortest first)", "pieces": 1,
