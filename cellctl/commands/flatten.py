@@ -97,6 +97,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
         parse_percent(args.stretch_limit)
     if args.max_darts < 0:
         raise ConfigError("--max-darts must be >= 0")
+    stretch_limit(args)                           # the profile's [material] too, before any work
     if (args.angle_weight is not None and args.angle_weight < 0) or args.curve_weight < 0:
         raise ConfigError("--angle-weight and --curve-weight must be >= 0")
     if args.max_iter < 0:
@@ -174,9 +175,14 @@ def stretch_limit(args: argparse.Namespace) -> float | None:
     if args.machine:
         from cellctl.profile import load_profile
 
-        value = load_profile(args.machine).material.get("stretch_limit")
+        prof = load_profile(args.machine)
+        value = prof.material.get("stretch_limit")
         if value is not None:
-            return parse_percent(str(value))
+            try:
+                return parse_percent(str(value))
+            except ConfigError as err:
+                raise ConfigError(f"{prof.source}: [material] stretch_limit {value!r}: expected a percentage "
+                                  "between 0 and 100, such as \"2%\"") from err
     return None
 
 

@@ -133,3 +133,14 @@ def test_hemisphere_splits_into_pieces_under_a_2pct_limit(tmp_path: Path, mesh_d
     assert len(ticks) >= 2 * len(d["cuts"]) and len(ticks) % 2 == 0
     for t in ticks:                                           # within the outline simplification tolerance
         assert min(r.distance(shapely.Point(t.mean(0))) for r in loops) <= 1e-5 + 1e-9
+
+
+def test_bad_material_stretch_limit_is_one_line(tmp_path: Path, capsys) -> None:
+    v, f = spherical_cap(1000.0, np.radians(40), 3)
+    write_mesh(tmp_path / "cap.obj", v, f)
+    prof = tmp_path / "machine.toml"
+    prof.write_text('[material]\nstretch_limit = "lots"\n')
+    rc = main(["flatten", str(tmp_path / "cap.obj"), "-o", str(tmp_path / "p.dxf"), "--machine", str(prof)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0 and not (tmp_path / "p.dxf").exists()
+    assert len(err) == 1 and "stretch_limit" in err[0] and "machine.toml" in err[0]
