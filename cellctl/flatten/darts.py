@@ -148,7 +148,8 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
                   strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
                   max_darts: int = 24, first_fraction: float = 0.5, step_fraction: float = 0.2,
                   max_fraction: float = 0.95, first: object = None) -> DartResult:
-    """Greedy darts until the max ``|strain|`` is at most ``limit`` (fraction) or ``max_darts``.
+    """Greedy darts until the max ``|strain|`` is at most ``limit`` (fraction) or ``max_darts``;
+    returns the state with the lowest maximum strain seen.
 
     ``flatten(vertices, faces)`` lays a (cut) mesh flat; ``strain(result)`` returns its edges (E, 2)
     and their signed strains (E,). The uncut mesh is flattened first (or ``first`` given); darts are
@@ -167,9 +168,12 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
     fractions: list[float] = []
     full_paths: list[list[int]] = []
     res = DartResult(v0, f0, np.arange(len(v0)), flattening=flatten(v0, f0) if first is None else first)
+    best, best_worst = res, np.inf
     for _ in range(2 * max_darts):
         edges, eps = strain(res.flattening)
         worst = float(np.abs(eps).max())
+        if worst < best_worst:
+            best, best_worst = res, worst
         if len(res.history) > 6 and worst > 0.95 * min(h["max_strain_pct"] for h in res.history[:-6]) / 100:
             break                                            # stalled: no 5 % gain in six steps
         res.history.append({"darts": len(res.darts), "max_strain_pct": worst * 100,
@@ -211,7 +215,11 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
         vc, fc, oc = cut_mesh(v0, f0, cuts)
         res = DartResult(vc, fc, oc, [Dart([int(i) for i in c], _length(v0, c)) for c in cuts],
                          flatten(vc, fc), res.history)
-    return res
+    else:
+        edges, eps = strain(res.flattening)
+        if float(np.abs(eps).max()) < best_worst:
+            best = res
+    return best
 
 
 def seam_marks(flat: np.ndarray, vertices: np.ndarray, origin: np.ndarray, dart: Dart,
