@@ -74,8 +74,8 @@ class Cutter:
 
 @dataclass(frozen=True)
 class Material:
-    """The sheet the machine cuts. ``kerf`` mm (None: the cutter's), ``stretch_limit`` % (None: not
-    given), ``sheet`` (width, height) mm (None: the work area), ``sheet_origin`` the sheet's front-left
+    """The sheet the machine cuts. ``kerf`` mm (None: the cutter's), ``stretch_limit`` % (a number or
+    ``"2%"`` in TOML; None: not given), ``sheet`` (width, height) mm (None: the work area), ``sheet_origin`` the sheet's front-left
     corner in work coordinates (mm)."""
 
     kerf: float | None = None
@@ -95,9 +95,20 @@ def _material(d: dict[str, Any], source: str) -> Material:
     origin = d.get("sheet_origin", [0.0, 0.0])
     if not (isinstance(origin, list) and len(origin) == 2 and all(isinstance(v, (int, float)) for v in origin)):
         raise ConfigError(f"{source}: material.sheet_origin: expected [x, y] in mm, got {origin!r}")
+    d = dict(d)
+    limit = d.get("stretch_limit")
+    if isinstance(limit, str):                   # "2%" or "2": percent
+        try:
+            d["stretch_limit"] = float(limit.strip().rstrip("%"))
+        except ValueError:
+            raise ConfigError(f"{source}: material.stretch_limit {limit!r}: expected a percentage "
+                              "between 0 and 100, such as \"2%\"") from None
     for key in ("kerf", "stretch_limit"):
         if key in d and (not isinstance(d[key], (int, float)) or d[key] < 0):
             raise ConfigError(f"{source}: material.{key}: expected a number >= 0, got {d[key]!r}")
+    if d.get("stretch_limit") is not None and not d["stretch_limit"] < 100:
+        raise ConfigError(f"{source}: material.stretch_limit {d['stretch_limit']!r}: expected a percentage "
+                          "between 0 and 100, such as \"2%\"")
     return Material(None if "kerf" not in d else float(d["kerf"]),
                     None if "stretch_limit" not in d else float(d["stretch_limit"]),
                     None if sheet is None else (float(sheet[0]), float(sheet[1])),

@@ -31,3 +31,13 @@ def watch(callback: Callback) -> Iterator[None]:
         yield
     finally:
         _CALLBACK.reset(token)
+
+
+@contextlib.contextmanager
+def silenced() -> Iterator[None]:
+    """No :func:`report` reaches the watcher inside the ``with`` block (inner solves of a larger step)."""
+    token = _CALLBACK.set(None)
+    try:
+        yield
+    finally:
+        _CALLBACK.reset(token)

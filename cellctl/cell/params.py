@@ -63,7 +63,8 @@ def _specs() -> dict[str, list[ParamSpec]]:
         ],
         "flatten": [
             ParamSpec("grid", "str", grid, help="B-spline isoparametric grid NxM developed"),
-            ParamSpec("angle_weight", "float", f["angle_weight"], 0.0, 1000.0),
+            ParamSpec("angle_weight", "float", f["angle_weight"] or 0.0, 0.0, 1000.0,
+                      help="angle term weight (0: automatic per surface, never worse than the start)"),
             ParamSpec("curve_weight", "float", f["curve_weight"], 0.0, 1000.0),
             ParamSpec("max_iter", "int", f["max_iter"], 0, 10000, help="energy minimisation iterations"),
             ParamSpec("tolerance", "float", f["tolerance"], 0.0001, 10.0, unit="mm", help="outline simplification"),

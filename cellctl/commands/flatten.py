@@ -7,6 +7,7 @@ failure leaves no half-written file and does not touch existing ones.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -20,7 +21,8 @@ if TYPE_CHECKING:
 # the stage's modules (numpy, scipy, trimesh, ezdxf) are imported in the handler, not here: the CLI
 # imports every command module to build its parser, and `cellctl profile` should not pay for them
 
-#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal)
+#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal);
+#: the angle weight is automatic unless --angle-weight is given, this is the meshes' first weight
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0
 
@@ -60,9 +62,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report", metavar="FLATTEN.json", help="write the Table-2 style report")
     p.add_argument("--map", metavar="DISTORTION.png", help="write the distortion map")
     p.add_argument("--flat-mesh", metavar="FLAT.obj", help="write the flat mesh (same vertex order, z = 0)")
-    p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: report where exceeded")
-    p.add_argument("--angle-weight", type=float, default=DEFAULT_ANGLE_WEIGHT,
-                   help=f"weight of the angular term against the distance term (default {DEFAULT_ANGLE_WEIGHT})")
+    p.add_argument("--stretch-limit", metavar="PCT", help="material stretch limit, e.g. 2%%: where the pattern "
+                   "exceeds it, cut darts until it does not (default: the --machine profile's [material] "
+                   "stretch_limit, if any)")
+    p.add_argument("--max-darts", type=int, default=24, metavar="N",
+                   help="most darts to cut for the stretch limit (default 24; 0 = only report where it is exceeded)")
+    p.add_argument("--machine", metavar="PROFILE.toml", help="machine profile whose [material] gives the stretch limit")
+    p.add_argument("--angle-weight", type=float, default=None,
+                   help="weight of the angular term against the distance term (default: automatic per "
+                        "surface, never worse than the start; the weights used are in the report)")
     p.add_argument("--curve-weight", type=float, default=DEFAULT_CURVE_WEIGHT,
                    help="grids: weight of each curve's turning-angle term (geodesic curvature, rad); "
                         f"default {DEFAULT_CURVE_WEIGHT} = off, e.g. 0.1 (about 1.5x the time)")
@@ -87,7 +95,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
         parse_grid(args.grid)                     # refuse a bad option before any work is done
     if args.stretch_limit:
         parse_percent(args.stretch_limit)
-    if args.angle_weight < 0 or args.curve_weight < 0:
+    if args.max_darts < 0:
+        raise ConfigError("--max-darts must be >= 0")
+    stretch_limit(args)                           # the profile's [material] too, before any work
+    if (args.angle_weight is not None and args.angle_weight < 0) or args.curve_weight < 0:
         raise ConfigError("--angle-weight and --curve-weight must be >= 0")
     if args.max_iter < 0:
         raise ConfigError("--max-iter must be >= 0")
@@ -97,7 +108,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.metrics import DEFINITIONS
-    from cellctl.flatten.pipeline import flatten_mesh, flatten_surface, stretch_report, summary
+    from cellctl.flatten.pipeline import (MESH_OPTIONS, cuts_report, flatten_mesh, flatten_surface, flatten_with_darts,
+                                          stretch_report, summary)
     from cellctl.flatten.solve import SolveOptions
     from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
 
@@ -119,6 +131,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
                              log_strain=args.distance_term == "log", curve_weight=args.curve_weight)
     else:
+        opts = dataclasses.replace(MESH_OPTIONS, max_iter=args.max_iter)
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
                           log_strain=(args.distance_term or "log") == "log")
     report = {
@@ -128,7 +141,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         "grid": list(fl.grid_shape) if fl.grid_shape else None,
         "vertices": int(len(fl.vertices)), "faces": int(len(fl.faces)),
         "edges": int(len(fl.energy.edges)), "angles": int(len(fl.energy.triples)),
-        "angle_weight": args.angle_weight,
+        "angle_weight": fl.weights.get("angle"),
+        "weights": fl.weights,
         "curve_weight": args.curve_weight if fl.kind == "grid" else None,
         "distance_term": "log(l/L)" if fl.energy.log_strain else "(l-L)/L",
         "plate_points_dropped": dropped,
@@ -142,9 +156,29 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         "notes": fl.notes,
         "units": {"length": "mm", "area": "mm^2", "distortion": "%"},
     }
-    if args.stretch_limit:
-        report["stretch"] = stretch_report(fl, parse_percent(args.stretch_limit))
+    limit = stretch_limit(args)
+    if limit is not None:
+        report["stretch"] = stretch_report(fl, limit)
+        if report["stretch"]["exceeded"] and args.max_darts > 0:
+            cut, record = flatten_with_darts(fl, limit, args.max_darts)
+            report["darts"] = cuts_report(fl, cut, record, limit)
+            report["stretch_after_darts"] = stretch_report(cut, limit)
+            report["notes"] = report["notes"] + cut.notes
+            fl = cut
     return fl, report
+
+
+def stretch_limit(args: argparse.Namespace) -> float | None:
+    """The stretch limit (fraction): --stretch-limit, else the --machine profile's [material] stretch_limit."""
+    if args.stretch_limit:
+        return parse_percent(args.stretch_limit)
+    if args.machine:
+        from cellctl.profile import load_profile
+
+        prof = load_profile(args.machine)          # a bad [material] value is one line naming the profile
+        if prof.material.stretch_limit:
+            return prof.material.stretch_limit / 100.0
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -157,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
 
     _check_outputs(args)
     fl, report = compute(args)
-    pattern = Pattern(fl.outline, [], fl.marks, fl.grain)
+    pattern = Pattern(fl.outline, fl.cuts, fl.marks, fl.grain)
     dxf = dxf_text(pattern, args.tolerance)
     png = render_png(fl.vertices, fl.faces, fl.flat) if args.map else None
     atomic_write_text(args.output, dxf)
@@ -172,7 +206,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"{fl.kind} ({fl.start}): {len(fl.vertices)} vertices, {len(fl.faces)} triangles, "
           f"{s['flipped_triangles']} flipped; pattern {s['size_mm'][0]:.1f} x {s['size_mm'][1]:.1f} mm, "
           f"area change {s['area_change_pct']:+.4f} %; {fl.seconds:.2f} s -> {args.output}")
-    st = report.get("stretch")
+    st = report.get("stretch_after_darts") or report.get("stretch")
+    if "darts" in report:
+        d = report["darts"]
+        kind = "darts" if d["pieces"] == 1 else f"seams ({d['pieces']} pieces)"
+        print(f"{kind}: {len(d['cuts'])} cut ({d['total_cut_length_mm']:.1f} mm in all); max distance deformation "
+              f"{d['before']['dist_max_pct']:.3f} % -> {d['after']['dist_max_pct']:.3f} %")
     if st and st["exceeded"]:
         w = st["worst"][0]
         print(f"stretch limit {st['limit_pct']:g} % exceeded on {st['edges_over']} of {st['edges_total']} edges; "

@@ -11,22 +11,32 @@ and moved so its bounding box starts at (0, 0). Lengths mm.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from cellctl.flatten.bspline import fit_bspline
+from cellctl import progress
+from cellctl.flatten.darts import propose_darts, seam_marks, split_to_limit
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
 from cellctl.flatten.grid import IsoGrid
+from cellctl.flatten.metrics import distortion_row
 from cellctl.flatten.solve import SolveOptions, SolveResult, grid_nested_dissection, minimise
 from cellctl.flatten.surface import delaunay_mesh
-from cellctl.flatten.topology import check_disk
+from cellctl.flatten.topology import boundary_loops, check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x the time)
+#: general meshes stop at a 0.1 % energy decrease per step: past it the 15-17k-vertex meshes gain
+#: < 0.05 % of distance deformation per (second-long) step
+MESH_OPTIONS = SolveOptions(ftol=1e-3)
+#: darts are tried while the uncut pattern's maximum strain is at most this multiple of the stretch
+#: limit (the 60 deg cap: 1.8x, 3-4 darts); beyond it the surface is split into pieces directly
+DARTS_REACH = 5.0
 
 
 @dataclass
@@ -48,6 +58,8 @@ class Flattening:
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
     fit: dict = field(default_factory=dict)
+    weights: dict = field(default_factory=dict)
+    cuts: list[np.ndarray] = field(default_factory=list)
 
 
 def _orient(fl: Flattening, direction: np.ndarray) -> None:
@@ -84,7 +96,40 @@ def grid_boundary(shape: tuple[int, int]) -> np.ndarray:
     return np.concatenate([idx[:-1, 0], idx[-1, :-1], idx[:0:-1, -1], idx[0, :0:-1]])
 
 
-def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
+def normalised_angle_weight(energy: Energy, x0: np.ndarray) -> float:
+    """``w_a = sqrt(sum r_d^2 / sum r_a^2)`` at ``x0``: the angle weight that gives both terms the same
+    energy at the start (each term normalised by its start value)."""
+    r = dataclasses.replace(energy, w_dist=1.0, w_angle=1.0, w_turn=0.0).residuals(x0)
+    nd = len(energy.edges)
+    sd, sa = float(np.dot(r[:nd], r[:nd])), float(np.dot(r[nd:], r[nd:]))
+    return float(np.sqrt(sd / sa)) if sa > 0 and sd > 0 else DEFAULT_ANGLE_WEIGHT
+
+
+def minimise_weighted(energy: Energy, x0: np.ndarray, angle_weight: float | None, options: SolveOptions,
+                      ordering: np.ndarray | None = None, rule: str = "total",
+                      first_weight: float | None = None) -> tuple[Energy, SolveResult, dict]:
+    """Minimise ``energy`` from ``x0``. A number ``angle_weight`` is the operator's weight, used as it is.
+    ``None`` (automatic): start from ``first_weight`` (default the normalised weight,
+    :func:`normalised_angle_weight`) and let the solver raise it while the layout is worse than the
+    start by ``rule`` (``"total"``: the Table-2 total; ``"both"``: either mean), see
+    :class:`~cellctl.flatten.solve.SolveOptions`. Returns the energy with the final weight, the
+    result and the weights record for the report."""
+    if angle_weight is not None:
+        e = dataclasses.replace(energy, w_angle=float(angle_weight))
+        return e, minimise(e, x0, options, ordering), {"distance": 1.0, "angle": float(angle_weight),
+                                                       "mode": "operator (--angle-weight)"}
+    w_norm = normalised_angle_weight(energy, x0)
+    w0 = w_norm if first_weight is None else first_weight
+    e = dataclasses.replace(energy, w_angle=w0)
+    res = minimise(e, x0, dataclasses.replace(options, never_worse=rule), ordering)
+    text = {"total": "the Table-2 total", "both": "each of the mean distance and mean angle"}[rule]
+    return dataclasses.replace(e, w_angle=res.angle_weight), res, {
+        "distance": 1.0, "angle": res.angle_weight, "mode": "auto", "first": w0, "normalised": w_norm,
+        "rule": f"{text} at most the start's; the angle weight rises x1.5 per step while it is not",
+        "raises": res.weight_raises, "reverted_to_last_good": res.reverted}
+
+
+def flatten_grid(grid: IsoGrid, angle_weight: float | None = None,
                  options: SolveOptions = SolveOptions(), n_marks: int = 8, log_strain: bool = False,
                  curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
     """Develop an isoparametric grid strip by strip, then minimise the energy: distances, the angles
@@ -93,10 +138,11 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
     t0 = time.perf_counter()
     faces = grid.faces()
     normals = grid.normals()
-    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), w_angle=angle_weight, log_strain=log_strain,
+    energy = Energy.build(grid.vertices, faces, grid.corner_angles(), log_strain=log_strain,
                           turns=grid.curve_turns(), normals=normals.reshape(-1, 3), w_turn=curve_weight)
     x0 = develop_grid(grid, normals)
-    res = minimise(energy, x0, options, grid_nested_dissection(*grid.shape, width=2 if curve_weight > 0 else 1))
+    order = grid_nested_dissection(*grid.shape, width=2 if curve_weight > 0 else 1)
+    energy, res, weights = minimise_weighted(energy, x0, angle_weight, options, order, rule="both")
     nu, nv = grid.shape
     x = res.x
     xg = x.reshape(nu, nv, 2)
@@ -105,23 +151,24 @@ def flatten_grid(grid: IsoGrid, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
     step_j = max(1, (nv - 1) // n_marks)
     marks = [xg[:, j] for j in range(step_j, nv - 1, step_j)] + [xg[i, :] for i in range(step_i, nu - 1, step_i)]
     fl = Flattening(grid.vertices, faces, x, energy, res, "grid", "strip development", x[grid_boundary(grid.shape)],
-                    marks, _grain_arrow(x, u_dir), grid.shape)
+                    marks, _grain_arrow(x, u_dir), grid.shape, weights=weights)
     _orient(fl, u_dir)
     fl.seconds = time.perf_counter() - t0
     return fl
 
 
-def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = DEFAULT_ANGLE_WEIGHT,
-                 options: SolveOptions = SolveOptions(), name: str = "mesh", log_strain: bool = True) -> Flattening:
+def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float | None = None,
+                 options: SolveOptions = MESH_OPTIONS, name: str = "mesh", log_strain: bool = True) -> Flattening:
     """Flatten any disk-topology triangle mesh (vertices (n, 3) mm): free-boundary start + energy
     (by default with the log-strain distance term, see :class:`~cellctl.flatten.energy.Energy`)."""
     t0 = time.perf_counter()
     v = np.asarray(vertices, dtype=float)
     f = np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
-    energy = Energy.build(v, f, w_angle=angle_weight, log_strain=log_strain)
+    energy = Energy.build(v, f, w_angle=DEFAULT_ANGLE_WEIGHT if angle_weight is None else angle_weight,
+                          log_strain=log_strain)
     x0, start = free_boundary_start(v, f, boundary, energy.cost)
-    res = minimise(energy, x0, options)
+    energy, res, weights = minimise_weighted(energy, x0, angle_weight, options, first_weight=DEFAULT_ANGLE_WEIGHT)
     x = res.x
     # grain: the surface's first principal axis, as laid flat (edge directions weighted by alignment)
     axis = np.linalg.svd(v - v.mean(0), full_matrices=False)[2][0]
@@ -131,7 +178,8 @@ def flatten_mesh(vertices: np.ndarray, faces: np.ndarray, angle_weight: float = 
     direction = (d2 * d3[:, None]).sum(0)
     if not np.any(direction):
         direction = np.array([1.0, 0.0])
-    fl = Flattening(v, f, x, energy, res, "mesh", start, x[boundary], [], _grain_arrow(x, direction))
+    fl = Flattening(v, f, x, energy, res, "mesh", start, x[boundary], [], _grain_arrow(x, direction),
+                    weights=weights)
     _orient(fl, direction)
     fl.seconds = time.perf_counter() - t0
     return fl
@@ -160,7 +208,7 @@ def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.n
 
 
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
-                    angle_weight: float = DEFAULT_ANGLE_WEIGHT, options: SolveOptions = SolveOptions(),
+                    angle_weight: float | None = None, options: SolveOptions = SolveOptions(),
                     name: str = "points", log_strain: bool = False,
                     curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
     """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.
@@ -213,3 +261,116 @@ def summary(fl: Flattening) -> dict:
     return {"area_3d_mm2": a3, "area_flat_mm2": a2, "area_change_pct": (a2 - a3) / a3 * 100,
             "outline_length_mm": perim, "flipped_triangles": int(len(fl.energy.flipped(x))),
             "size_mm": (x.max(0) - x.min(0)).round(4).tolist()}
+
+
+def flatten_with_darts(fl: Flattening, limit: float, max_darts: int = 24, max_pieces: int = 32,
+                       angle_weight: float | None = DEFAULT_ANGLE_WEIGHT) -> tuple[Flattening, dict]:
+    """Cut ``fl``'s surface until no edge strains more than ``limit`` (fraction), see
+    :mod:`cellctl.flatten.darts`: greedy darts from the boundary first (one piece); if they do not get
+    there, seams that split it into pieces (recursive bisection), whichever is within the limit with
+    the least cut length, else the lower maximum strain. Each cut mesh or piece is flattened as a
+    general mesh (distance first: ``angle_weight`` 0.05 by default, the limit being on distance).
+    Returns the flattening of the result - for pieces one mesh of all pieces laid side by side (its
+    ``outline`` the first piece's, ``cuts`` the others'), marks the matching seam ticks plus the grain
+    arrow - and the cut record for the report (:func:`cuts_report`)."""
+    def lay(v: np.ndarray, f: np.ndarray) -> Flattening:
+        with progress.silenced():          # trial layouts: their rows are not the pattern's Table 2
+            return flatten_mesh(v, f, angle_weight)
+
+    def strains(g: Flattening) -> tuple[np.ndarray, np.ndarray]:
+        return g.energy.edges, g.energy.distance_strain(g.flat)
+
+    first = lay(fl.vertices, fl.faces) if fl.kind != "mesh" else fl
+    v0 = fl.vertices
+    t0 = time.perf_counter()
+    uncut = float(np.abs(strains(first)[1]).max())
+    # darts relieve a few times the limit; far beyond it (a hemisphere: 23x) only seams will do
+    darts = max_darts if uncut <= DARTS_REACH * limit else 0
+    res = propose_darts(v0, fl.faces, limit, lay, strains, max_darts=darts, first=first)
+    out: Flattening = res.flattening
+    worst = float(np.abs(strains(out)[1]).max())
+    record = {"method": "darts from the boundary (greedy, shortest first)", "pieces": 1,
+              "cuts": [{"kind": "dart", "length_mm": d.length_mm, "mouth_3d_mm": v0[d.path[0]].round(3).tolist(),
+                        "tip_3d_mm": v0[d.path[-1]].round(3).tolist(), "path_vertices": d.path} for d in res.darts],
+              "history": res.history, "piece_max_strain_pct": [worst * 100]}
+    if worst > limit:
+        pcs = split_to_limit(v0, fl.faces, limit, lay, strains, max_pieces=max_pieces, first=first)
+        if pcs.max_strain < worst:
+            out = _lay_out_pieces(fl, pcs)
+            record = {"method": "seams splitting the surface into pieces (recursive bisection)",
+                      "pieces": len(pcs.faces),
+                      "cuts": [{"kind": "seam", "length_mm": _path_length(v0, sm),
+                                "from_3d_mm": v0[sm[0]].round(3).tolist(), "to_3d_mm": v0[sm[-1]].round(3).tolist(),
+                                "path_vertices": sm} for sm in pcs.seams],
+                      "history": res.history + pcs.history,
+                      "piece_max_strain_pct": [float(np.abs(strains(g)[1]).max() * 100) for g in pcs.flattenings],
+                      "piece_vertices": [vs.tolist() for vs in pcs.vertex_sets]}
+    elif res.darts:
+        ext = float(np.linalg.norm(out.flat.max(0) - out.flat.min(0)))
+        for d in res.darts:
+            out.marks += seam_marks(out.flat, res.vertices, res.origin, d, spacing=d.length_mm / 4, tick=0.01 * ext)
+    if record["cuts"]:
+        out.notes.append(f"{len(record['cuts'])} {record['cuts'][0]['kind']}(s) cut to keep every edge within the "
+                         f"{limit * 100:g} % stretch limit ({record['pieces']} piece(s)); seam ticks on MARK")
+    out.seconds = fl.seconds + time.perf_counter() - t0
+    return out, record
+
+
+def _path_length(v: np.ndarray, path: list[int]) -> float:
+    return float(np.linalg.norm(np.diff(v[path], axis=0), axis=1).sum())
+
+
+def _lay_out_pieces(fl: Flattening, pcs) -> Flattening:
+    """All pieces in one flattening: side by side along +x (gap 5 % of the largest), ticks across
+    every seam edge at the same 3D arc length on both pieces it borders."""
+    v0 = fl.vertices
+    verts, faces, flats, loops = [], [], [], []
+    gap = 0.05 * max(float(np.ptp(g.flat, axis=0).max()) for g in pcs.flattenings)
+    x_at, base = 0.0, 0
+    where: dict[int, list[tuple[int, int]]] = {}          # uncut vertex -> (piece, global index)
+    for k, (vs, pf, g) in enumerate(zip(pcs.vertex_sets, pcs.faces, pcs.flattenings)):
+        q = g.flat - g.flat.min(0) + [x_at, 0.0]
+        x_at = float(q[:, 0].max()) + gap
+        verts.append(v0[vs])
+        faces.append(pf + base)
+        flats.append(q)
+        loops.append(q[boundary_loops(pf)[0]])
+        for j, u in enumerate(vs):
+            where.setdefault(int(u), []).append((k, base + j))
+        base += len(vs)
+    v, f, x = np.vstack(verts), np.vstack(faces), np.vstack(flats)
+    energy = Energy.build(v, f, w_angle=DEFAULT_ANGLE_WEIGHT, log_strain=True)
+    piece_of = np.concatenate([np.full(len(vs), k) for k, vs in enumerate(pcs.vertex_sets)])
+    edge_set = {tuple(e) for e in energy.edges.tolist()}
+    marks = []
+    tick = 0.01 * float(np.ptp(x, axis=0).max())
+    for seam in pcs.seams:
+        s3 = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(v0[seam], axis=0), axis=1))])
+        for s in np.linspace(0.0, s3[-1], 6)[1:-1]:
+            i = min(int(np.searchsorted(s3, s, side="right")) - 1, len(seam) - 2)
+            t = (s - s3[i]) / max(s3[i + 1] - s3[i], 1e-12)
+            for ka, ga in where[seam[i]]:
+                for kb, gb in where[seam[i + 1]]:
+                    if ka == kb and tuple(sorted((ga, gb))) in edge_set and piece_of[ga] == ka:
+                        p, d = (1 - t) * x[ga] + t * x[gb], x[gb] - x[ga]
+                        n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
+                        marks.append(np.array([p - 0.5 * tick * n, p + 0.5 * tick * n]))
+    res = SolveResult(x=x, rows=[distortion_row(energy, x, 0)])
+    out = Flattening(v, f, x, energy, res, "pieces", f"{len(pcs.faces)} pieces", loops[0], marks,
+                     _grain_arrow(flats[0], np.array([1.0, 0.0])), weights=fl.weights)
+    out.cuts = loops[1:]
+    return out
+
+
+def cuts_report(before: Flattening, after: Flattening, record: dict, limit: float) -> dict:
+    """The cuts and the distortion before and after them, for the report (mm, %)."""
+    def figures(g: Flattening) -> dict:
+        s = np.abs(g.energy.distance_strain(g.flat)) * 100
+        return {"dist_mean_pct": float(s.mean()), "dist_max_pct": float(s.max()),
+                "edges_over_limit": int((s > limit * 100).sum()), "vertices": int(len(g.vertices))}
+
+    return {"limit_pct": limit * 100, **{k: v for k, v in record.items() if k not in ("history",)},
+            "before": figures(before), "after": figures(after),
+            "within_limit": bool(np.abs(after.energy.distance_strain(after.flat)).max() <= limit),
+            "total_cut_length_mm": float(sum(c["length_mm"] for c in record["cuts"])),
+            "history": record["history"]}

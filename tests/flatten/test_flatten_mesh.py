@@ -27,7 +27,7 @@ def test_real_meshes_flatten_without_folds(mesh_dir: Path, name: str) -> None:
     assert flipped_triangles(fl.flat, m.faces) == 0                # zero flipped triangles, re-measured
     assert all(r.flipped == 0 for r in fl.solve.rows)
     first, last = fl.solve.rows[0], fl.solve.rows[-1]
-    assert last.cost <= first.cost
+    assert last.total <= first.total                               # never worse than the start
     # the strain re-measured from the input mesh's vertices and the layout, edge by edge
     strain = edge_strain_pct(m.vertices, fl.flat, m.faces)
     assert (last.dist_mean, last.dist_max) == pytest.approx((strain.mean(), strain.max()), rel=1e-9)

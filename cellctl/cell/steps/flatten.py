@@ -11,9 +11,11 @@ from cellctl.cell.steps._cli import call
 def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     p = ctx.params
     extra = ["--stretch-limit", f"{p['stretch_limit']}%"] if p["stretch_limit"] > 0 else []
+    if p["angle_weight"] > 0:                     # 0: the solver's automatic weight
+        extra += ["--angle-weight", p["angle_weight"]]
     call("flatten", ctx.job.artefact("reconstruct", "points").parent, "-o", ctx.output("pattern"),
          "--report", ctx.output("report"), "--map", ctx.output("map"), "--flat-mesh", ctx.output("flat_mesh"),
-         "--grid", p["grid"], "--angle-weight", p["angle_weight"], "--curve-weight", p["curve_weight"],
+         "--grid", p["grid"], "--curve-weight", p["curve_weight"],
          "--max-iter", p["max_iter"], "--tolerance", p["tolerance"], "--min-height", p["min_height"], *extra)
     rep = json.loads(ctx.output("report").read_text())
     fin = rep["final"]
