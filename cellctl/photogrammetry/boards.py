@@ -86,9 +86,8 @@ class BoardSpec:
             return obj, ch_corners.reshape(-1, 2).astype(np.float64)
         size = (self.cols, self.rows)
         if self.pattern == "chessboard":
-            ok, corners = cv2.findChessboardCornersSB(gray, size, flags=cv2.CALIB_CB_ACCURACY)
-            if not ok:
-                ok, corners = cv2.findChessboardCornersSB(gray, size, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+            corners, _ = find_chessboard(gray, size, self.object_points())
+            ok = corners is not None
         else:
             flags = cv2.CALIB_CB_SYMMETRIC_GRID if self.pattern == "circles" else cv2.CALIB_CB_ASYMMETRIC_GRID
             ok, corners = cv2.findCirclesGrid(gray, size, flags=flags | cv2.CALIB_CB_CLUSTERING)
@@ -100,6 +99,52 @@ class BoardSpec:
 
     def to_json(self) -> dict:
         return {**asdict(self), "units": "mm"}
+
+
+def grid_fit_rms(img: np.ndarray, obj: np.ndarray) -> float:
+    """RMS px of ``img`` (N, 2) about a smooth map of the board points ``obj`` (N, 3): a homography
+    followed by a cubic correction (the lens's distortion over one board).  Localisation noise
+    and gross corner errors show; perspective and distortion do not."""
+    src = np.asarray(obj, np.float64)[:, :2]
+    dst = np.asarray(img, np.float64).reshape(-1, 2)
+    H, _ = cv2.findHomography(src, dst, 0)
+    if H is None:
+        return float("inf")
+    mapped = cv2.perspectiveTransform(src.reshape(-1, 1, 2), H).reshape(-1, 2)
+    u = (mapped - mapped.mean(axis=0)) / max(float(mapped.std()), 1e-9)
+    x, y = u[:, 0], u[:, 1]
+    basis = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y, x ** 3, x * x * y, x * y * y, y ** 3], axis=1)
+    res = dst - mapped
+    coef, *_ = np.linalg.lstsq(basis, res, rcond=None)
+    return float(np.sqrt(np.mean(np.sum((res - basis @ coef) ** 2, axis=1))))
+
+
+def find_chessboard(gray: np.ndarray, size: tuple[int, int], obj: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """Inner corners (N, 2) px of a chessboard of ``size`` (cols, rows), and which detector gave them.
+
+    Both OpenCV detectors run: ``findChessboardCornersSB`` (accuracy; exhaustive as fallback) and
+    the classic ``findChessboardCorners`` + ``cornerSubPix``, which finds blurred, low-contrast
+    boards the sector-based one misses.  When both succeed the one closer to a smooth board map
+    (:func:`grid_fit_rms`) is taken.  (None, "") when neither finds the board.
+    """
+    found: dict[str, np.ndarray] = {}
+    ok, c = cv2.findChessboardCornersSB(gray, size, flags=cv2.CALIB_CB_ACCURACY)
+    if not ok:
+        ok, c = cv2.findChessboardCornersSB(gray, size, flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+    if ok:
+        found["sb"] = c.reshape(-1, 2).astype(np.float64)
+    ok, c = cv2.findChessboardCorners(gray, size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if ok:
+        pts = c.reshape(-1, 2)
+        square = float(np.median(np.linalg.norm(np.diff(pts.reshape(size[1], size[0], 2), axis=1), axis=2)))
+        win = int(np.clip(square * 0.4, 2, 11))
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+        c = cv2.cornerSubPix(gray, c.astype(np.float32), (win, win), (-1, -1), crit)
+        found["classic"] = c.reshape(-1, 2).astype(np.float64)
+    if not found:
+        return None, ""
+    best = min(found, key=lambda k: grid_fit_rms(found[k], obj))
+    return found[best], best
 
 
 def save_board(spec: BoardSpec, path: str | os.PathLike[str]) -> None:
