@@ -13,7 +13,7 @@ from pathlib import Path
 
 from cellctl.errors import CaptureError, ConfigError
 from cellctl.photogrammetry.boards import PATTERNS, BoardSpec, load_board
-from cellctl.photogrammetry.calibrate import calibrate_views, detect_board_views
+from cellctl.photogrammetry.calibrate import calibrate_views, detect_board_views, refine_circle_views
 from cellctl.photogrammetry.camera_model import save_camera
 from drivers.camera import load_frames
 
@@ -32,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dictionary", help="ChArUco ArUco dictionary (e.g. DICT_5X5_100)")
     p.add_argument("--min-views", type=int, default=4, help="fewest usable views (default 4)")
     p.add_argument("--no-reject", action="store_true", help="keep every view (plain OpenCV calibration)")
+    p.add_argument("--no-refine", action="store_true",
+                   help="circle grids: keep OpenCV's blob centres and ideal board (no rectified re-detection)")
     p.set_defaults(func=run)
 
 
@@ -66,12 +68,18 @@ def run(args: argparse.Namespace) -> int:
         detail = "; ".join(f"{n}: {w}" for n, w in list(failed.items())[:6])
         raise CaptureError(f"{folder}: only {len(views)} of {len(frames)} frames show the {spec.pattern} board "
                            f"(need {args.min_views}); {detail}")
-    result = calibrate_views(views, sizes.pop(), min_views=args.min_views, reject=not args.no_reject)
+    image_size = sizes.pop()
+    result = calibrate_views(views, image_size, min_views=args.min_views, reject=not args.no_reject)
     for name, why in result.rejected.items():
         log.warning("calibration view %s rejected: %s", name, why)
-    save_camera(result.camera, args.output, extra={
-        "board": spec.to_json(), "views_used": result.used, "views_rejected": result.rejected,
-        "views_without_board": failed})
+    extra = {"board": spec.to_json(), "views_used": result.used, "views_rejected": result.rejected,
+             "views_without_board": failed}
+    if spec.pattern in ("circles", "acircles") and not args.no_refine:
+        result, extra["refinement"] = refine_circle_views(result, views, {f.name: f.image for f in frames}, spec,
+                                                          image_size)
+        log.info("circle centres refined: rms %.4f px (OpenCV %.4f px)", result.camera.rms_px,
+                 extra["refinement"]["opencv_rms_px"])
+    save_camera(result.camera, args.output, extra=extra)
     cam = result.camera
     print(f"calibrated {len(result.used)} views ({len(result.rejected)} rejected, {len(failed)} without board): "
           f"rms {cam.rms_px:.4f} px, fx {cam.fx:.2f} fy {cam.fy:.2f} cx {cam.cx:.2f} cy {cam.cy:.2f} -> {args.output}")

@@ -54,7 +54,7 @@ def opencv_calibration(obj: np.ndarray, imgs: list[np.ndarray], image_size: tupl
 
 def refine_calibration(grays: list[np.ndarray], obj: np.ndarray, imgs: list[np.ndarray],
                        image_size: tuple[int, int], fixed: tuple[int, int, int], release: bool = True,
-                       rounds: int = 8, tol_px: float = 2e-3,
+                       rounds: int = 6, tol_px: float = 5e-3,
                        params: RefineParams = RefineParams()) -> RefinedCalibration:
     """Refine a full-grid calibration: grey images, nominal board ``obj`` (N, 3) mm, detections per view (N, 2) px.
 

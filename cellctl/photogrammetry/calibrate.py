@@ -95,3 +95,37 @@ def calibrate_views(views: list[BoardView], image_size: tuple[int, int], flags: 
         current.pop(worst)
     cam.per_view_errors = {v.name: float(e) for v, e in zip(current, errs)}
     return Calibration(cam, [v.name for v in current], rejected, rvecs, tvecs)
+
+
+def refine_circle_views(cal: Calibration, views: list[BoardView], grays: dict[str, np.ndarray], spec: BoardSpec,
+                        image_size: tuple[int, int]) -> tuple[Calibration, dict]:
+    """Refine a circle-grid calibration (:mod:`calib_refine`): perspective-correct centres re-located in
+    each view rectified to the board, and (when every view labels the dots alike) the board released.
+
+    ``cal`` is OpenCV's calibration of ``views``; only its used views are refined.  Returns the
+    refined calibration (its ``rms_px`` is the refined model's error against the refined points,
+    original pixels) and a summary for ``camera.json``.
+    """
+    from cellctl.photogrammetry.calib_refine import refine_calibration
+    from cellctl.photogrammetry.circle_refine import canonical_labelling
+
+    used = [v for v in views if v.name in set(cal.used)]
+    imgs = [v.img for v in used]
+    gray = [grays[v.name] for v in used]
+    if spec.pattern == "acircles":
+        release = True                                         # the asymmetric grid has one labelling
+    else:
+        relabelled = canonical_labelling(gray, imgs, spec.rows, spec.cols)
+        release = relabelled is not None                       # a symmetric grid needs its marked dot
+        imgs = relabelled if release else imgs
+    obj = spec.object_points()
+    fixed = (0, spec.cols - 1, len(obj) - 1)
+    ref = refine_calibration(gray, obj, imgs, image_size, fixed, release=release)
+    cam = CameraModel(ref.K, ref.dist, image_size, ref.rms_px)
+    cam.per_view_errors = {v.name: e for v, e in zip(used, ref.per_view_px)}
+    info = {"method": "rectified re-detection (Datta et al. 2009)" + (", board released" if release else ""),
+            "opencv_rms_px": cal.camera.rms_px, "rounds": ref.rounds, "board_released": release,
+            "centres_refined": ref.n_refined, "centres": len(obj) * len(used),
+            "board_points_mm": ref.board.tolist(),
+            "board_max_deviation_mm": float(np.abs(ref.board - obj).max())}
+    return Calibration(cam, [v.name for v in used], dict(cal.rejected), ref.rvecs, ref.tvecs), info

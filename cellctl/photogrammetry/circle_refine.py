@@ -161,3 +161,57 @@ def refine_view(gray: np.ndarray, cam: CameraModel, rvec, tvec, obj: np.ndarray,
     ok &= inside
     uv[~ok] = np.asarray(img, float)[~ok]
     return uv, ok
+
+
+def blob_areas(gray: np.ndarray, img: np.ndarray, pitch_px: float) -> np.ndarray:
+    """Dark area px^2 of the blob at each image point (N, 2) of a circle grid (locally thresholded)."""
+    g = cv2.normalize(np.asarray(gray, np.float32), None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    block = int(max(2 * pitch_px, 3)) | 1
+    dark = cv2.adaptiveThreshold(g, 1, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY_INV, block, 0)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    p = np.clip(np.round(img).astype(int), 0, [g.shape[1] - 1, g.shape[0] - 1])
+    lab = labels[p[:, 1], p[:, 0]]
+    return np.where(lab > 0, stats[lab, cv2.CC_STAT_AREA], 0).astype(float)
+
+
+def grid_symmetries(rows: int, cols: int) -> list[np.ndarray]:
+    """Index permutations of a symmetric rows x cols grid (row-major) that map the lattice onto itself."""
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    out = [idx, idx[::-1, ::-1], idx[::-1, :], idx[:, ::-1]]
+    if rows == cols:
+        out += [idx.T, idx.T[::-1, ::-1], idx.T[::-1, :], idx.T[:, ::-1]]
+    return [o.ravel() for o in out]
+
+
+def canonical_labelling(grays: list[np.ndarray], imgs: list[np.ndarray], rows: int, cols: int) -> list[np.ndarray] | None:
+    """The views' points of a symmetric circle grid relabelled so that one physical dot has one index in every view.
+
+    Needs one marked dot (larger than the rest, as the ROS-Industrial boards have): each view is
+    relabelled by the lattice symmetry that puts it where the first view has it and keeps the
+    first view's handedness.  None when no unique marked dot is seen in every view.
+    """
+    pitch = [float(np.median(np.linalg.norm(np.diff(p.reshape(rows, cols, 2), axis=1), axis=2))) for p in imgs]
+    marks = []
+    for g, p, s in zip(grays, imgs, pitch):
+        area = blob_areas(g, p, s)
+        med = float(np.median(area))
+        big = np.flatnonzero(area > 2.0 * med)
+        if med <= 0 or len(big) != 1:
+            return None
+        marks.append(int(big[0]))
+
+    def hand(p: np.ndarray) -> float:
+        a, b = p[1] - p[0], p[cols] - p[0]
+        return float(np.sign(a[0] * b[1] - a[1] * b[0]))
+
+    ref_mark, ref_hand = marks[0], hand(imgs[0])
+    out = []
+    for p, m in zip(imgs, marks):
+        for perm in grid_symmetries(rows, cols):
+            q = p[perm]
+            if perm[ref_mark] == m and hand(q) == ref_hand:
+                out.append(q)
+                break
+        else:
+            return None
+    return out
