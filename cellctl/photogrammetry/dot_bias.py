@@ -23,42 +23,48 @@ import cv2
 import numpy as np
 
 
-def local_surfaces(points: np.ndarray, reach: float = 1.7) -> np.ndarray:
+def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3) -> np.ndarray:
     """Per point the local height field's derivatives (n, 5): z_x, z_y, z_xx, z_xy, z_yy (mm^-1 for the last three).
 
-    A quadric z(x, y) is fitted to the neighbours within ``reach`` times the median nearest-dot
-    spacing (a plane where fewer than 7 are near, flat where fewer than 3), neighbours far off the
-    fit (another surface across an edge) dropped once.
+    Among the neighbours within ``reach`` times the median nearest-dot spacing, the plane through
+    the point and two neighbours that most others lie on picks the point's
+    own surface (within ``tol`` pitches; across an edge the others are on another one); a quadric z(x, y) is then fitted
+    to those neighbours (plane and one curvature when 3 to 5, the plane when fewer).  Flat where fewer than 2 neighbours agree.
     """
     p = np.asarray(points, float)
     n = len(p)
     out = np.zeros((n, 5))
-    if n < 4:
+    if n < 3:
         return out
     d = np.linalg.norm(p[:, None, :2] - p[None, :, :2], axis=2)
     np.fill_diagonal(d, np.inf)
     pitch = float(np.median(d.min(axis=1)))
+    tol_mm = tol * pitch
     for i in range(n):
         nb = np.flatnonzero(d[i] < reach * pitch)
-        for _ in range(2):
-            if len(nb) < 3:
-                break
-            dx, dy = p[nb, 0] - p[i, 0], p[nb, 1] - p[i, 1]
-            dz = p[nb, 2] - p[i, 2]
-            if len(nb) >= 7:
-                a = np.c_[dx, dy, 0.5 * dx * dx, dx * dy, 0.5 * dy * dy]
-            else:
-                a = np.c_[dx, dy]
-            coef, *_ = np.linalg.lstsq(a, dz, rcond=None)
-            res = np.abs(a @ coef - dz)
-            keep = res < max(3.0 * float(np.median(res)), 0.05)
-            if keep.all():
-                break
-            nb = nb[keep]
+        if len(nb) < 2:
+            continue
+        rel = p[nb] - p[i]
+        ja, jb = np.triu_indices(len(nb), 1)
+        nrm = np.cross(rel[ja], rel[jb])
+        ok = np.abs(nrm[:, 2]) > 1e-9
+        if not ok.any():
+            continue
+        nrm = nrm[ok] / np.linalg.norm(nrm[ok], axis=1, keepdims=True)
+        support = (np.abs(rel @ nrm.T) < tol_mm).sum(axis=0)
+        best = nrm[int(np.argmax(support))]
+        inl = np.abs(rel @ best) < tol_mm
+        dx, dy, dz = rel[inl, 0], rel[inl, 1], rel[inl, 2]
+        if inl.sum() >= 6:
+            a = np.c_[dx, dy, 0.5 * dx * dx, dx * dy, 0.5 * dy * dy]
+        elif inl.sum() >= 3:                                   # plane and one (isotropic) curvature
+            a = np.c_[dx, dy, 0.5 * (dx * dx + dy * dy)]
         else:
-            pass
-        if len(nb) >= 3:
-            out[i, :len(coef)] = coef
+            a = np.c_[dx, dy]
+        coef, *_ = np.linalg.lstsq(a, dz, rcond=None)
+        if len(coef) == 3:
+            coef = np.r_[coef[:2], coef[2], 0.0, coef[2]]
+        out[i, :len(coef)] = coef
     return out
 
 

@@ -47,7 +47,8 @@ class ReconSettings:
     residual px; sigma_dot_px / sigma_control_px: starting precisions of the observations
     (re-estimated from the residuals); keep_fraction: a point is dropped when outlier rejection
     leaves fewer than this fraction of its observations (a dot cut by an edge or partly hidden);
-    match: dot-matching tolerances."""
+    match: dot-matching tolerances; dot_radius_mm: radius of the projected dots (a disc in the plate's
+    x, y), for the perspective correction of their centroids (:mod:`dot_bias`; 0 = none)."""
 
     min_markers: int = 4
     min_views: int = 3
@@ -59,6 +60,7 @@ class ReconSettings:
     rounds: int = 6
     keep_fraction: float = 0.6
     match: MatchSettings = MatchSettings()
+    dot_radius_mm: float = 0.0
 
 
 @dataclass
@@ -140,6 +142,11 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     dot_uv = np.array([views[v].uv[k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())]).reshape(-1, 2)
     t2 = time.perf_counter()
     result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s, stats)
+    if s.dot_radius_mm > 0:
+        # perspective-correct centres: take off each centroid's predicted offset, adjust again
+        dot_uv = dot_uv - _centroid_offsets(result, tracks, s.dot_radius_mm)
+        result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
+                                                         stats)
     stats["adjust_s"] = time.perf_counter() - t2
     n = tracks.n_points
     counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
@@ -159,6 +166,17 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
                  intrinsics=result.intrinsics, obs_view=tracks.obs_view[keep_dot][in_good],
                  obs_point=remap[kept_pt[in_good]], residuals=dot_res[in_good], control_view=cv_a[keep_ctrl],
                  control_residuals=ctrl_res, excluded=excluded, stats=stats)
+
+
+def _centroid_offsets(result: BAResult, tracks: Tracks, radius_mm: float) -> np.ndarray:
+    """Predicted image centroid minus image of the centre (N, 2) px of every dot observation."""
+    from cellctl.photogrammetry.dot_bias import centroid_offsets, local_surfaces
+
+    pts = result.points[:tracks.n_points]
+    f = result.intrinsics
+    K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
+    return centroid_offsets(pts, local_surfaces(pts), radius_mm, result.cams[:, :3], result.cams[:, 3:], K,
+                            np.asarray(f[4:9]), tracks.obs_view, tracks.obs_point)
 
 
 def _rodrigues(rvec: np.ndarray) -> np.ndarray:
