@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
                  extra["refinement"]["opencv_rms_px"])
     save_camera(result.camera, args.output, extra=extra)
     cam = result.camera
+    vs = f" (OpenCV {extra['refinement']['opencv_rms_px']:.4f} px)" if "refinement" in extra else ""
     print(f"calibrated {len(result.used)} views ({len(result.rejected)} rejected, {len(failed)} without board): "
-          f"rms {cam.rms_px:.4f} px, fx {cam.fx:.2f} fy {cam.fy:.2f} cx {cam.cx:.2f} cy {cam.cy:.2f} -> {args.output}")
+          f"rms {cam.rms_px:.4f} px{vs}, fx {cam.fx:.2f} fy {cam.fy:.2f} cx {cam.cx:.2f} cy {cam.cy:.2f} -> {args.output}")
     return 0

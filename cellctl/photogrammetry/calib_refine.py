@@ -98,15 +98,15 @@ def relocate_view(gray: np.ndarray, board: np.ndarray, img: np.ndarray, K: np.nd
 
 
 def held_out_error(grays, obj, imgs, image_size, fixed, method: str = "refined", release: bool = True,
-                   params: RefineParams = RefineParams()) -> list[float]:
-    """Leave-one-view-out reprojection RMS px per view.
+                   params: RefineParams = RefineParams(), views: list[int] | None = None) -> list[float]:
+    """Leave-one-view-out reprojection RMS px per view (of ``views``, default all).
 
     ``method`` "opencv": ``cv2.calibrateCamera`` on the other views' detections, the held-out
     view's pose fitted to its own detections; "refined": :func:`refine_calibration` on the
     others, the held-out view's centres re-located with that model (:func:`relocate_view`).
     """
     out = []
-    for k in range(len(imgs)):
+    for k in (range(len(imgs)) if views is None else views):
         keep = [i for i in range(len(imgs)) if i != k]
         if method == "opencv":
             _, K, dist, _, _ = opencv_calibration(obj, [imgs[i] for i in keep], image_size)

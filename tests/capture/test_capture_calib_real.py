@@ -65,7 +65,8 @@ def test_calibrate_beats_opencv_on_real_photos(name: str, tmp_path, capsys) -> N
 
 @pytest.mark.slow
 def test_held_out_error_lower_than_opencv() -> None:
-    """Leave one view out (asymmetric set, 10 views): fit only the left-out view's pose; ours predicts it better."""
+    """Leave one view out (asymmetric set, 10 views; 4 of them held out in turn, to keep the test short; the
+    benchmark holds out every view of both sets): fit only the left-out view's pose; ours predicts it better."""
     pattern, rows, cols, spacing, flags = SETS["abhijit_acircles4x11"]
     spec = BoardSpec(pattern, rows, cols, spacing)
     imgs = _images("abhijit_acircles4x11")
@@ -73,8 +74,9 @@ def test_held_out_error_lower_than_opencv() -> None:
     pts = [cv2.findCirclesGrid(g, (cols, rows), flags=flags)[1].reshape(-1, 2).astype(float) for g in grays]
     obj = spec.object_points()
     fixed = (0, cols - 1, len(obj) - 1)
-    theirs = held_out_error(None, obj, pts, (640, 480), fixed, "opencv")
-    ours = held_out_error(grays, obj, pts, (640, 480), fixed, "refined")
+    views = [0, 3, 6, 9]
+    theirs = held_out_error(None, obj, pts, (640, 480), fixed, "opencv", views=views)
+    ours = held_out_error(grays, obj, pts, (640, 480), fixed, "refined", views=views)
     rms = lambda v: float(np.sqrt(np.mean(np.square(v))))  # noqa: E731
     print(f"held-out RMS: ours {rms(ours):.4f} px, OpenCV {rms(theirs):.4f} px", file=sys.stderr)
     assert rms(ours) < rms(theirs)
