@@ -29,7 +29,7 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3) -> 
     Among the neighbours within ``reach`` times the median nearest-dot spacing, the plane through
     the point and two neighbours that most others lie on picks the point's
     own surface (within ``tol`` pitches; across an edge the others are on another one); a quadric z(x, y) is then fitted
-    to those neighbours (plane and one curvature when 3 to 5, the plane when fewer).  Flat where fewer than 2 neighbours agree.
+    to those neighbours (the plane when fewer than 6).  Flat where fewer than 2 neighbours agree.
     """
     p = np.asarray(points, float)
     n = len(p)
@@ -57,13 +57,9 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3) -> 
         dx, dy, dz = rel[inl, 0], rel[inl, 1], rel[inl, 2]
         if inl.sum() >= 6:
             a = np.c_[dx, dy, 0.5 * dx * dx, dx * dy, 0.5 * dy * dy]
-        elif inl.sum() >= 3:                                   # plane and one (isotropic) curvature
-            a = np.c_[dx, dy, 0.5 * (dx * dx + dy * dy)]
         else:
             a = np.c_[dx, dy]
         coef, *_ = np.linalg.lstsq(a, dz, rcond=None)
-        if len(coef) == 3:
-            coef = np.r_[coef[:2], coef[2], 0.0, coef[2]]
         out[i, :len(coef)] = coef
     return out
 
