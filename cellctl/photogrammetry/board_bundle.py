@@ -84,8 +84,9 @@ def _adjust(board: np.ndarray, imgs: list[np.ndarray], K: np.ndarray, dist: np.n
            tol: float = 1e-10) -> BundleResult:
     """Refine intrinsics, poses and (``release``) the board points from image points ``imgs`` (views x (N, 2)).
 
-    ``board`` (N, 3) mm is the nominal board; ``fixed`` the indices held (default: 0, the end of
-    the first row is not known here, so the caller passes it; else 0, N//2 and N-1).
+    ``board`` (N, 3) mm: the nominal board, also the start of the released points; ``fixed``: the
+    three points held at ``board`` (the datum; default 0, N // 2, N - 1; calibration passes the
+    first point, the end of the first row and the last point).
     """
     board = np.asarray(board, float)
     npt = len(board)

@@ -101,8 +101,9 @@ def _dot_radii(rect: np.ndarray, guess: np.ndarray, pitch_px: float) -> np.ndarr
 def dot_centres(rect: np.ndarray, guess: np.ndarray, pitch_px: float, rounds: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Centres (N, 2) px of the dark dots of the rectified image near ``guess`` (N, 2), and their radii px.
 
-    Each dot's radius comes from its dark area (its connected component, locally thresholded); its window is the radius plus 40 % of the gap to the neighbours, the background a
-    least-squares plane on the ring out to 80 % of the gap.  The centre is the darkness-weighted
+    Each dot's radius comes from its dark area (its connected component, locally thresholded);
+    its window is the radius plus 40 % of the clear gap to the nearest neighbour's ink, the
+    background a least-squares plane on the ring out to 80 % of that gap.  The centre is the darkness-weighted
     centroid within the window (soft edge, so the window moves continuously), recentred ``rounds`` times.
     """
     radius = _dot_radii(rect, guess, pitch_px)
