@@ -97,10 +97,14 @@ def calibrate_views(views: list[BoardView], image_size: tuple[int, int], flags: 
     return Calibration(cam, [v.name for v in current], rejected, rvecs, tvecs)
 
 
+RELEASE_MIN_VIEWS = 10   # fewer cannot tell board errors from intrinsics (6 Kinect views: fx 683 px released, 615 not)
+
+
 def refine_circle_views(cal: Calibration, views: list[BoardView], grays: dict[str, np.ndarray], spec: BoardSpec,
                         image_size: tuple[int, int]) -> tuple[Calibration, dict]:
     """Refine a circle-grid calibration (:mod:`calib_refine`): perspective-correct centres re-located in
-    each view rectified to the board, and (when every view labels the dots alike) the board released.
+    each view rectified to the board, and (when every view labels the dots alike and at least
+    ``RELEASE_MIN_VIEWS`` views are used) the board released.
 
     ``cal`` is OpenCV's calibration of ``views``; only its used views are refined.  Returns the
     refined calibration (its ``rms_px`` is the refined model's error against the refined points,
@@ -119,6 +123,7 @@ def refine_circle_views(cal: Calibration, views: list[BoardView], grays: dict[st
         release = relabelled is not None                       # a symmetric grid needs its marked dot
         imgs = relabelled if release else imgs
     obj = spec.object_points()
+    release = release and len(used) >= RELEASE_MIN_VIEWS
     fixed = (0, spec.cols - 1, len(obj) - 1)
     ref = refine_calibration(gray, obj, imgs, image_size, fixed, release=release)
     cam = CameraModel(ref.K, ref.dist, image_size, ref.rms_px)
