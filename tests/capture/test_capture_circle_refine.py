@@ -56,7 +56,7 @@ def test_dot_offset_model_matches_a_ray_cast_raster() -> None:
         model = centroid_offsets(c[None], np.array([[a, b, 0, 0, 0]]), 2.5, [rv], [t], K, np.zeros(5),
                                  np.array([0]), np.array([0]))[0]
         uc = cv2.projectPoints(c[None], rv, t, K, np.zeros(5))[0].ravel()
-        g = np.arange(-15, 15, 0.01)
+        g = np.arange(-15, 15, 0.02)
         U, V = np.meshgrid(uc[0] + g, uc[1] + g)
         dirs = R.T @ (np.linalg.inv(K) @ np.vstack([U.ravel(), V.ravel(), np.ones(U.size)]))
         n = np.array([a, b, -1.0])
