@@ -19,6 +19,7 @@ import numpy as np
 from cellctl.errors import CaptureError, GeometryError
 from cellctl.photogrammetry.ba import BAProblem, BAResult
 from cellctl.photogrammetry.camera_model import CameraModel
+from cellctl.photogrammetry.dot_bias import centroid_offsets, local_surfaces
 from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
@@ -170,8 +171,6 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
 
 def _centroid_offsets(result: BAResult, tracks: Tracks, radius_mm: float) -> np.ndarray:
     """Predicted image centroid minus image of the centre (N, 2) px of every dot observation."""
-    from cellctl.photogrammetry.dot_bias import centroid_offsets, local_surfaces
-
     pts = result.points[:tracks.n_points]
     f = result.intrinsics
     K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
