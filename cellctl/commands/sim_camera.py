@@ -27,8 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (poses, noise, blobs)")
     p.add_argument("--spurious", type=float, default=0.0, help="spurious blobs as a fraction of the dots, e.g. 0.1")
     p.add_argument("--resolution", type=_resolution, default=(3072, 2048), help="WxH px (default 3072x2048)")
-    p.add_argument("--dot-pitch", type=float, default=50.0, help="projected dot grid pitch, mm (default 50)")
-    p.add_argument("--dot-radius", type=float, default=2.5, help="projected dot radius, mm (default 2.5)")
+    p.add_argument("--dot-pitch", type=float, help="projected dot grid pitch, mm (default: dense, 6 mm at "
+                   "3072 px wide, coarser in proportion for smaller frames)")
+    p.add_argument("--dot-radius", type=float, help="projected dot radius, mm (default: pitch / 4.6, at most 2.5)")
     p.add_argument("--calib-views", type=int, default=12, help="calibration board frames (0: none; default 12)")
     p.add_argument("--calib-pattern", default="charuco", choices=("charuco", "chessboard", "circles", "acircles"))
     p.add_argument("--format", dest="fmt", default="png", choices=("png", "jpg"))
@@ -56,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--views {args.views}: give 1..500")
     if not 0.0 <= args.spurious <= 1.0:
         raise ConfigError(f"--spurious {args.spurious}: give a fraction 0..1")
+    from simulators.camera.simulator import dense_dot_grid
+
+    pitch, radius = dense_dot_grid(args.resolution, args.dot_pitch)
+    args.dot_pitch, args.dot_radius = pitch, args.dot_radius if args.dot_radius is not None else radius
     if args.dot_pitch <= 4 * args.dot_radius or args.dot_radius <= 0:
         raise ConfigError(f"--dot-pitch {args.dot_pitch} mm must exceed 4x --dot-radius {args.dot_radius} mm")
     _clear_previous(Path(args.output), args.overwrite)

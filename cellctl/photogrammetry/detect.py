@@ -172,20 +172,20 @@ def _plane_background(patch: np.ndarray, ring: np.ndarray, noise: float) -> np.n
     levels) of the current model, so a neighbouring edge or another surface in part of the ring does
     not tilt the plane.
     """
-    h, w = patch.shape
-    yy, xx = np.mgrid[0:h, 0:w]
-    vals = patch[ring]
-    med = float(np.median(vals))
-    model = np.full(patch.shape, med)
+    ry, rx = np.nonzero(ring)
+    vals = patch[ry, rx]
+    coef = np.array([float(np.median(vals)), 0.0, 0.0])
+    design = np.stack([np.ones(len(vals)), rx, ry], axis=1).astype(float)
+    res = vals - coef[0]
     for _ in range(3):
-        res = patch - model
-        sel = ring & (np.abs(res) < max(4.0 * noise, 1.5))
+        sel = np.abs(res) < max(4.0 * noise, 1.5)
         if sel.sum() < 12:
             break
-        a = np.stack([np.ones(sel.sum()), xx[sel], yy[sel]], axis=1)
-        coef, *_ = np.linalg.lstsq(a, patch[sel], rcond=None)
-        model = coef[0] + coef[1] * xx + coef[2] * yy
-    return model
+        a = design[sel]
+        coef = np.linalg.solve(a.T @ a, a.T @ vals[sel])   # 3x3 normal equations (well conditioned)
+        res = vals - design @ coef
+    h, w = patch.shape
+    return coef[0] + coef[1] * np.arange(w)[None, :] + coef[2] * np.arange(h)[:, None]
 
 
 def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
@@ -267,7 +267,10 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     outer = cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))).astype(bool)
     ring = outer & ~cv2.dilate(core.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     others = (labels > 0) & ~comp
-    ring &= ~cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    near_others = cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    # (pixels at another blob are kept out of the centroid too: on a dense grid seen obliquely a
+    # neighbour's light reaches into the spot's support)
+    ring &= ~near_others
     if ring.sum() < 12:
         return None
     bg = _plane_background(patch, ring, noise)
@@ -278,7 +281,7 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     # the weighting support comes from the background-subtracted spot itself (symmetric for a
     # symmetric spot), not from the top-hat, which can reach towards a nearby darker surface
     spot = cv2.dilate((core & (sig > 0.12 * peak)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    wgt = np.where(spot & core, np.clip(sig, 0.0, None), 0.0)
+    wgt = np.where(spot & core & ~near_others, np.clip(sig, 0.0, None), 0.0)   # not a neighbour's light
     total = wgt.sum()
     yy, xx = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
     cx = float((wgt * xx).sum() / total)

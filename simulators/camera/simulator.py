@@ -46,6 +46,23 @@ class SimSettings:
     fmt: str = "png"
 
 
+#: the operator's default projection at the reference resolution: a dense grid (pitch mm, dot radius mm)
+#: so the surface between the dots is measured, not guessed (50 mm left ~0.3 mm of ripple in the model)
+DENSE_PITCH_MM = 6.0
+DENSE_RADIUS_MM = 1.3
+REFERENCE_WIDTH_PX = 3072
+
+
+def dense_dot_grid(resolution: tuple[int, int], pitch: float | None = None) -> tuple[float, float]:
+    """Default projected grid (pitch, radius) mm for a camera of ``resolution`` (w, h) px: 6 mm / 1.3 mm
+    dots at 3072 px wide (a dot ~7 px across at 1 m), coarser in proportion for smaller frames so
+    a dot stays resolvable (at most 50 mm / 2.5 mm). With ``pitch`` given, only the radius is chosen
+    (pitch / 4.6, at most 2.5 mm)."""
+    if pitch is None:
+        pitch = float(np.clip(DENSE_PITCH_MM * REFERENCE_WIDTH_PX / resolution[0], DENSE_PITCH_MM, 50.0))
+    return pitch, min(2.5, pitch * DENSE_RADIUS_MM / DENSE_PITCH_MM)
+
+
 def encode(image: np.ndarray, fmt: str) -> bytes:
     """PNG (fast compression) or JPEG quality 97 bytes of ``image``."""
     if fmt == "jpg":

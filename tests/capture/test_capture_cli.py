@@ -93,7 +93,7 @@ def test_calibrate_corrupt_frame_warns_and_names_it(tmp_path, capsys, saddle_ses
 @pytest.mark.parametrize("argv,needle", [
     (["--views", "0"], "--views 0"),
     (["--spurious", "2"], "--spurious 2"),
-    (["--dot-pitch", "5"], "--dot-pitch 5"),
+    (["--dot-pitch", "5", "--dot-radius", "2.5"], "--dot-pitch 5"),
 ])
 def test_sim_camera_bad_options(tmp_path, capsys, argv, needle) -> None:
     rc = main(["sim", "camera", *argv, "-o", str(tmp_path / "x")])
