@@ -73,7 +73,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--min-height", type=float, default=0.5, metavar="MM",
                    help="point clouds: drop points below this z (base-plate frame, mm) as plate dots (0.5)")
     p.add_argument("--keep-plate", action="store_true", help="point clouds: keep the points on the plate")
+    p.add_argument("--min-views", type=int, default=None, metavar="N",
+                   help="reconstructed points: leave out those seen in fewer than N views (default 5; 0 keeps all)")
+    p.add_argument("--outline", metavar="OUTLINE.json",
+                   help="point clouds: the part's outline in base-plate x, y (mm; JSON [[x, y], ...] or "
+                        "{\"outline\": [...]}, or CSV x,y lines); the surface is continued to it and it is the cut outline")
     p.set_defaults(func=run)
+
+
+def read_outline(path: str) -> "np.ndarray":
+    """The operator's part outline (k, 2) mm from a JSON or CSV file; ConfigError naming the file."""
+    import numpy as np
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+        if p.suffix.lower() == ".json":
+            doc = json.loads(text)
+            pts = np.asarray(doc["outline"] if isinstance(doc, dict) else doc, dtype=float)
+        else:
+            pts = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2, dtype=float)
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"--outline {path}: not a readable outline ({err})") from err
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.all(np.isfinite(pts)):
+        raise ConfigError(f"--outline {path}: expected at least 3 finite [x, y] points, got shape {pts.shape}")
+    return pts
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -99,14 +123,18 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     from cellctl.flatten.metrics import DEFINITIONS
     from cellctl.flatten.pipeline import flatten_mesh, flatten_surface, stretch_report, summary
     from cellctl.flatten.solve import SolveOptions
-    from cellctl.flatten.surface import MIN_POINTS, drop_plate_points
+    from cellctl.flatten.surface import MIN_POINT_VIEWS, MIN_POINTS, drop_few_view_points, drop_plate_points
 
     loaded = load_geometry(args.input)
     opts = SolveOptions(max_iter=args.max_iter)
     name = str(loaded.path)
     points, dropped = loaded.vertices, 0
+    few_views = 0
+    if loaded.is_points:
+        points, few_views = drop_few_view_points(str(loaded.path), points, MIN_POINT_VIEWS if args.min_views is None
+                                                 else args.min_views)
     if loaded.is_points and not args.keep_plate:
-        points, dropped = drop_plate_points(loaded.vertices, args.min_height)
+        points, dropped = drop_plate_points(points, args.min_height)
         if dropped and len(points) < MIN_POINTS:
             raise GeometryError(f"{name}: only {len(points)} of {len(loaded.vertices)} points lie above "
                                 f"z = {args.min_height:g} mm; the rest are taken as base-plate dots "
@@ -117,7 +145,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     if loaded.is_points or args.grid:
         shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
         fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
-                             log_strain=args.distance_term == "log", curve_weight=args.curve_weight)
+                             log_strain=args.distance_term == "log", curve_weight=args.curve_weight,
+                             outline_xy=read_outline(args.outline) if getattr(args, "outline", None) else None)
     else:
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
                           log_strain=(args.distance_term or "log") == "log")
@@ -132,6 +161,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         "curve_weight": args.curve_weight if fl.kind == "grid" else None,
         "distance_term": "log(l/L)" if fl.energy.log_strain else "(l-L)/L",
         "plate_points_dropped": dropped,
+        "few_view_points_dropped": few_views,
         "definitions": DEFINITIONS,
         "iterations": [r.as_dict() for r in fl.solve.rows],
         "final": fl.solve.rows[-1].as_dict(),

@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--min-height", type=float, default=0.5, metavar="MM",
                    help="drop points below this z (base-plate frame, mm) as plate dots (0.5)")
     p.add_argument("--keep-plate", action="store_true", help="keep the points on the plate")
+    p.add_argument("--min-views", type=int, default=None, metavar="N",
+                   help="reconstructed points: leave out those seen in fewer than N views (default 5; 0 keeps all)")
     p.add_argument("--grid", metavar="NxM", help="also sample a fitted B-spline surface on an NxM grid")
     p.add_argument("--grid-out", metavar="GRID.obj", help="where to write the grid mesh (with --grid)")
     p.set_defaults(func=run)
@@ -30,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from cellctl.commands.flatten import parse_grid
     from cellctl.flatten.bspline import fit_bspline
     from cellctl.flatten.meshio import load_geometry, write_mesh
-    from cellctl.flatten.surface import MIN_POINTS, delaunay_mesh, drop_plate_points, smooth_mesh
+    from cellctl.flatten.bspline import drop_outliers
+    from cellctl.flatten.surface import (MIN_POINT_VIEWS, MIN_POINTS, delaunay_mesh, drop_few_view_points,
+                                         drop_plate_points, smooth_mesh)
     from cellctl.flatten.topology import check_disk
 
     if bool(args.grid) != bool(args.grid_out):
@@ -38,7 +42,9 @@ def run(args: argparse.Namespace) -> int:
     loaded = load_geometry(args.input)
     if not loaded.is_points:
         raise ConfigError(f"{loaded.path}: already a mesh; `cellctl model` builds one from points")
-    points, dropped = loaded.vertices, 0
+    points, few_views = drop_few_view_points(str(loaded.path), loaded.vertices,
+                                             MIN_POINT_VIEWS if args.min_views is None else args.min_views)
+    dropped = 0
     if not args.keep_plate:
         points, dropped = drop_plate_points(points, args.min_height)
         if dropped and len(points) < MIN_POINTS:
@@ -48,11 +54,12 @@ def run(args: argparse.Namespace) -> int:
     v, f, _ = delaunay_mesh(points, args.max_edge_factor)
     v = smooth_mesh(v, f, args.smooth, args.smooth_iterations)
     check_disk(v, f, str(loaded.path))
-    info = {"points": int(len(loaded.vertices)), "plate_points_dropped": dropped, "vertices": int(len(v)),
+    info = {"points": int(len(loaded.vertices)), "few_view_points_dropped": few_views,
+            "plate_points_dropped": dropped, "vertices": int(len(v)),
             "faces": int(len(f))}
     grid_mesh = None
     if args.grid:
-        surf = fit_bspline(points)
+        surf = fit_bspline(drop_outliers(points)[0])      # as `cellctl flatten` fits it
         grid, _, _ = surf.sample_grid(*parse_grid(args.grid))
         grid_mesh = (grid.vertices, grid.faces())
         info.update(grid=list(grid.shape), fit_rms_mm=surf.rms, fit_max_residual_mm=surf.max_residual)

@@ -8,7 +8,7 @@ defined) with design matrices from :meth:`scipy.interpolate.BSpline.design_matri
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,7 +28,8 @@ def _knots(lo: float, hi: float, n_coef: int) -> np.ndarray:
 
 
 def _design(t: np.ndarray, x: np.ndarray) -> sp.csr_matrix:
-    return BSpline.design_matrix(np.clip(x, t[0], t[-1]), t, DEGREE, extrapolate=True).tocsr()
+    """Design matrix at ``x``; beyond the knots the end polynomial pieces are continued."""
+    return BSpline.design_matrix(np.asarray(x, dtype=float), t, DEGREE, extrapolate=True).tocsr()
 
 
 def _row_kron(bu: sp.csr_matrix, bv: sp.csr_matrix, kv: int) -> sp.csr_matrix:
@@ -52,7 +53,11 @@ def _row_kron(bu: sp.csr_matrix, bv: sp.csr_matrix, kv: int) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, bu.shape[1] * kv))
 
 
-def _second_diff(n: int) -> sp.csr_matrix:
+def _second_diff(n: int, order: int = 2) -> sp.csr_matrix:
+    """Difference operator of ``order`` (2 or 3) on ``n`` coefficients."""
+    if order == 3:
+        return sp.diags([-np.ones(n - 3), 3 * np.ones(n - 3), -3 * np.ones(n - 3), np.ones(n - 3)], [0, 1, 2, 3],
+                        shape=(n - 3, n)).tocsr()
     return sp.diags([np.ones(n - 2), -2 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)).tocsr()
 
 
@@ -66,14 +71,17 @@ class BSplineSurface:
     coef: np.ndarray
     rms: float          # fit residual RMS, mm
     max_residual: float  # mm
+    extent: tuple[float, float, float, float] | None = None  # (u0, u1, v0, v1) mm sampled, if beyond the knots
 
     @property
     def u_range(self) -> tuple[float, float]:
-        return float(self.tu[0]), float(self.tu[-1])
+        """Sampled u range, mm: the knots' (the data's), or the wider ``extent`` (the surface's end
+        pieces continued to an outline beyond the outer points)."""
+        return (float(self.tu[0]), float(self.tu[-1])) if self.extent is None else self.extent[:2]
 
     @property
     def v_range(self) -> tuple[float, float]:
-        return float(self.tv[0]), float(self.tv[-1])
+        return (float(self.tv[0]), float(self.tv[-1])) if self.extent is None else self.extent[2:]
 
     def height(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """h (mm) at scattered parameter points ``u``, ``v`` (mm)."""
@@ -100,12 +108,14 @@ COEF_CANDIDATES = (4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
 
 
 def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int, kv: int,
-         smoothing: float) -> BSplineSurface:
-    tu = _knots(float(u.min()), float(u.max()), ku)
-    tv = _knots(float(v.min()), float(v.max()), kv)
+         smoothing: float, extent: np.ndarray | None = None, order: int = 2) -> BSplineSurface:
+    uu = u if extent is None else np.concatenate([u, extent[:, 0]])
+    vv = v if extent is None else np.concatenate([v, extent[:, 1]])
+    tu = _knots(float(uu.min()), float(uu.max()), ku)
+    tv = _knots(float(vv.min()), float(vv.max()), kv)
     a = _row_kron(_design(tu, u), _design(tv, v), kv)
-    du = sp.kron(_second_diff(ku), sp.identity(kv))
-    dv = sp.kron(sp.identity(ku), _second_diff(kv))
+    du = sp.kron(_second_diff(ku, order), sp.identity(kv))
+    dv = sp.kron(sp.identity(ku), _second_diff(kv, order))
     pen = (du.T @ du + dv.T @ dv) * (smoothing * len(h) / (ku * kv))
     lhs = (a.T @ a + pen).tocsc()
     try:
@@ -115,6 +125,22 @@ def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int
     res = a @ c - h
     return BSplineSurface(frame, tu, tv, c.reshape(ku, kv), float(np.sqrt(np.mean(res ** 2))),
                           float(np.abs(res).max()))
+
+
+def _gcv_fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, smoothing: float) -> BSplineSurface:
+    """The k x k fit (k from :data:`COEF_CANDIDATES`) with the least generalised cross-validation score."""
+    n = len(h)
+    best: BSplineSurface | None = None
+    best_score = np.inf
+    for k in COEF_CANDIDATES:
+        if k > 4 and k * k >= n - 4:
+            break
+        surf = _fit(frame, u, v, h, k, k, smoothing)            # 4 x 4 is always tried (n >= 16)
+        score = n * n * surf.rms ** 2 / max(n - k * k, 1) ** 2
+        if best is None or score < best_score:
+            best, best_score = surf, score
+    assert best is not None
+    return best
 
 
 def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tuple[int, int] | None = None,
@@ -139,14 +165,82 @@ def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tup
         if ku < 4 or kv < 4 or ku * kv > n:
             raise GeometryError(f"too few points ({n}) for a {ku}x{kv} B-spline surface (at least 4x4)")
         return _fit(frame, u, v, h, ku, kv, smoothing)
-    best: BSplineSurface | None = None
-    best_score = np.inf
-    for k in COEF_CANDIDATES:
-        if k > 4 and k * k >= n - 4:
+    return _gcv_fit(frame, u, v, h, smoothing)
+
+
+#: a point whose fit residual exceeds this many robust standard deviations is an outlier (a dot cut
+#: by the rim gives a point off the surface)
+OUTLIER_SIGMAS = 5.0
+
+
+def drop_outliers(points: np.ndarray, rounds: int = 2, max_fraction: float = 0.05) -> tuple[np.ndarray, int]:
+    """Measured points (n, 3) mm without those off a fitted surface by more than
+    :data:`OUTLIER_SIGMAS` robust standard deviations (1.4826 x the median absolute residual), fitted
+    again after each round (at most ``rounds``; never more than ``max_fraction`` of the points).
+    Returns (kept points, number dropped)."""
+    p = np.asarray(points, dtype=float)
+    keep = np.ones(len(p), bool)
+    for _ in range(rounds):
+        surf = fit_bspline(p[keep])
+        uvh = surf.frame.to_plane(p)
+        res = np.abs(surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2])
+        out = res > OUTLIER_SIGMAS * 1.4826 * float(np.median(res[keep]))
+        if not out.any() or out.sum() > max_fraction * len(p) or np.array_equal(~out, keep):
             break
-        surf = _fit(frame, u, v, h, k, k, smoothing)            # 4 x 4 is always tried (n >= 16)
-        score = n * n * surf.rms ** 2 / max(n - k * k, 1) ** 2
-        if best is None or score < best_score:
-            best, best_score = surf, score
-    assert best is not None
-    return best
+        keep = ~out
+    return p[keep], int((~keep).sum())
+
+
+def lift_outline(surf: BSplineSurface, xy: np.ndarray, iterations: int = 8) -> np.ndarray:
+    """Parameter points (k, 2) mm whose surface points lie over the given footprint points ``xy``
+    (k, 2) mm (x, y of the base-plate frame, e.g. the part's outline as the operator gives it):
+    Newton steps on S(u, v)[x, y] = xy with a finite-difference Jacobian."""
+    target = np.asarray(xy, dtype=float).reshape(-1, 2)
+    uvh = surf.frame.to_plane(np.column_stack([target, np.zeros(len(target))]))
+    uv = uvh[:, :2].copy()
+
+    def surface_xy(q: np.ndarray) -> np.ndarray:
+        return surf.frame.from_plane(np.column_stack([q, surf.height(q[:, 0], q[:, 1])]))[:, :2]
+
+    eps = 1e-3
+    for _ in range(iterations):
+        f0 = surface_xy(uv)
+        r = target - f0
+        if np.abs(r).max() < 1e-6:
+            break
+        ju = (surface_xy(uv + [eps, 0.0]) - f0) / eps
+        jv = (surface_xy(uv + [0.0, eps]) - f0) / eps
+        det = ju[:, 0] * jv[:, 1] - jv[:, 0] * ju[:, 1]
+        det = np.where(np.abs(det) < 1e-9, 1e-9, det)
+        uv += np.column_stack([(jv[:, 1] * r[:, 0] - jv[:, 0] * r[:, 1]) / det,
+                               (-ju[:, 1] * r[:, 0] + ju[:, 0] * r[:, 1]) / det])
+    return uv
+
+
+def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
+                   n_coef: tuple[int, int] | None = None) -> tuple[BSplineSurface, np.ndarray]:
+    """A surface fitted to ``points`` (n, 3) mm that reaches the part's outline ``outline_xy`` (k, 2) mm
+    (base-plate x, y): fitted once (control points by cross-validation), the outline lifted onto it,
+    fitted again with knots over the data and the outline and a third-difference penalty, so that
+    between the outer points and the outline (a few mm on a dense grid) the surface continues with
+    its curvature; the outline lifted again. Returns (surface, outline parameter points (k, 2) mm)."""
+    first = fit_bspline(points, n_coef=n_coef)
+    uv = lift_outline(first, outline_xy)
+    uvh = first.frame.to_plane(np.asarray(points, dtype=float))
+    ku, kv = n_coef or first.coef.shape
+    surf = _fit(first.frame, uvh[:, 0], uvh[:, 1], uvh[:, 2], ku, kv, 1e-5, extent=uv, order=3)
+    return surf, lift_outline(surf, outline_xy)
+
+
+def sample_inside(surf: BSplineSurface, outline_uv: np.ndarray, step: float = 1.0) -> np.ndarray:
+    """Surface points (n, 3) mm on a ``step`` mm parameter grid inside the closed parameter polygon
+    ``outline_uv`` (k, 2) mm (e.g. the measured region: the outline of the outer points)."""
+    import shapely
+
+    poly = shapely.Polygon(outline_uv)
+    (u0, v0), (u1, v1) = np.min(outline_uv, 0), np.max(outline_uv, 0)
+    uu, vv = np.meshgrid(np.arange(u0, u1 + step, step), np.arange(v0, v1 + step, step), indexing="ij")
+    u, v = uu.ravel(), vv.ravel()
+    inside = shapely.contains_xy(poly, u, v)
+    u, v = u[inside], v[inside]
+    return surf.frame.from_plane(np.column_stack([u, v, surf.height(u, v)]))

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cellctl.flatten.bspline import fit_bspline
+from cellctl.flatten.bspline import drop_outliers, fit_bspline, fit_to_outline
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
 from cellctl.flatten.freeboundary import free_boundary_start
@@ -48,6 +48,8 @@ class Flattening:
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
     fit: dict = field(default_factory=dict)
+    surface: object = None                  # the fitted B-spline surface (flatten_surface)
+    outline_3d: np.ndarray | None = None    # the outline's points on that surface (k, 3) mm
 
 
 def _orient(fl: Flattening, direction: np.ndarray) -> None:
@@ -149,44 +151,57 @@ def _densify(loop: np.ndarray, step: float) -> np.ndarray:
 
 
 def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.ndarray) -> np.ndarray:
-    """Bilinear map of parameter points (k, 2) mm into the developed grid (n_u, n_v, 2) mm."""
-    fu = np.clip((points_uv[:, 0] - u[0]) / (u[-1] - u[0]) * (len(u) - 1), 0, len(u) - 1 - 1e-9)
-    fv = np.clip((points_uv[:, 1] - v[0]) / (v[-1] - v[0]) * (len(v) - 1), 0, len(v) - 1 - 1e-9)
-    i, j = fu.astype(int), fv.astype(int)
-    s, t = (fu - i)[:, None], (fv - j)[:, None]
-    g = flat_grid
-    return ((1 - s) * (1 - t) * g[i, j] + s * (1 - t) * g[i + 1, j] + s * t * g[i + 1, j + 1]
-            + (1 - s) * t * g[i, j + 1])
+    """Map parameter points (k, 2) mm into the developed grid (n_u, n_v, 2) mm by bicubic interpolation
+    of the grid's layout (bilinear cells would cut chords where the parametrisation stretches: ~0.1 mm
+    on a 40x40 grid over a cylinder's steep sides)."""
+    from scipy.interpolate import RectBivariateSpline
+
+    pu = np.clip(points_uv[:, 0], u[0], u[-1])
+    pv = np.clip(points_uv[:, 1], v[0], v[-1])
+    k = min(3, len(u) - 1, len(v) - 1)
+    return np.column_stack([RectBivariateSpline(u, v, flat_grid[..., c], kx=k, ky=k)(pu, pv, grid=False)
+                            for c in range(2)])
 
 
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
                     angle_weight: float = DEFAULT_ANGLE_WEIGHT, options: SolveOptions = SolveOptions(),
                     name: str = "points", log_strain: bool = False,
-                    curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
+                    curve_weight: float = DEFAULT_CURVE_WEIGHT, outline_xy: np.ndarray | None = None) -> Flattening:
     """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.
 
     The B-spline is fitted to the points (or mesh vertices) themselves - its least squares is the
     smoothing; the outline is the data's boundary (points: the Delaunay outline of the outer points)
-    mapped into the developed grid.
+    mapped into the developed grid. ``outline_xy`` (k, 2) mm: the part's outline in base-plate x, y
+    (given by the operator); the surface is then continued from the outer points to it and it is the
+    cut outline.
     """
     p = np.asarray(points, dtype=float)
+    outliers = 0
     if faces is None:
+        p, outliers = drop_outliers(p)      # measured points off the surface (dots cut by the rim)
         v, f, _ = delaunay_mesh(p)
     else:
         v, f = p, np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
-    surf = fit_bspline(v)
+    if outline_xy is None:
+        surf = fit_bspline(v)
+        uv_outline = surf.frame.to_plane(v[boundary])[:, :2]
+    else:
+        surf, uv_outline = fit_to_outline(v, outline_xy)
     grid, u, w = surf.sample_grid(*shape)
     fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain, curve_weight=curve_weight)
     # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly;
     # between the outer points the outline runs straight in the parameter plane, sampled at half a
     # grid cell so that its developed (curved) image is followed, not cut short by chords
-    uv = _densify(surf.frame.to_plane(v[boundary])[:, :2], 0.5 * min(u[1] - u[0], w[1] - w[0]))
+    uv = _densify(uv_outline, 0.5 * min(u[1] - u[0], w[1] - w[0]))
     fl.outline = _map_uv(uv, u, w, fl.flat.reshape(shape[0], shape[1], 2))
+    fl.surface = surf
+    fl.outline_3d = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
     fl.fit = {"rms_mm": surf.rms, "max_residual_mm": surf.max_residual, "n_coef": list(surf.coef.shape),
-              "data_vertices": int(len(v)), "data_faces": int(len(f))}
-    fl.notes.append("pattern outline = the data's boundary mapped through the developed grid; distortion "
-                    "figures are over the whole grid rectangle")
+              "data_vertices": int(len(v)), "data_faces": int(len(f)), "outliers_dropped": outliers}
+    fl.notes.append(("pattern outline = the data's boundary" if outline_xy is None else
+                     "pattern outline = the given part outline") + " mapped through the developed grid; "
+                    "distortion figures are over the whole grid rectangle")
     return fl
 
 

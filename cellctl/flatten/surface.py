@@ -164,3 +164,35 @@ def smooth_mesh(vertices: np.ndarray, faces: np.ndarray, method: str = "taubin",
         d = out[b] - original[b]
         out[b] = original[b] + np.einsum("ij,ij->i", d, normals[b])[:, None] * normals[b]
     return out
+
+
+#: a reconstructed dot seen in fewer views is left out of the surface model by default: on a dense
+#: grid the only such points are slivers of dots cut by the part's rim, seen at grazing angles,
+#: which measure a point up to 0.3 mm off the surface (and dots few views agree on)
+MIN_POINT_VIEWS = 5
+
+
+def drop_few_view_points(path: str, points: np.ndarray, min_views: int) -> tuple[np.ndarray, int]:
+    """``points`` (n, 3) mm read from ``path`` without those its ``n_views`` property (a reconstruction's
+    points.ply) counts below ``min_views``; unchanged when the file has no such property."""
+    from pathlib import Path
+
+    p = Path(path)
+    if min_views <= 0 or p.suffix.lower() != ".ply":
+        return points, 0
+    try:
+        with open(p, encoding="utf-8") as fh:
+            head = [next(fh) for _ in range(40)]
+    except (OSError, UnicodeDecodeError, StopIteration):
+        return points, 0
+    if not any(ln.strip() == "property int n_views" or ln.split()[-1:] == ["n_views"] for ln in head
+               if ln.startswith("property")):
+        return points, 0
+    from cellctl.photogrammetry.report import read_ply_points
+
+    _, cols = read_ply_points(p)
+    views = cols["n_views"]
+    if len(views) != len(points):
+        return points, 0
+    keep = views >= min_views
+    return np.asarray(points)[keep], int((~keep).sum())

@@ -267,10 +267,7 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
     outer = cv2.dilate(core.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))).astype(bool)
     ring = outer & ~cv2.dilate(core.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     others = (labels > 0) & ~comp
-    near_others = cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    # (pixels at another blob are kept out of the centroid too: on a dense grid seen obliquely a
-    # neighbour's light reaches into the spot's support)
-    ring &= ~near_others
+    ring &= ~cv2.dilate(others.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     if ring.sum() < 12:
         return None
     bg = _plane_background(patch, ring, noise)
@@ -280,8 +277,10 @@ def _measure(patch: np.ndarray, comp: np.ndarray, labels: np.ndarray, noise: flo
         return None
     # the weighting support comes from the background-subtracted spot itself (symmetric for a
     # symmetric spot), not from the top-hat, which can reach towards a nearby darker surface
-    spot = cv2.dilate((core & (sig > 0.12 * peak)).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    wgt = np.where(spot & core & ~near_others, np.clip(sig, 0.0, None), 0.0)   # not a neighbour's light
+    # (only the part connected to the peak: a brighter surface beside the dot - a lit wall - is not the dot)
+    _, lit = cv2.connectedComponents((core & (sig > 0.12 * peak)).astype(np.uint8), connectivity=8)
+    spot = cv2.dilate((lit == lit[py, px]).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    wgt = np.where(spot & core, np.clip(sig, 0.0, None), 0.0)
     total = wgt.sum()
     yy, xx = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
     cx = float((wgt * xx).sum() / total)
