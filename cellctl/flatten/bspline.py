@@ -168,14 +168,16 @@ def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tup
     return _gcv_fit(frame, u, v, h, smoothing)
 
 
-#: a point whose fit residual exceeds this many robust standard deviations is an outlier (a dot cut
-#: by the rim gives a point off the surface)
+#: a point whose fit residual exceeds this many robust standard deviations, and OUTLIER_FLOOR_MM, is an
+#: outlier (a dot cut by the rim gives a point off the surface)
 OUTLIER_SIGMAS = 5.0
+OUTLIER_FLOOR_MM = 0.02
 
 
 def drop_outliers(points: np.ndarray, rounds: int = 2, max_fraction: float = 0.05) -> tuple[np.ndarray, int]:
     """Measured points (n, 3) mm without those off a fitted surface by more than
-    :data:`OUTLIER_SIGMAS` robust standard deviations (1.4826 x the median absolute residual), fitted
+    :data:`OUTLIER_SIGMAS` robust standard deviations (1.4826 x the median absolute residual) and by
+    more than :data:`OUTLIER_FLOOR_MM`, fitted
     again after each round (at most ``rounds``; never more than ``max_fraction`` of the points).
     Returns (kept points, number dropped)."""
     p = np.asarray(points, dtype=float)
@@ -184,7 +186,7 @@ def drop_outliers(points: np.ndarray, rounds: int = 2, max_fraction: float = 0.0
         surf = fit_bspline(p[keep])
         uvh = surf.frame.to_plane(p)
         res = np.abs(surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2])
-        out = res > OUTLIER_SIGMAS * 1.4826 * float(np.median(res[keep]))
+        out = res > max(OUTLIER_SIGMAS * 1.4826 * float(np.median(res[keep])), OUTLIER_FLOOR_MM)
         if not out.any() or out.sum() > max_fraction * len(p) or np.array_equal(~out, keep):
             break
         keep = ~out

@@ -65,18 +65,19 @@ class Tracks:
     n_points: int
 
 
-def _project(cam: CameraModel, v: ViewDots, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel positions of points x (M, 3) in view v and whether they lie in front of it."""
-    pc = x @ v.rmat.T + v.tvec
-    front = pc[:, 2] > 1e-6
-    xy = pc[:, :2] / np.where(front, pc[:, 2], 1.0)[:, None]
+def _project(cam: CameraModel, rmats: np.ndarray, tvecs: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel positions (V, M, 2) of points x (M, 3) in views (rotations (V, 3, 3), translations (V, 3))
+    and whether each lies in front of its view (V, M)."""
+    pc = np.einsum("vij,mj->vmi", rmats, x) + tvecs[:, None, :]
+    front = pc[..., 2] > 1e-6
+    z = np.where(front, pc[..., 2], 1.0)
+    x_, y_ = pc[..., 0] / z, pc[..., 1] / z
     k1, k2, p1, p2, k3 = cam.dist
-    x_, y_ = xy[:, 0], xy[:, 1]
     r2 = x_ * x_ + y_ * y_
     rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = x_ * rad + 2 * p1 * x_ * y_ + p2 * (r2 + 2 * x_ * x_)
     yd = y_ * rad + p1 * (r2 + 2 * y_ * y_) + 2 * p2 * x_ * y_
-    return np.column_stack([cam.fx * xd + cam.cx, cam.fy * yd + cam.cy]), front
+    return np.stack([cam.fx * xd + cam.cx, cam.fy * yd + cam.cy], axis=-1), front
 
 
 def _partners(views: list[ViewDots], i: int, target: np.ndarray, s: MatchSettings) -> list[int]:
@@ -100,16 +101,35 @@ def _support(cam: CameraModel, views: list[ViewDots], free: list[np.ndarray], x:
     """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,))."""
     hits = np.full((len(x), len(views)), -1, dtype=np.intp)
     ssd = np.zeros(len(x))
-    for k, v in enumerate(views):
+    rm, tv = _stacked(views)
+    uv_all, front_all = _project(cam, rm, tv, x)
+    w, h = cam.image_size
+    ok_all = front_all & (uv_all[..., 0] > -tol) & (uv_all[..., 0] < w + tol) & (uv_all[..., 1] > -tol) \
+        & (uv_all[..., 1] < h + tol)
+    for k in np.flatnonzero(ok_all.any(axis=1)).tolist():
+        v = views[k]
         if len(v.uv) == 0:
             continue
-        uv, front = _project(cam, v, x)
-        d, idx = v.tree.query(uv, distance_upper_bound=tol)
-        ok = front & np.isfinite(d)
-        ok[ok] &= free[k][idx[ok]]
-        hits[ok, k] = idx[ok]
-        ssd[ok] += d[ok] ** 2
+        uv = uv_all[k]
+        sel = np.flatnonzero(ok_all[k])
+        d, idx = v.tree.query(uv[sel], distance_upper_bound=tol)
+        got = np.isfinite(d)
+        sel, d, idx = sel[got], d[got], idx[got]
+        fr = free[k][idx]
+        sel, d, idx = sel[fr], d[fr], idx[fr]
+        hits[sel, k] = idx
+        ssd[sel] += d ** 2
     return hits, ssd
+
+
+def _stacked(views: list[ViewDots]) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (V, 3, 3) and translations (V, 3) of the views (cached on the list's first view)."""
+    key = tuple(id(v) for v in views)
+    cache = getattr(views[0], "_stack", None)
+    if cache is None or cache[0] != key:
+        cache = (key, np.array([v.rmat for v in views]), np.array([v.tvec for v in views]))
+        views[0]._stack = cache  # type: ignore[attr-defined]
+    return cache[1], cache[2]
 
 
 def _triangulate_hits(views: list[ViewDots], hits: np.ndarray) -> np.ndarray:
@@ -117,8 +137,7 @@ def _triangulate_hits(views: list[ViewDots], hits: np.ndarray) -> np.ndarray:
     m, nv = hits.shape
     pt, vw = np.nonzero(hits >= 0)
     xn = np.array([views[v].xn[hits[p, v]] for p, v in zip(pt.tolist(), vw.tolist())]).reshape(-1, 2)
-    rm = np.array([v.rmat for v in views])
-    tv = np.array([v.tvec for v in views])
+    rm, tv = _stacked(views)
     return triangulate_linear(rm, tv, xn, vw, pt, m)
 
 
