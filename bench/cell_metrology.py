@@ -21,6 +21,7 @@ log). Figures against the truth (``simulators/camera/truth_geometry``):
 Writes bench/results/cell_metrology.json.
 
 Run: .venv/bin/python bench/cell_metrology.py [--scenes cylinder,cone,saddle] [--views 24] [--kerf 0.4]
+     [--cam-tolerance 0.005] [--true-camera] [--keep DIR] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -161,12 +162,12 @@ def executed_path(log: Path, program: Path, origin: tuple[float, float, float]) 
     return np.vstack(pts) - np.array(origin[:2])
 
 
-def cut_figures(work: Path, dxf: Path, kerf: float) -> dict:
+def cut_figures(work: Path, dxf: Path, kerf: float, tolerance: float) -> dict:
     from cellctl.profile import load_profile
 
     nc = work / "pattern.nc"
     cellctl("cam", str(dxf), "-o", str(nc), "--machine", TABLE, "--layers", "CUT", "--kerf", str(kerf),
-            "--lead", "none", "--report", str(work / "cam.json"))
+            "--lead", "none", "--tolerance", str(tolerance), "--report", str(work / "cam.json"))
     tty, log = work / "grbl.tty", work / "grbl-executed.jsonl"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     sim = subprocess.Popen([PY, "-m", "cellctl.cli", "sim", "grbl", "--link", str(tty), "--time-scale", "50",
@@ -190,7 +191,7 @@ def cut_figures(work: Path, dxf: Path, kerf: float) -> dict:
     d_path = shapely.distance(shapely.points(path), ring)
     ring_pts = np.asarray(ring.segmentize(0.2).coords)
     d_ring = shapely.distance(shapely.points(ring_pts), shapely.LineString(path))
-    return {"kerf_mm": kerf, "executed_points": int(len(path)), "path_to_offset_max_mm": float(d_path.max()),
+    return {"kerf_mm": kerf, "cam_tolerance_mm": tolerance, "executed_points": int(len(path)), "path_to_offset_max_mm": float(d_path.max()),
             "offset_to_path_max_mm": float(d_ring.max())}
 
 
@@ -234,7 +235,7 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
     if scene.developable:
         row["development_measured"] = development_figures(scene, fl_measured)
         row["development_with_outline"] = development_figures(scene, fl)
-    row["cut"] = cut_figures(work, work / "pattern.dxf", args.kerf)
+    row["cut"] = cut_figures(work, work / "pattern.dxf", args.kerf, args.cam_tolerance)
     return row
 
 
@@ -245,6 +246,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--kerf", type=float, default=0.4)
+    ap.add_argument("--cam-tolerance", type=float, default=0.005,
+                    help="cellctl cam --tolerance (its default 0.01 stacks the offset's chords and the arc fit: ~0.015 mm)")
     ap.add_argument("--true-camera", action="store_true", help="the simulator's camera instead of cellctl calibrate")
     ap.add_argument("--keep", type=Path, help="keep the work folders here")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "cell_metrology.json")

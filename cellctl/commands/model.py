@@ -1,6 +1,7 @@
 """``cellctl model``: points.ply (or MODEL/) -> Delaunay surface mesh (smoothed), optionally a B-spline
 isoparametric grid mesh (fitted to the measured points, not the smoothed ones); written as PLY/OBJ/STL.
-Points on the base plate (z below ``--min-height`` mm in the base-plate frame) are left out."""
+Points on the base plate (z below ``--min-height`` mm in the base-plate frame), and reconstructed points
+seen in fewer than ``--min-views`` views (slivers of dots cut by the rim), are left out."""
 
 from __future__ import annotations
 
@@ -30,9 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cellctl.commands.flatten import parse_grid
-    from cellctl.flatten.bspline import fit_bspline
+    from cellctl.flatten.bspline import drop_outliers, fit_bspline
     from cellctl.flatten.meshio import load_geometry, write_mesh
-    from cellctl.flatten.bspline import drop_outliers
     from cellctl.flatten.surface import (MIN_POINT_VIEWS, MIN_POINTS, delaunay_mesh, drop_few_view_points,
                                          drop_plate_points, smooth_mesh)
     from cellctl.flatten.topology import check_disk

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -43,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"intrinsics to refine in the adjustment: 'all' or a comma list of {','.join(INTRINSIC_NAMES)}")
     p.add_argument("--min-views", type=int, default=3,
                    help="fewest oriented views, and views a dot must be matched in when below 3 (default 3)")
-    p.add_argument("--jobs", type=int, default=1, help="processes detecting targets and dots (default 1)")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="processes detecting targets and dots (default: 2, or 1 on a one-core machine)")
     p.set_defaults(func=run)
 
 

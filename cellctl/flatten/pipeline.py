@@ -183,11 +183,19 @@ def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[i
     else:
         v, f = p, np.asarray(faces, dtype=np.int64)
     boundary = check_disk(v, f, name)
+    reach: dict = {}
     if outline_xy is None:
         surf = fit_bspline(v)
         uv_outline = surf.frame.to_plane(v[boundary])[:, :2]
     else:
         surf, uv_outline = fit_to_outline(v, outline_xy)
+        # how far the given outline lies beyond the measured points (there the surface is continued)
+        import shapely
+
+        data = shapely.Polygon(surf.frame.to_plane(v[boundary])[:, :2]).buffer(0)
+        gap = np.where(shapely.contains_xy(data, uv_outline[:, 0], uv_outline[:, 1]), 0.0,
+                       shapely.distance(shapely.points(uv_outline), data))
+        reach = {"outline_beyond_data_max_mm": float(gap.max()), "outline_beyond_data_mean_mm": float(gap.mean())}
     grid, u, w = surf.sample_grid(*shape)
     fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain, curve_weight=curve_weight)
     # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly;
@@ -198,7 +206,7 @@ def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[i
     fl.surface = surf
     fl.outline_3d = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
     fl.fit = {"rms_mm": surf.rms, "max_residual_mm": surf.max_residual, "n_coef": list(surf.coef.shape),
-              "data_vertices": int(len(v)), "data_faces": int(len(f)), "outliers_dropped": outliers}
+              "data_vertices": int(len(v)), "data_faces": int(len(f)), "outliers_dropped": outliers, **reach}
     fl.notes.append(("pattern outline = the data's boundary" if outline_xy is None else
                      "pattern outline = the given part outline") + " mapped through the developed grid; "
                     "distortion figures are over the whole grid rectangle")
