@@ -275,10 +275,10 @@ def main() -> int:
                       f"{d['outline_max_mm']:.4f} mm", flush=True)
         print(f"  cut (kerf {c['kerf_mm']} mm): executed path to offset outline max {c['path_to_offset_max_mm']:.4f} mm, "
               f"offset outline to path max {c['offset_to_path_max_mm']:.4f} mm; load {row['loadavg']}", flush=True)
-    doc = {"views": args.views, "camera": "truth" if args.true_camera else "cellctl calibrate", "grid": list(GRID),
-           "rows": rows, "goals_mm": {"surface": 0.05, "development": 0.05, "cut_path": 0.01}}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out, json.dumps(doc, indent=1) + "\n")
+        doc = {"views": args.views, "camera": "truth" if args.true_camera else "cellctl calibrate", "grid": list(GRID),
+               "rows": rows, "goals_mm": {"surface": 0.05, "development": 0.05, "cut_path": 0.01}}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(args.out, json.dumps(doc, indent=1) + "\n")     # after every scene
     print(f"-> {args.out}")
     return 0
 
