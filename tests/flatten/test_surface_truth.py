@@ -154,3 +154,23 @@ def test_flatten_cli_outline_option(tmp_path, capsys) -> None:
     assert main(["flatten", str(ply), "-o", str(tmp_path / "q.dxf"), "--outline", str(tmp_path / "bad.json")]) != 0
     assert "--outline" in capsys.readouterr().err.strip().splitlines()[-1]
     assert not (tmp_path / "q.dxf").exists()
+
+
+def test_model_leaves_out_points_few_views_saw(tmp_path, capsys) -> None:
+    """Points of a reconstruction seen in fewer than 5 views (rim slivers) stay out of the model."""
+    from cellctl.photogrammetry.report import write_ply
+
+    scene = make_scene("cylinder")
+    u, v = np.meshgrid(np.linspace(0.02, 0.98, 30), np.linspace(0.03, 0.97, 26))
+    x, y = scene.xy(u.ravel(), v.ravel())
+    good = scene.point(x, y)
+    bad = scene.point(np.linspace(-140, 140, 8), np.full(8, 127.5)) - [0.0, 0.0, 0.3]   # 0.3 mm under the rim
+    pts = np.vstack([good, bad])
+    views = np.r_[np.full(len(good), 9), np.full(len(bad), 3)]
+    write_ply(tmp_path / "points.ply", pts, np.full((len(pts), 3), 0.005), views)
+    assert main(["model", str(tmp_path), "-o", str(tmp_path / "s.ply"), "--grid", "20x20",
+                 "--grid-out", str(tmp_path / "g.obj")]) == 0
+    info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert info["few_view_points_dropped"] == 8 and info["fit_max_residual_mm"] < 0.01
+    assert main(["model", str(tmp_path), "-o", str(tmp_path / "s2.ply"), "--min-views", "0"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["few_view_points_dropped"] == 0
