@@ -75,10 +75,18 @@ def run_one(scene: str, count: int, views: int, jobs: int, seed: int, work: Path
     wall, cpu = time.perf_counter() - t0, cpu_s() - c0
     report = build_report(model, truth, n_files)
     tr = report["truth"]
+    # points with no true dot within 3 mm: are they dots cut by the part's rim (no single 3D centre) or
+    # false matches of the uncoded dots?
+    from scipy.spatial import cKDTree
+
+    far = cKDTree(np.array(truth["dots"])).query(model.points)[0] >= 3.0
+    split = np.array(truth["split_dots_xy"]).reshape(-1, 2)
+    near_split = int((cKDTree(split).query(model.points[far, :2])[0] < 3.0).sum()) if len(split) and far.any() else 0
     st = model.stats
     return {"target_dots": count, "dot_pitch_mm": pitch, "dot_radius_mm": round(radius, 3), "dots": len(truth["dots"]),
             "dot_observations_detected": st["dots_detected"], "points": len(model.points),
             "matched": tr["matched"], "missing": tr["missing"], "unmatched_reconstructed": tr["unmatched_reconstructed"],
+            "unmatched_at_dots_cut_by_the_rim": near_split,
             "error_mean_mm": tr["error_mm"]["mean_3d"], "error_max_mm": tr["error_mm"]["max_3d"],
             "rms_px": report["rms_px"], "render": render,
             "reconstruct": {"wall_s": wall, "cpu_s": cpu, "detect_wall_s": t_det, "detect_cpu_s": c_det,
@@ -102,7 +110,8 @@ def main() -> int:
             rows.append(row)
             r, rc = row["render"], row["reconstruct"]
             print(f"{row['dots']:5d} dots (pitch {row['dot_pitch_mm']} mm): matched {row['matched']}, missing "
-                  f"{row['missing']}, unmatched {row['unmatched_reconstructed']}; error mean "
+                  f"{row['missing']}, unmatched {row['unmatched_reconstructed']} ({row['unmatched_at_dots_cut_by_the_rim']} at dots "
+                  f"cut by the rim); error mean "
                   f"{row['error_mean_mm']:.4f} max {row['error_max_mm']:.4f} mm; render {r['wall_s']:.1f} s wall / "
                   f"{r['cpu_s']:.1f} s CPU; reconstruct {rc['wall_s']:.1f} s wall / {rc['cpu_s']:.1f} s CPU "
                   f"(detect {rc['detect_wall_s']:.1f} s, match {rc['match_s']:.1f} s, adjust {rc['adjust_s']:.1f} s); "
