@@ -61,6 +61,7 @@ def _nodes_vs_development(scene, fl) -> float:
     return float(np.linalg.norm(moved - exact, axis=1).max())
 
 
+@pytest.mark.slow
 def test_cylinder_model_surface_follows_the_true_surface(cylinder_points) -> None:
     scene = make_scene("cylinder")
     fl = flatten_surface(cylinder_points, None, (40, 40))
@@ -74,6 +75,7 @@ def test_cylinder_model_surface_follows_the_true_surface(cylinder_points) -> Non
     assert np.abs(d).max() < 0.15 and np.sqrt(np.mean(d ** 2)) < 0.03
 
 
+@pytest.mark.slow
 def test_cylinder_pattern_equals_its_exact_development(cylinder_points) -> None:
     scene = make_scene("cylinder")
     fl = flatten_surface(cylinder_points, None, (40, 40))
@@ -82,6 +84,7 @@ def test_cylinder_pattern_equals_its_exact_development(cylinder_points) -> None:
     assert dev < 0.06          # half resolution, 12 mm grid (full size: 0.05 mm goal, bench/cell_metrology.py)
 
 
+@pytest.mark.slow
 def test_operator_outline_reaches_the_part(cylinder_points) -> None:
     scene = make_scene("cylinder")
     rim = outline(scene, 400)
