@@ -182,7 +182,10 @@ def _plane_background(patch: np.ndarray, ring: np.ndarray, noise: float) -> np.n
         if sel.sum() < 12:
             break
         a = design[sel]
-        coef = np.linalg.solve(a.T @ a, a.T @ vals[sel])   # 3x3 normal equations (well conditioned)
+        try:
+            coef = np.linalg.solve(a.T @ a, a.T @ vals[sel])   # 3x3 normal equations
+        except np.linalg.LinAlgError:                         # ring pixels in one line: no plane
+            coef = np.linalg.lstsq(a, vals[sel], rcond=None)[0]
         res = vals - design @ coef
     h, w = patch.shape
     return coef[0] + coef[1] * np.arange(w)[None, :] + coef[2] * np.arange(h)[:, None]
