@@ -79,14 +79,23 @@ def run_one(scene: str, count: int, views: int, jobs: int, seed: int, work: Path
     # false matches of the uncoded dots?
     from scipy.spatial import cKDTree
 
-    far = cKDTree(np.array(truth["dots"])).query(model.points)[0] >= 3.0
+    td = np.array(truth["dots"])
+    dist, idx = cKDTree(td).query(model.points)
+    far = dist >= 3.0
+    on_part = np.array([truth["dot_on"][k] == "surface" for k in idx])
+    worst = int(np.argmax(np.where(far, -1.0, dist)))
+    by_kind = {kind: {"n": int(sel.sum()), "mean_mm": float(dist[sel].mean()) if sel.any() else None,
+                      "max_mm": float(dist[sel].max()) if sel.any() else None}
+               for kind, sel in (("part", ~far & on_part), ("plate", ~far & ~on_part))}
     split = np.array(truth["split_dots_xy"]).reshape(-1, 2)
     near_split = int((cKDTree(split).query(model.points[far, :2])[0] < 3.0).sum()) if len(split) and far.any() else 0
     st = model.stats
     return {"target_dots": count, "dot_pitch_mm": pitch, "dot_radius_mm": round(radius, 3), "dots": len(truth["dots"]),
             "dot_observations_detected": st["dots_detected"], "points": len(model.points),
             "matched": tr["matched"], "missing": tr["missing"], "unmatched_reconstructed": tr["unmatched_reconstructed"],
-            "unmatched_at_dots_cut_by_the_rim": near_split,
+            "unmatched_at_dots_cut_by_the_rim": near_split, "error_by_kind": by_kind,
+            "worst_point": {"xyz": model.points[worst].round(3).tolist(), "true": td[idx[worst]].tolist(),
+                            "on": truth["dot_on"][idx[worst]], "n_views": int(model.n_views[worst])},
             "error_mean_mm": tr["error_mm"]["mean_3d"], "error_max_mm": tr["error_mm"]["max_3d"],
             "rms_px": report["rms_px"], "render": render,
             "reconstruct": {"wall_s": wall, "cpu_s": cpu, "detect_wall_s": t_det, "detect_cpu_s": c_det,
@@ -112,7 +121,8 @@ def main() -> int:
             print(f"{row['dots']:5d} dots (pitch {row['dot_pitch_mm']} mm): matched {row['matched']}, missing "
                   f"{row['missing']}, unmatched {row['unmatched_reconstructed']} ({row['unmatched_at_dots_cut_by_the_rim']} at dots "
                   f"cut by the rim); error mean "
-                  f"{row['error_mean_mm']:.4f} max {row['error_max_mm']:.4f} mm; render {r['wall_s']:.1f} s wall / "
+                  f"{row['error_mean_mm']:.4f} max {row['error_max_mm']:.4f} mm (part's dots: max "
+                  f"{row['error_by_kind']['part']['max_mm']:.4f} mm; worst {row['worst_point']}); render {r['wall_s']:.1f} s wall / "
                   f"{r['cpu_s']:.1f} s CPU; reconstruct {rc['wall_s']:.1f} s wall / {rc['cpu_s']:.1f} s CPU "
                   f"(detect {rc['detect_wall_s']:.1f} s, match {rc['match_s']:.1f} s, adjust {rc['adjust_s']:.1f} s); "
                   f"load {row['loadavg_before'][0]:.1f}->{row['loadavg_after'][0]:.1f}", flush=True)
