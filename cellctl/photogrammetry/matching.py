@@ -96,12 +96,18 @@ def _partners(views: list[ViewDots], i: int, target: np.ndarray, s: MatchSetting
     return [j for _, j in sorted(scored)[: s.partners]]
 
 
-def _support(cam: CameraModel, views: list[ViewDots], free: list[np.ndarray], x: np.ndarray,
-             tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,))."""
+def _stacked(views: list[ViewDots]) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (V, 3, 3) and translations (V, 3) of the views."""
+    return np.array([v.rmat for v in views]), np.array([v.tvec for v in views])
+
+
+def _support(cam: CameraModel, views: list[ViewDots], stack: tuple[np.ndarray, np.ndarray], free: list[np.ndarray],
+             x: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,)); ``stack``
+    from :func:`_stacked`."""
     hits = np.full((len(x), len(views)), -1, dtype=np.intp)
     ssd = np.zeros(len(x))
-    rm, tv = _stacked(views)
+    rm, tv = stack
     uv_all, front_all = _project(cam, rm, tv, x)
     w, h = cam.image_size
     ok_all = front_all & (uv_all[..., 0] > -tol) & (uv_all[..., 0] < w + tol) & (uv_all[..., 1] > -tol) \
@@ -122,23 +128,12 @@ def _support(cam: CameraModel, views: list[ViewDots], free: list[np.ndarray], x:
     return hits, ssd
 
 
-def _stacked(views: list[ViewDots]) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (V, 3, 3) and translations (V, 3) of the views (cached on the list's first view)."""
-    key = tuple(id(v) for v in views)
-    cache = getattr(views[0], "_stack", None)
-    if cache is None or cache[0] != key:
-        cache = (key, np.array([v.rmat for v in views]), np.array([v.tvec for v in views]))
-        views[0]._stack = cache  # type: ignore[attr-defined]
-    return cache[1], cache[2]
-
-
-def _triangulate_hits(views: list[ViewDots], hits: np.ndarray) -> np.ndarray:
+def _triangulate_hits(views: list[ViewDots], stack: tuple[np.ndarray, np.ndarray], hits: np.ndarray) -> np.ndarray:
     """Linear triangulation of each row of ``hits`` (M, V) over its views."""
     m, nv = hits.shape
     pt, vw = np.nonzero(hits >= 0)
     xn = np.array([views[v].xn[hits[p, v]] for p, v in zip(pt.tolist(), vw.tolist())]).reshape(-1, 2)
-    rm, tv = _stacked(views)
-    return triangulate_linear(rm, tv, xn, vw, pt, m)
+    return triangulate_linear(stack[0], stack[1], xn, vw, pt, m)
 
 
 def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | None = None,
@@ -152,6 +147,7 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
     if target is None:
         target = _convergence_point(views)
     free = [np.ones(len(v.uv), bool) for v in views]
+    stack = _stacked(views)
     obs_v: list[int] = []
     obs_d: list[int] = []
     obs_p: list[int] = []
@@ -178,9 +174,9 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
             pair_hits = np.full((len(a), len(views)), -1, dtype=np.intp)
             pair_hits[:, i] = ui[a]
             pair_hits[:, j] = uj[b]
-            x = _triangulate_hits(views, pair_hits)
+            x = _triangulate_hits(views, stack, pair_hits)
             good = np.all(np.isfinite(x), axis=1)
-            hits, ssd = _support(cam, views, free, np.where(good[:, None], x, 0.0), s.tol_px)
+            hits, ssd = _support(cam, views, stack, free, np.where(good[:, None], x, 0.0), s.tol_px)
             hits[~good] = -1
             count = (hits >= 0).sum(axis=1)
             # the hypothesis must explain its own pair
@@ -194,10 +190,10 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                 if not all(free[v][row[v]] for v in vs):
                     continue
                 # re-triangulate on all views and gather once more with the better point
-                x1 = _triangulate_hits(views, row[None, :])
+                x1 = _triangulate_hits(views, stack, row[None, :])
                 if not np.all(np.isfinite(x1)):
                     continue
-                row2, _ = _support(cam, views, free, x1, s.tol_px)
+                row2, _ = _support(cam, views, stack, free, x1, s.tol_px)
                 row2 = row2[0]
                 if (row2 >= 0).sum() < s.min_views or row2[i] != row[i]:
                     continue
@@ -207,7 +203,7 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                     obs_v.append(v)
                     obs_d.append(int(row2[v]))
                     obs_p.append(p)
-                pts.append(_triangulate_hits(views, row2[None, :])[0])
+                pts.append(_triangulate_hits(views, stack, row2[None, :])[0])
     points = np.array(pts).reshape(-1, 3)
     return Tracks(np.array(obs_v, dtype=np.intp), np.array(obs_d, dtype=np.intp), np.array(obs_p, dtype=np.intp),
                   points, len(points))
