@@ -8,7 +8,7 @@ defined) with design matrices from :meth:`scipy.interpolate.BSpline.design_matri
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp

@@ -11,7 +11,6 @@ Full-size figures (24 views at 3072x2048, 6 mm grid): bench/cell_metrology.py.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
