@@ -65,18 +65,19 @@ class Tracks:
     n_points: int
 
 
-def _project(cam: CameraModel, v: ViewDots, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel positions of points x (M, 3) in view v and whether they lie in front of it."""
-    pc = x @ v.rmat.T + v.tvec
-    front = pc[:, 2] > 1e-6
-    xy = pc[:, :2] / np.where(front, pc[:, 2], 1.0)[:, None]
+def _project(cam: CameraModel, rmats: np.ndarray, tvecs: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel positions (V, M, 2) of points x (M, 3) in views (rotations (V, 3, 3), translations (V, 3))
+    and whether each lies in front of its view (V, M)."""
+    pc = np.einsum("vij,mj->vmi", rmats, x) + tvecs[:, None, :]
+    front = pc[..., 2] > 1e-6
+    z = np.where(front, pc[..., 2], 1.0)
+    x_, y_ = pc[..., 0] / z, pc[..., 1] / z
     k1, k2, p1, p2, k3 = cam.dist
-    x_, y_ = xy[:, 0], xy[:, 1]
     r2 = x_ * x_ + y_ * y_
     rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = x_ * rad + 2 * p1 * x_ * y_ + p2 * (r2 + 2 * x_ * x_)
     yd = y_ * rad + p1 * (r2 + 2 * y_ * y_) + 2 * p2 * x_ * y_
-    return np.column_stack([cam.fx * xd + cam.cx, cam.fy * yd + cam.cy]), front
+    return np.stack([cam.fx * xd + cam.cx, cam.fy * yd + cam.cy], axis=-1), front
 
 
 def _partners(views: list[ViewDots], i: int, target: np.ndarray, s: MatchSettings) -> list[int]:
@@ -95,31 +96,44 @@ def _partners(views: list[ViewDots], i: int, target: np.ndarray, s: MatchSetting
     return [j for _, j in sorted(scored)[: s.partners]]
 
 
-def _support(cam: CameraModel, views: list[ViewDots], free: list[np.ndarray], x: np.ndarray,
-             tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,))."""
+def _stacked(views: list[ViewDots]) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (V, 3, 3) and translations (V, 3) of the views."""
+    return np.array([v.rmat for v in views]), np.array([v.tvec for v in views])
+
+
+def _support(cam: CameraModel, views: list[ViewDots], stack: tuple[np.ndarray, np.ndarray], free: list[np.ndarray],
+             x: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,)); ``stack``
+    from :func:`_stacked`."""
     hits = np.full((len(x), len(views)), -1, dtype=np.intp)
     ssd = np.zeros(len(x))
-    for k, v in enumerate(views):
+    rm, tv = stack
+    uv_all, front_all = _project(cam, rm, tv, x)
+    w, h = cam.image_size
+    ok_all = front_all & (uv_all[..., 0] > -tol) & (uv_all[..., 0] < w + tol) & (uv_all[..., 1] > -tol) \
+        & (uv_all[..., 1] < h + tol)
+    for k in np.flatnonzero(ok_all.any(axis=1)).tolist():
+        v = views[k]
         if len(v.uv) == 0:
             continue
-        uv, front = _project(cam, v, x)
-        d, idx = v.tree.query(uv, distance_upper_bound=tol)
-        ok = front & np.isfinite(d)
-        ok[ok] &= free[k][idx[ok]]
-        hits[ok, k] = idx[ok]
-        ssd[ok] += d[ok] ** 2
+        uv = uv_all[k]
+        sel = np.flatnonzero(ok_all[k])
+        d, idx = v.tree.query(uv[sel], distance_upper_bound=tol)
+        got = np.isfinite(d)
+        sel, d, idx = sel[got], d[got], idx[got]
+        fr = free[k][idx]
+        sel, d, idx = sel[fr], d[fr], idx[fr]
+        hits[sel, k] = idx
+        ssd[sel] += d ** 2
     return hits, ssd
 
 
-def _triangulate_hits(views: list[ViewDots], hits: np.ndarray) -> np.ndarray:
+def _triangulate_hits(views: list[ViewDots], stack: tuple[np.ndarray, np.ndarray], hits: np.ndarray) -> np.ndarray:
     """Linear triangulation of each row of ``hits`` (M, V) over its views."""
     m, nv = hits.shape
     pt, vw = np.nonzero(hits >= 0)
     xn = np.array([views[v].xn[hits[p, v]] for p, v in zip(pt.tolist(), vw.tolist())]).reshape(-1, 2)
-    rm = np.array([v.rmat for v in views])
-    tv = np.array([v.tvec for v in views])
-    return triangulate_linear(rm, tv, xn, vw, pt, m)
+    return triangulate_linear(stack[0], stack[1], xn, vw, pt, m)
 
 
 def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | None = None,
@@ -133,6 +147,7 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
     if target is None:
         target = _convergence_point(views)
     free = [np.ones(len(v.uv), bool) for v in views]
+    stack = _stacked(views)
     obs_v: list[int] = []
     obs_d: list[int] = []
     obs_p: list[int] = []
@@ -159,9 +174,9 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
             pair_hits = np.full((len(a), len(views)), -1, dtype=np.intp)
             pair_hits[:, i] = ui[a]
             pair_hits[:, j] = uj[b]
-            x = _triangulate_hits(views, pair_hits)
+            x = _triangulate_hits(views, stack, pair_hits)
             good = np.all(np.isfinite(x), axis=1)
-            hits, ssd = _support(cam, views, free, np.where(good[:, None], x, 0.0), s.tol_px)
+            hits, ssd = _support(cam, views, stack, free, np.where(good[:, None], x, 0.0), s.tol_px)
             hits[~good] = -1
             count = (hits >= 0).sum(axis=1)
             # the hypothesis must explain its own pair
@@ -175,10 +190,10 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                 if not all(free[v][row[v]] for v in vs):
                     continue
                 # re-triangulate on all views and gather once more with the better point
-                x1 = _triangulate_hits(views, row[None, :])
+                x1 = _triangulate_hits(views, stack, row[None, :])
                 if not np.all(np.isfinite(x1)):
                     continue
-                row2, _ = _support(cam, views, free, x1, s.tol_px)
+                row2, _ = _support(cam, views, stack, free, x1, s.tol_px)
                 row2 = row2[0]
                 if (row2 >= 0).sum() < s.min_views or row2[i] != row[i]:
                     continue
@@ -188,7 +203,7 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                     obs_v.append(v)
                     obs_d.append(int(row2[v]))
                     obs_p.append(p)
-                pts.append(_triangulate_hits(views, row2[None, :])[0])
+                pts.append(_triangulate_hits(views, stack, row2[None, :])[0])
     points = np.array(pts).reshape(-1, 3)
     return Tracks(np.array(obs_v, dtype=np.intp), np.array(obs_d, dtype=np.intp), np.array(obs_p, dtype=np.intp),
                   points, len(points))
