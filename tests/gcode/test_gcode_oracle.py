@@ -17,7 +17,6 @@ from pathlib import Path
 import pytest
 
 from cellctl.cam import CamOptions, plan_job
-from cellctl.errors import GeometryError
 from cellctl.gcode import PLANE_AXES, Block, Interpreter, clean_line
 from cellctl.profile import load_profile
 
@@ -221,7 +220,7 @@ DRAWINGS = {
     "ez_hatches_2.dxf": {"units": "mm", "place": "lower-left", "mode": "plasma"},
     "ez_issue1106.dxf": {"units": "mm", "place": "lower-left", "mode": "router"},
     "ez_no_layouts.dxf": {"place": "lower-left", "mode": "knife"},
-    "ez_recover01.dxf": None,       # no program: a self-intersecting contour (test_cam_real_files.py)
+    "ez_recover01.dxf": {"units": "mm", "place": "lower-left", "mode": "knife", "cut_open": True},  # repaired
 }
 
 
@@ -240,12 +239,7 @@ def _with_origin(prof, lines: list[str]) -> list[str]:
 @pytest.mark.parametrize("name", sorted(DRAWINGS))
 def test_cam_output_of_every_shared_drawing_means_the_same_to_rs274(name: str) -> None:
     prof = load_profile(TABLE)
-    opts = DRAWINGS[name]
-    if opts is None:
-        with pytest.raises(GeometryError):
-            plan_job(str(DXF / name), prof, CamOptions(units="mm", cut_open=True))
-        return
-    res = plan_job(str(DXF / name), prof, CamOptions(**opts))
+    res = plan_job(str(DXF / name), prof, CamOptions(**DRAWINGS[name]))
     prog = _with_origin(prof, res.gcode.splitlines())
     assert compare(prog) >= 4
 
