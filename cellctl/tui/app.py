@@ -1,84 +1,97 @@
-"""The cell's terminal UI: one screen to watch and drive the machine and its job.
+"""The operator's terminal UI over the cell job and one machine.
 
-The app holds a :class:`~cellctl.machine.MachineController` (never a driver). Keys become
-intents (start, hold, resume, stop, jog, overrides, unlock, home, re-arm); the screen renders
-the controller's snapshot at 5 Hz, so a slow terminal never slows the stream. Connecting runs
-in a Textual worker thread. Jogging is incremental (one key press = one step of
-``jog_step`` mm), so nothing keeps moving when a key is released.
+The app holds a :class:`~cellctl.machine.MachineController` (never a driver) and a cell job (the
+``cellctl.cell`` API) or a lone program. Six screens — Job, Capture, Model, Flatten, Toolpath, Cut —
+are reached by the keys 1-6 shown in the footer. Long work (stages, dry runs, cuts) runs in Textual
+worker threads with a progress bar and can be cancelled (``c``). Safety on every screen: ``space``
+feed hold and ``ctrl+x`` soft reset are priority bindings that work whatever has focus; after an
+alarm or a lost link nothing moves until the operator re-arms (``a``); quitting during a job holds
+the machine first, then asks. The screens render the controller's snapshot at ``refresh_hz``.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from textual import work
-from textual.app import App, ComposeResult
+from textual.app import App
 from textual.binding import Binding
-from textual.widgets import Footer, Header, RichLog
 
 from cellctl.errors import CellError
-from cellctl.machine import Job, MachineController, MachineSnapshot
-from cellctl.tui.panels import JobPanel, MachinePanel
+from cellctl.machine import JOB_HOLD, JOB_RUNNING, MachineController, MachineSnapshot
+from cellctl.profile import MachineProfile, load_profile
+from cellctl.tui.dialogs import Confirm
+from cellctl.tui.operations import JobLike, JobMaker, Operations
+from cellctl.tui.safety import Interlock
+from cellctl.tui.screens import SCREENS
+from cellctl.tui.screens.base import CellScreen
 
-JOG_STEPS = (0.1, 1.0, 10.0)  # mm
+
+@dataclass
+class StageRun:
+    """The work a worker is doing now (read by the screens' progress bars)."""
+
+    label: str
+    fraction: float | None = None
+    message: str = "starting"
+    cancel: threading.Event = field(default_factory=threading.Event)
 
 
 class CellApp(App[int]):
-    """Terminal UI over one machine controller and (optionally) one program."""
+    """Terminal UI over a cell job and/or a machine controller."""
 
     TITLE = "cellctl"
-    CSS = "RichLog { height: 1fr; border: round $panel; }"
     BINDINGS = [
-        Binding("s", "start", "start job"),
-        Binding("space", "hold", "feed hold"),
-        Binding("r", "resume", "resume"),
+        Binding("space", "hold", "feed hold", priority=True),
+        Binding("ctrl+x", "reset", "soft reset", priority=True),
         Binding("x", "stop", "stop"),
-        Binding("ctrl+x", "reset", "soft reset", show=False),
-        Binding("u", "unlock", "unlock"),
-        Binding("h", "home", "home"),
+        Binding("r", "resume", "resume"),
         Binding("a", "rearm", "re-arm"),
-        Binding("left", "jog(-1,0,0)", "jog X-", show=False),
-        Binding("right", "jog(1,0,0)", "jog X+", show=False),
-        Binding("up", "jog(0,1,0)", "jog Y+", show=False),
-        Binding("down", "jog(0,-1,0)", "jog Y-", show=False),
-        Binding("pageup", "jog(0,0,1)", "jog Z+", show=False),
-        Binding("pagedown", "jog(0,0,-1)", "jog Z-", show=False),
-        Binding("j", "jog_step", "jog step"),
-        Binding("plus,equals_sign", "feed(10)", "feed +10%", show=False),
-        Binding("minus", "feed(-10)", "feed -10%", show=False),
-        Binding("0", "feed(0)", "feed 100%", show=False),
+        Binding("c", "cancel_work", "cancel"),
+        *[Binding(key, f"show('{name}')", name.capitalize()) for name, (key, _) in SCREENS.items()],
         Binding("q", "quit", "quit"),
     ]
 
-    def __init__(self, controller: MachineController, program: Path | None = None,
-                 make_job: Callable[[Path], Job] | None = None, jog_feed: float = 500.0,
-                 refresh_hz: float = 5.0) -> None:
+    def __init__(self, controller: MachineController | None = None, *, job: JobLike | None = None,
+                 program: Path | None = None, make_job: JobMaker | None = None,
+                 profile: MachineProfile | None = None, kind: str = "GRBL", jog_feed: float = 500.0,
+                 refresh_hz: float = 5.0, first_screen: str | None = None, connect: bool = True) -> None:
         super().__init__()
         self.controller = controller
-        self.program = program
-        self.make_job = make_job
-        self.jog_feed = jog_feed  # mm/min
-        self.jog_step = JOG_STEPS[1]  # mm
+        self.job = job
+        self.ops = Operations(controller, job, program, make_job)
+        self.profile = profile or load_profile()
+        self.kind = kind
+        self.jog_feed = jog_feed   # mm/min
         self.refresh_hz = refresh_hz
+        self.interlock = Interlock()
+        self.stage_run: StageRun | None = None
+        self.flatten_rows: list[dict[str, Any]] = []   # live Table 2 rows of the running flatten
+        self.message = ""
+        self.history: list[str] = []
         self.connected = False
-        self._last_message = ""
+        self.last_snapshot: MachineSnapshot | None = None
+        self._connect = connect and controller is not None
+        self._first = first_screen or ("job" if job is not None else "cut")
 
-    def compose(self) -> ComposeResult:
-        yield Header()
-        yield MachinePanel(id="machine")
-        yield JobPanel(id="job")
-        yield RichLog(id="log", markup=False, wrap=True)
-        yield Footer()
-
+    # ------------------------------------------------------------ lifecycle
     def on_mount(self) -> None:
-        self.say(f"connecting to {getattr(self.controller.backend, 'url', 'the machine')} …")
-        self.connect()
-        self.set_interval(1.0 / self.refresh_hz, self.refresh_view)
+        for name, (_, cls) in SCREENS.items():
+            self.install_screen(cls(), name=name)
+        self.push_screen(self._first)
+        if self._connect:
+            self.say(f"connecting to {getattr(self.controller.backend, 'url', 'the machine')} …")  # type: ignore[union-attr]
+            self.connect()
+        self.set_interval(1.0 / self.refresh_hz, self.tick)
 
-    # ------------------------------------------------------------- workers
     @work(thread=True, exclusive=True, group="link")
     def connect(self) -> None:
+        assert self.controller is not None
         try:
             self.controller.open()
         except CellError as err:
@@ -87,93 +100,152 @@ class CellApp(App[int]):
         self.connected = True
         self.call_from_thread(self.say, "connected")
 
-    # ------------------------------------------------------------ rendering
-    def refresh_view(self) -> None:
-        snap: MachineSnapshot = self.controller.snapshot()
-        self.query_one(MachinePanel).show(snap)
-        self.query_one(JobPanel).show(snap, self.program.name if self.program else "")
-        if snap.message and snap.message != self._last_message:
-            self._last_message = snap.message
-            self.say(snap.message)
+    def tick(self) -> None:
+        snap = self.controller.snapshot() if self.controller is not None else None
+        if snap is not None:
+            self.interlock.observe(snap)
+        self.last_snapshot = snap
+        if isinstance(self.screen, CellScreen):
+            self.screen.tick(snap)
 
     def say(self, text: str) -> None:
-        self.query_one(RichLog).write(text)
+        """The latest event in words, shown on every screen's status line."""
+        self.message = text
+        self.history.append(text)
+        if isinstance(self.screen, CellScreen):
+            self.screen.tick(self.last_snapshot)
+
+    def refresh_screens(self) -> None:
+        for name in SCREENS:
+            scr = self.get_screen(name)
+            if isinstance(scr, CellScreen) and scr.is_mounted:
+                scr.refresh_view()
+
+    # ---------------------------------------------------------- navigation
+    def action_show(self, name: str) -> None:
+        if self.screen is self.get_screen(name):
+            return
+        if isinstance(self.screen, CellScreen):
+            self.switch_screen(name)
+
+    # ------------------------------------------------------------- workers
+    def start_work(self, label: str, fn: Callable[[Callable[[Any], None], threading.Event], Any],
+                   done: Callable[[Any], str] | None = None) -> bool:
+        """Run ``fn(progress, cancel)`` on a worker thread; one piece of work at a time."""
+        if self.stage_run is not None:
+            self.say(f"busy: {self.stage_run.label} is running (c cancels it)")
+            return False
+        run = self.stage_run = StageRun(label)
+        if label.startswith("flatten") or label.startswith("run"):
+            self.flatten_rows = []
+        self._work(run, fn, done)
+        return True
+
+    @work(thread=True, group="stage")
+    def _work(self, run: StageRun, fn: Callable[..., Any], done: Callable[[Any], str] | None) -> None:
+        def progress(ev: Any) -> None:   # on the worker thread: plain attribute writes, rendered at tick
+            run.fraction = getattr(ev, "fraction", None)
+            run.message = f"{getattr(ev, 'stage', '')} {getattr(ev, 'message', '')}".strip()
+            data = getattr(ev, "data", None) or {}
+            if getattr(ev, "stage", "") == "flatten" and "iteration" in data:
+                self.flatten_rows.append(dict(data))
+
+        try:
+            result = fn(progress, run.cancel)
+            text = done(result) if done else f"{run.label}: done"
+        except CellError as err:
+            text = f"{run.label}: {err}"
+        self.call_from_thread(self._work_finished, text)
+
+    def _work_finished(self, text: str) -> None:
+        self.stage_run = None
+        self.say(text)
+        self.refresh_screens()
+
+    def action_cancel_work(self) -> None:
+        if self.stage_run is None:
+            self.say("nothing to cancel")
+            return
+        self.stage_run.cancel.set()
+        self.say(f"cancelling {self.stage_run.label} …")
 
     # ------------------------------------------------------------- intents
-    def _intent(self, name: str, future) -> None:  # type: ignore[no-untyped-def]
-        def done(f) -> None:  # type: ignore[no-untyped-def]
+    def intent(self, name: str, future: Future[Any]) -> None:
+        def done(f: Future[Any]) -> None:
             err = f.exception()
             if err is not None:
                 self.call_from_thread(self.say, f"{name}: {err}")
 
         future.add_done_callback(done)
 
-    def _check_connected(self) -> bool:
-        if not self.connected:
-            self.say("not connected")
-        return self.connected
-
-    def action_start(self) -> None:
-        if not self._check_connected():
-            return
-        if self.program is None or self.make_job is None:
-            self.say("no program loaded (start cellctl tui with a G-code file)")
-            return
-        self.say(f"pre-flight {self.program.name} …")
-        self.start_job(self.program, self.make_job)
-
-    @work(thread=True, exclusive=True, group="job")
-    def start_job(self, program: Path, make_job: Callable[[Path], Job]) -> None:
-        """Pre-flight and start on a worker thread (it waits for the controller's answers)."""
-        try:
-            job = make_job(program)
-        except CellError as err:
-            self.call_from_thread(self.say, f"refused: {err}")
-            return
-        if job.estimate_s is not None:
-            self.call_from_thread(self.say, f"pre-flight ok; estimated run time {job.estimate_s:.1f} s")
-        self._intent("start", self.controller.start(job))
+    def may_move(self) -> bool:
+        """True when a motion intent may go out; else say why not."""
+        if self.controller is None or not self.connected:
+            self.say("not connected to a machine")
+            return False
+        why = self.interlock.why_locked(self.controller.snapshot())
+        if why is not None:
+            self.say(why)
+            return False
+        return True
 
     def action_hold(self) -> None:
-        self._intent("hold", self.controller.hold())
-
-    def action_resume(self) -> None:
-        self._intent("resume", self.controller.resume())
-
-    def action_stop(self) -> None:
-        self._intent("stop", self.controller.stop())
+        if self.controller is not None:
+            self.intent("hold", self.controller.hold())
+            self.say("feed hold")
 
     def action_reset(self) -> None:
-        self._intent("reset", self.controller.reset())
+        if self.controller is not None:
+            self.intent("reset", self.controller.reset())
+            self.say("soft reset")
 
-    def action_unlock(self) -> None:
-        self._intent("unlock", self.controller.unlock())
+    def action_stop(self) -> None:
+        if self.controller is not None:
+            self.intent("stop", self.controller.stop())
+            self.say("stop: job ended, buffers flushed")
 
-    def action_home(self) -> None:
-        self._intent("home", self.controller.home())
+    def action_resume(self) -> None:
+        if self.may_move():
+            self.intent("resume", self.controller.resume())  # type: ignore[union-attr]
 
     def action_rearm(self) -> None:
-        self._intent("re-arm", self.controller.rearm())
-
-    def action_jog(self, sx: int, sy: int, sz: int) -> None:
-        if self._check_connected():
-            s = self.jog_step
-            self._intent("jog", self.controller.jog(sx * s, sy * s, sz * s, self.jog_feed))
-
-    def action_jog_step(self) -> None:
-        i = JOG_STEPS.index(self.jog_step)
-        self.jog_step = JOG_STEPS[(i + 1) % len(JOG_STEPS)]
-        self.say(f"jog step {self.jog_step:g} mm")
-
-    def action_feed(self, delta: int) -> None:
-        current = self.controller.snapshot().overrides[0]
-        target = 100 if delta == 0 else max(10, min(200, current + delta))
-        self._intent("feed override", self.controller.override("feed", target))
+        """After an alarm: unlock; after a lost link: reconnect. Then motion is allowed again."""
+        if self.controller is None:
+            return
+        snap = self.controller.snapshot()
+        if snap.link == "link lost":
+            self.intent("re-arm", self.controller.rearm())
+        elif snap.state.startswith("Alarm") or self.interlock.locked:
+            self.intent("unlock", self.controller.unlock())
+        self.interlock.rearm()
+        self.say("re-armed: motion allowed")
 
     async def action_quit(self) -> None:
-        snap = self.controller.snapshot()
-        if snap.job == "running":
-            self.say("a job is running: hold (space) or stop (x) it before quitting")
+        snap = self.controller.snapshot() if self.controller is not None else None
+        busy = snap is not None and snap.job in (JOB_RUNNING, JOB_HOLD)
+        if not busy and self.stage_run is None:
+            self._leave()
             return
-        self.controller.close()
+        if busy:
+            self.action_hold()   # hold first, ask afterwards
+        what = "a job is on the machine (held now)" if busy else f"{self.stage_run.label} is running"  # type: ignore[union-attr]
+        self.push_screen(Confirm(f"Quit? {what}.\nQuitting stops it.", yes="quit (y)", no="stay (n)"),
+                         self._quit_answer)
+
+    def _quit_answer(self, yes: bool | None) -> None:
+        if not yes:
+            self.say("staying; the machine is held: r resumes, x stops")
+            return
+        if self.stage_run is not None:
+            self.stage_run.cancel.set()
+        if self.controller is not None:
+            try:
+                self.controller.stop().result(5)
+            except Exception:  # noqa: BLE001 - leaving anyway; the controller closes below
+                pass
+        self._leave()
+
+    def _leave(self) -> None:
+        if self.controller is not None:
+            self.controller.close()
         self.exit(0)

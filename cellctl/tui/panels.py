@@ -70,3 +70,37 @@ class JobPanel(Vertical):
             f"elapsed {_clock(snap.elapsed_s)}   ETA {_clock(snap.eta_s)}\n"
             f"errors: {errors}\n{snap.message}"
         )
+
+
+class ProgramWindow(Static):
+    """The program lines around the current one (the last acknowledged), the current marked."""
+
+    DEFAULT_CSS = "ProgramWindow { border: round $panel; padding: 0 1; height: auto; }"
+
+    def __init__(self, around: int = 3, *, id: str | None = None) -> None:  # noqa: A002
+        super().__init__(id=id)
+        self.around = around
+        self._path: str | None = None
+        self._lines: list[str] = []
+
+    def show(self, path: object, line: int) -> None:
+        """``path`` the program file (or None), ``line`` the 1-based source line now running."""
+        if path is None:
+            self.update("no program")
+            return
+        if str(path) != self._path:
+            self._path = str(path)
+            try:
+                with open(self._path, encoding="utf-8", errors="replace") as fh:
+                    self._lines = fh.read().splitlines()
+            except OSError as err:
+                self._lines = [f"cannot read: {err.strerror}"]
+        cur = max(line, 1)
+        lo = max(1, cur - self.around)
+        hi = min(len(self._lines), lo + 2 * self.around)
+        out = []
+        for n in range(lo, hi + 1):
+            text = self._lines[n - 1] if n - 1 < len(self._lines) else ""
+            mark = "▶" if n == cur and line > 0 else " "
+            out.append(f"{mark}{n:6d}  {text}" if mark == " " else f"[reverse]{mark}{n:6d}  {text}[/]")
+        self.update("\n".join(out) or "empty program")

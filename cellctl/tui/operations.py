@@ -1,0 +1,179 @@
+"""What the terminal UI does, as blocking calls for its worker threads (no Textual here).
+
+:class:`Operations` holds the controller (never a driver), the cell job (or a lone program) and the
+cut gate. Each method blocks, reports through ``progress`` and honours ``cancel``; the app runs them
+in Textual workers. Stage runs go through ``CellJob.run`` only, so a cancelled stage leaves the job
+as before it started (the cell stages its outputs and renames them in on success).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+from cellctl.errors import CellError, ConfigError
+from cellctl.machine import JOB_ENDED, JOB_FINISHED, Job, MachineController
+from cellctl.tui.safety import CutGate, file_sha256
+
+#: (program, check) -> Job after pre-flight; None when the controller has no check mode (pre-flight only)
+JobMaker = Callable[[Path, bool], "Job | None"]
+Progress = Callable[[Any], None]
+STAGES = ("import", "calibrate", "reconstruct", "model", "flatten", "cam", "cut")
+PROGRAM_NAMES = ("program", "gcode", "nc")
+
+
+class Cancelled(CellError):
+    """The operator cancelled the work; nothing was changed."""
+
+
+class JobLike(Protocol):   # the part of cellctl.cell.CellJob the UI uses (docs/contracts.md)
+    root: Path
+
+    def status(self) -> list[Any]: ...
+    def artefact(self, stage: str, name: str) -> Path: ...
+    def run(self, **kw: Any) -> list[Any]: ...
+
+
+@dataclass(frozen=True)
+class DryRunResult:
+    ok: bool
+    message: str
+
+
+def find_artefact(job: JobLike | None, stage: str, *names: str) -> Path | None:
+    """The first of ``names`` the job has for ``stage`` that exists on disk, else None."""
+    if job is None:
+        return None
+    for name in names:
+        try:
+            p = Path(job.artefact(stage, name))
+        except (CellError, KeyError, ValueError):
+            continue
+        if p.exists():
+            return p
+    return None
+
+
+class Operations:
+    """The UI's blocking work: stage runs, dry runs and real cuts."""
+
+    def __init__(self, controller: MachineController | None, job: JobLike | None = None,
+                 program: Path | None = None, make_job: JobMaker | None = None) -> None:
+        self.controller = controller
+        self.job = job
+        self._program = program
+        self.make_job = make_job
+        self.gate = CutGate()
+
+    # ----------------------------------------------------------- the program
+    def program(self) -> Path | None:
+        """The G-code to cut: the lone program, or the job's cam output."""
+        if self._program is not None:
+            return self._program
+        return find_artefact(self.job, "cam", *PROGRAM_NAMES)
+
+    def program_sha(self) -> str | None:
+        p = self.program()
+        return file_sha256(p) if p is not None and p.is_file() else None
+
+    # -------------------------------------------------------------- stages
+    def next_stage(self) -> str | None:
+        """The first stage (before cut) that is not fresh."""
+        if self.job is None:
+            return None
+        for st in self.job.status():
+            if st.name != "cut" and st.state != "fresh":
+                return st.name
+        return None
+
+    def run_stages(self, kind: str, stage: str | None, progress: Progress, cancel: threading.Event) -> list[Any]:
+        """``kind``: "next" (the next stale stage), "all" (to cam), "rerun" (``stage`` again, forced)."""
+        if self.job is None:
+            raise ConfigError("no job open: start cellctl tui with a job folder (or --sim)")
+        if kind == "next":
+            nxt = self.next_stage()
+            if nxt is None:
+                raise ConfigError("every stage up to cam is fresh; rerun one with f")
+            kw: dict[str, Any] = {"until": nxt}
+        elif kind == "all":
+            kw = {"until": "cam"}
+        else:
+            if stage is None or stage == "cut":
+                raise ConfigError("choose a stage before cut to rerun (the Cut screen runs the cut)")
+            kw = {"from_": stage, "until": stage, "force": (stage,)}
+        return self.job.run(progress=progress, cancel=cancel, controller=self.controller, **kw)
+
+    # ----------------------------------------------------------------- cut
+    def dry_run(self, progress: Progress, cancel: threading.Event) -> DryRunResult:
+        """Dry-run the program that a real cut would run; a pass opens the cut gate for it."""
+        prog = self.program()
+        if prog is None:
+            raise ConfigError("no program to dry-run (run the stages to cam first)")
+        sha = file_sha256(prog)
+        if self.job is not None and self._program is None:
+            states = self.job.run(until="cut", force=("cut",), progress=progress, cancel=cancel,
+                                  controller=self.controller)
+            cut = [s for s in states if s.name == "cut"]
+            ok = bool(cut) and cut[-1].state == "fresh" and not cut[-1].error
+            result = DryRunResult(ok, f"dry run of {prog.name}: " + ("passed" if ok else (cut[-1].error if cut
+                                                                                           else "no result")))
+        else:
+            result = self._check_program(prog, cancel)
+        self.gate.record(sha, result.ok)
+        return result
+
+    def _check_program(self, prog: Path, cancel: threading.Event) -> DryRunResult:
+        ctl = self._need_controller()
+        assert self.make_job is not None
+        job = self.make_job(prog, True)          # pre-flight: refuses a move outside the envelope
+        if job is None:
+            return DryRunResult(True, f"dry run of {prog.name}: pre-flight passed "
+                                      "(this controller has no check mode)")
+        ctl.start(job).result(30)
+        snap = self._follow(ctl, cancel)
+        ok = snap.job == JOB_FINISHED and not snap.errors
+        errs = "; ".join(f"line {e.line}: error:{e.code} {e.text}" for e in snap.errors[:3])
+        return DryRunResult(ok, f"dry run of {prog.name}: " + ("passed" if ok else f"failed ({errs or snap.job})"))
+
+    def real_cut(self, progress: Progress, cancel: threading.Event) -> str:
+        """Start the real cut (the caller has asked the operator); refused without a passed dry run."""
+        prog = self.program()
+        why = self.gate.why_not(file_sha256(prog) if prog else None)
+        if why is not None:
+            raise ConfigError(why)
+        assert prog is not None
+        if self.job is not None and self._program is None:
+            self.job.run(until="cut", force=("cut",), cut=True, progress=progress, cancel=cancel,
+                         controller=self.controller)
+            return f"cut of {prog.name} finished"
+        ctl = self._need_controller()
+        assert self.make_job is not None
+        job = self.make_job(prog, False)
+        assert job is not None
+        ctl.start(job).result(30)
+        return f"cutting {prog.name}"
+
+    def _need_controller(self) -> MachineController:
+        if self.controller is None:
+            raise ConfigError("no machine connected")
+        return self.controller
+
+    @staticmethod
+    def _follow(ctl: MachineController, cancel: threading.Event, timeout: float = 3600.0) -> Any:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            snap = ctl.snapshot()
+            if snap.job in JOB_ENDED:
+                return snap
+            if cancel.is_set():
+                ctl.stop().result(10)
+                raise Cancelled("dry run cancelled; the machine was stopped")
+            time.sleep(0.05)
+        raise ConfigError("dry run did not finish in time")
+
+
+__all__ = ["Operations", "DryRunResult", "Cancelled", "find_artefact", "STAGES", "JobMaker"]

@@ -1,0 +1,68 @@
+"""Pictures and plots in the terminal, drawn by well-kept libraries.
+
+``Picture`` shows a Pillow image with textual-image: the terminal's graphics protocol where it has
+one (Kitty's, Sixel), half-block characters otherwise (tmux, SSH, plain xterm). ``CELLCTL_TUI_PICTURES=
+halfcell`` forces the half-block renderer (the tests do, so their screens do not depend on the
+terminal). ``Histogram`` is a textual-plotext bar histogram.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+from PIL import Image as PILImage
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual.widgets import Static
+from textual_plotext import PlotextPlot
+
+
+def _image_class() -> type:
+    import textual_image.widget as tiw
+
+    mode = os.environ.get("CELLCTL_TUI_PICTURES", "auto").lower()
+    return {"halfcell": tiw.HalfcellImage, "unicode": tiw.UnicodeImage}.get(mode, tiw.Image)
+
+
+class Picture(Vertical):
+    """A captioned image; ``show(None, text)`` shows only the text (nothing to draw yet)."""
+
+    DEFAULT_CSS = """
+    Picture { height: auto; border: round $panel; }
+    Picture > .picture-image { width: auto; height: auto; }
+    Picture > .picture-caption { color: $text-muted; }
+    """
+
+    def __init__(self, caption: str = "", *, id: str | None = None) -> None:  # noqa: A002
+        super().__init__(id=id)
+        self._caption = caption
+
+    def compose(self) -> ComposeResult:
+        yield _image_class()(None, classes="picture-image")
+        yield Static(self._caption, classes="picture-caption")
+
+    def show(self, image: PILImage.Image | None, caption: str) -> None:
+        img = self.query_one(".picture-image")
+        img.image = image  # type: ignore[attr-defined]
+        img.display = image is not None
+        self.query_one(".picture-caption", Static).update(caption)
+
+
+class Histogram(PlotextPlot):
+    """A histogram of ``values`` (any unit; ``xlabel`` names it)."""
+
+    DEFAULT_CSS = "Histogram { height: 12; }"
+
+    def show(self, values: Sequence[float], title: str, xlabel: str, bins: int = 20) -> None:
+        plt = self.plt
+        plt.clear_data()
+        plt.clear_figure()
+        if len(values):
+            plt.hist(list(values), bins)
+        plt.title(title)
+        plt.xlabel(xlabel)
+        self.refresh()
+
+
+__all__ = ["Picture", "Histogram"]

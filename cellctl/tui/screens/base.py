@@ -1,0 +1,106 @@
+"""What every screen shares: the status line (machine, alarm advice), the stage progress bar, the footer."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from textual.app import ComposeResult
+from textual.containers import Horizontal
+from textual.screen import Screen
+from textual.widgets import Footer, Header, ProgressBar, Static
+
+from cellctl.machine import MachineSnapshot
+from cellctl.tui.safety import alarm_advice
+
+if TYPE_CHECKING:
+    from cellctl.tui.app import CellApp
+
+
+class StatusLine(Static):
+    """Machine state, link, job, interlock; the alarm in words with the action to take."""
+
+    DEFAULT_CSS = """
+    StatusLine { height: auto; padding: 0 1; background: $boost; }
+    StatusLine.-alarm { background: $error 40%; }
+    """
+
+    def show(self, kind: str, snap: MachineSnapshot | None, locked: str | None, message: str) -> None:
+        if snap is None:
+            head = "no machine"
+            advice = ""
+        else:
+            head = (f"{kind} [b]{snap.state}[/b]  link {snap.link}  job {snap.job}  "
+                    f"line {snap.line}/{snap.lines_total}")
+            advice = alarm_advice(snap)
+        lines = [head]
+        if advice:
+            lines.append(f"[b]{advice}[/b]")
+        elif locked:
+            lines.append(f"[b]{locked}[/b]")
+        if message:
+            lines.append(message)
+        self.set_class(bool(advice or locked), "-alarm")
+        self.update("\n".join(lines))
+
+
+class RunBar(Horizontal):
+    """The running stage: its name, a progress bar and the latest message; c cancels."""
+
+    DEFAULT_CSS = """
+    RunBar { height: 1; padding: 0 1; display: none; }
+    RunBar.-running { display: block; }
+    RunBar ProgressBar { width: 40; }
+    RunBar Static { width: 1fr; }
+    """
+
+    def compose(self) -> ComposeResult:
+        yield ProgressBar(total=100, show_eta=False)
+        yield Static()
+
+    def show(self, run: Any | None) -> None:
+        self.set_class(run is not None, "-running")
+        if run is None:
+            return
+        bar = self.query_one(ProgressBar)
+        if run.fraction is None:
+            bar.update(total=None)
+        else:
+            bar.update(total=100, progress=100.0 * run.fraction)
+        self.query_one(Static).update(f"{run.label}: {run.message}  (c cancels)")
+
+
+class CellScreen(Screen[None]):
+    """A screen of the cell: subclasses yield their body from :meth:`body` and render in :meth:`refresh_view`."""
+
+    @property
+    def cell(self) -> CellApp:
+        return self.app  # type: ignore[return-value]
+
+    def compose(self) -> ComposeResult:
+        yield Header(show_clock=False)
+        yield StatusLine()
+        yield RunBar()
+        yield from self.body()
+        yield Footer()
+
+    def body(self) -> ComposeResult:
+        yield from ()
+
+    def on_screen_resume(self) -> None:
+        self.tick(self.cell.last_snapshot)
+        self.refresh_view()
+
+    def tick(self, snap: MachineSnapshot | None) -> None:
+        """Called at the app's refresh rate while this screen is shown."""
+        app = self.cell
+        if not self.query(StatusLine):
+            return   # not composed yet
+        self.query_one(StatusLine).show(app.kind, snap, app.interlock.why_locked(), app.message)
+        self.query_one(RunBar).show(app.stage_run)
+        self.on_tick(snap)
+
+    def on_tick(self, snap: MachineSnapshot | None) -> None:
+        """Per-screen live parts (the Cut screen's machine panel)."""
+
+    def refresh_view(self) -> None:
+        """Re-read the job (after a stage finished, an edit, a screen switch)."""

@@ -1,0 +1,99 @@
+"""Capture screen: the frames with a thumbnail, detections per frame, the calibration and per-view error."""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.widgets import DataTable, Static
+
+from cellctl.tui.pictures import Picture
+from cellctl.tui.render import thumbnail
+from cellctl.tui.screens.base import CellScreen
+
+
+def _n(v: object, fmt: str = "{}") -> str:
+    return "—" if v is None else fmt.format(v)
+
+
+class CaptureScreen(CellScreen):
+    BINDINGS = [
+        Binding("t", "toggle_frame", "exclude/include"),
+        Binding("g", "grab", "grab frames"),
+        Binding("n", "rerun", "rerun calibrate+"),
+    ]
+    DEFAULT_CSS = """
+    CaptureScreen #frames { width: 1fr; }
+    CaptureScreen #capture-side { width: 52; }
+    """
+
+    def body(self) -> ComposeResult:
+        with Horizontal():
+            yield DataTable(id="frames", cursor_type="row", zebra_stripes=True)
+            with Vertical(id="capture-side"):
+                yield Picture("no frame", id="thumb")
+                yield Static(id="calibration")
+
+    def on_mount(self) -> None:
+        self.query_one("#frames", DataTable).add_columns("frame", "use", "targets", "dots", "view err px")
+        self.refresh_view()
+
+    def refresh_view(self) -> None:
+        job = self.cell.job
+        table = self.query_one("#frames", DataTable)
+        row = table.cursor_row
+        table.clear()
+        if job is None:
+            self.query_one("#calibration", Static).update("no job open")
+            return
+        for f in job.frames():
+            table.add_row(f.name, "[red]excluded[/]" if f.excluded else "yes", _n(f.targets), _n(f.dots),
+                          _n(f.view_error_px, "{:.3f}"), key=f.name)
+        if table.row_count:
+            table.move_cursor(row=min(max(row, 0), table.row_count - 1))
+        cal = {s.name: s for s in job.status()}.get("calibrate")
+        lines = ["[b]calibration[/b]"]
+        if cal is None or not cal.figures:
+            lines.append(f"not calibrated yet ({cal.state if cal else '—'})")
+        else:
+            for k, v in cal.figures.items():
+                if not isinstance(v, (list, dict)):
+                    lines.append(f"{k:18} {v:.4g}" if isinstance(v, float) else f"{k:18} {v}")
+        self.query_one("#calibration", Static).update("\n".join(lines))
+        self._show_thumb()
+
+    def _frame(self):  # type: ignore[no-untyped-def]
+        job = self.cell.job
+        table = self.query_one("#frames", DataTable)
+        frames = job.frames() if job is not None else []
+        return frames[table.cursor_row] if 0 <= table.cursor_row < len(frames) else None
+
+    def _show_thumb(self) -> None:
+        f = self._frame()
+        pic = self.query_one("#thumb", Picture)
+        if f is None or not f.path.is_file():
+            pic.show(None, "no frame")
+            return
+        pic.show(thumbnail(f.path, (96, 64)), f"{f.name}{'  (excluded)' if f.excluded else ''}")
+
+    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        self._show_thumb()
+
+    def action_toggle_frame(self) -> None:
+        f = self._frame()
+        if f is None or self.cell.job is None:
+            return
+        self.cell.job.exclude_frame(f.name, not f.excluded)
+        self.cell.say(f"{f.name} {'excluded' if not f.excluded else 'included'}: calibrate and reconstruct are stale")
+        self.refresh_view()
+
+    def action_grab(self) -> None:
+        ops = self.cell.ops
+        self.cell.start_work("grab frames", lambda p, c: ops.run_stages("rerun", "import", p, c),
+                             done=lambda states: f"frames grabbed: {len(self.cell.job.frames())}")  # type: ignore[union-attr]
+
+    def action_rerun(self) -> None:
+        ops = self.cell.ops
+        self.cell.start_work("run calibrate", lambda p, c: ops.job.run(  # type: ignore[union-attr]
+            from_="calibrate", until="reconstruct", force=("calibrate",), progress=p, cancel=c),
+            done=lambda states: "calibrate and reconstruct rerun")

@@ -1,0 +1,89 @@
+"""Flatten screen: Table 2 per iteration (live while the solver runs), the pattern coloured by
+distortion, and where the stretch limit is exceeded."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from PIL import Image
+from textual.app import ComposeResult
+from textual.containers import Horizontal, Vertical
+from textual.widgets import DataTable, Static
+
+from cellctl.tui.operations import find_artefact
+from cellctl.tui.pictures import Picture
+from cellctl.tui.screens.base import CellScreen
+from cellctl.tui.screens.reports import stage_report
+
+TABLE2_COLUMNS = ("iteration", "distance mean %", "distance max %", "angle mean %", "angle max %", "total")
+KEYS = ("distance_mean", "distance_max", "angle_mean", "angle_max", "total")
+
+
+def _row(r: dict[str, Any]) -> tuple[str, ...]:
+    it = r.get("iteration")
+    return ("initial" if it == 0 else str(it), *(f"{r[k]:.4f}" if isinstance(r.get(k), (int, float)) else "—"
+                                                 for k in KEYS))
+
+
+class FlattenScreen(CellScreen):
+    DEFAULT_CSS = """
+    FlattenScreen #table2 { height: 1fr; }
+    FlattenScreen #flatten-side { width: 60; }
+    """
+
+    def body(self) -> ComposeResult:
+        yield Static("[b]Table 2[/b] distortion during the energy minimisation", id="table2-title")
+        with Horizontal():
+            with Vertical():
+                yield DataTable(id="table2", show_cursor=False)
+                yield Static(id="stretch")
+            with Vertical(id="flatten-side"):
+                yield Picture("no pattern yet", id="distortion")
+        self._shown = 0
+
+    def on_mount(self) -> None:
+        self.query_one("#table2", DataTable).add_columns(*TABLE2_COLUMNS)
+        self.refresh_view()
+
+    def _rows(self) -> list[dict[str, Any]]:
+        live = self.cell.flatten_rows
+        return live if live else list(stage_report(self.cell.job, "flatten").get("iterations", []))
+
+    def on_tick(self, snap: object) -> None:
+        if self.cell.flatten_rows and len(self.cell.flatten_rows) != self._shown:
+            self._fill_table()
+
+    def _fill_table(self) -> None:
+        table = self.query_one("#table2", DataTable)
+        rows = list(self._rows())
+        if len(rows) < self._shown or not self._shown:
+            table.clear()
+            self._shown = 0
+        for r in rows[self._shown:]:
+            table.add_row(*_row(r))
+        self._shown = len(rows)
+        table.scroll_end(animate=False)
+
+    def refresh_view(self) -> None:
+        self._shown = 0
+        self._fill_table()
+        rep = stage_report(self.cell.job, "flatten")
+        st = rep.get("stretch")
+        if not st:
+            text = "stretch limit: not set (flatten parameter stretch_limit)" if rep else "not flattened yet"
+        elif st.get("exceeded"):
+            worst = "\n".join(f"  {w['strain_pct']:+.2f} % at flat ({w['at_flat_mm'][0]:.1f}, {w['at_flat_mm'][1]:.1f}) mm"
+                              for w in st.get("worst", [])[:3])
+            text = (f"[b red]stretch limit {st['limit_pct']:.2f} % exceeded[/] on {st['edges_over']} of "
+                    f"{st['edges_total']} edges (max {st['max_strain_pct']:.2f} %):\n{worst}")
+        else:
+            text = f"[green]within the stretch limit {st['limit_pct']:.2f} %[/] (max {st['max_strain_pct']:.2f} %)"
+        self.query_one("#stretch", Static).update(text)
+        pic = self.query_one("#distortion", Picture)
+        path = find_artefact(self.cell.job, "flatten", "distortion", "distortion_map")
+        if path is None:
+            pic.show(None, "no pattern yet")
+        else:
+            with Image.open(path) as im:
+                im.thumbnail((116, 90))
+                pic.show(im.convert("RGB"), "pattern by principal strain: blue compressed, red stretched")
