@@ -15,7 +15,7 @@ import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cellctl.machine import JOB_ALARM, JOB_LINK_LOST, MachineSnapshot
+from cellctl.machine import MachineSnapshot
 from cellctl.profile import Envelope
 
 JOG_STEPS = (0.1, 1.0, 10.0)   # mm per key press
@@ -37,16 +37,21 @@ ALARM_ACTIONS: dict[int, str] = {
 DEFAULT_ACTION = "clear the cause at the machine, then re-arm (a); home (h) if the position may be lost"
 
 
-def alarm_advice(snap: MachineSnapshot) -> str:
-    """One line: the alarm (or lost link) in words and what to do; "" when all is well."""
-    if snap.link == "link lost" or snap.job == JOB_LINK_LOST:
+def alarm_advice(snap: MachineSnapshot, grbl: bool = True) -> str:
+    """One line: the alarm (or lost link) in words and what to do; "" when all is well.
+
+    Read from the controller's live state (not the ended job's); ``grbl``: the alarm codes are
+    Grbl's (their actions above), else the controller's own text with the general action.
+    """
+    if snap.link == "link lost":
         return "LINK LOST: nothing will move; check the cable / controller, then re-arm (a) to reconnect"
-    if snap.last_alarm is not None and (snap.state.startswith("Alarm") or snap.job == JOB_ALARM):
-        code = snap.last_alarm.code
-        return f"ALARM {code}: {snap.last_alarm.text} -> {ALARM_ACTIONS.get(code, DEFAULT_ACTION)}"
-    if snap.state.startswith("Alarm"):
+    if not snap.state.startswith("Alarm"):
+        return ""
+    if snap.last_alarm is None:
         return f"ALARM: the controller is locked -> {DEFAULT_ACTION}"
-    return ""
+    code = snap.last_alarm.code
+    action = ALARM_ACTIONS.get(code, DEFAULT_ACTION) if grbl else DEFAULT_ACTION
+    return f"ALARM {code}: {snap.last_alarm.text} -> {action}"
 
 
 @dataclass

@@ -31,7 +31,7 @@ class StatusLine(Static):
         else:
             head = (f"{kind} [b]{snap.state}[/b]  link {snap.link}  job {snap.job}  "
                     f"line {snap.line}/{snap.lines_total}")
-            advice = alarm_advice(snap)
+            advice = alarm_advice(snap, grbl=kind == "GRBL")
         lines = [head]
         if advice:
             lines.append(f"[b]{advice}[/b]")
