@@ -14,25 +14,30 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 import tempfile
-from collections.abc import Callable, Iterator
-from dataclasses import replace
+from importlib import resources
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from cellctl.errors import ConfigError, EnvelopeError
-from cellctl.machine import Job, MachineController
-from cellctl.machine.backend import MachineBackend
-from cellctl.machine.preflight import preflight
+from cellctl.errors import ConfigError
+from cellctl.machine import MachineController
+from cellctl.machine.factory import backend_kind, open_backend
 from cellctl.profile import MachineProfile, load_profile
-from drivers.grbl.program import read_program
 
 SIM_SPEED = 20.0   # simulated seconds per real second in --sim (a try-out, not a timing test)
 
 
+def _resolution(text: str) -> tuple[int, int]:
+    from cellctl.commands.sim_camera import _resolution as parse
+
+    return parse(text)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tui", help="the operator's terminal UI: run the cell from frames to cut",
-                       description=__doc__.split("\n\n")[0])
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("target", nargs="?", metavar="JOB|PROGRAM",
                    help="a job folder (made when missing, with --frames / --camera), or a G-code file to cut")
     p.add_argument("--port", help="machine link: device path, pty path, pyserial URL, tcp:// or rtu:// "
@@ -45,86 +50,63 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sim", nargs="?", const="saddle", metavar="SCENE",
                    help="try-out: simulators and a synthetic capture of SCENE (default saddle) in a temp job")
     p.add_argument("--modbus", action="store_true", help="with --sim: the Modbus cutter simulator, not GRBL")
+    p.add_argument("--sim-views", type=int, default=12, metavar="N", help="with --sim: views to render (default 12)")
+    p.add_argument("--sim-resolution", type=_resolution, metavar="WxH", help="with --sim: frame size in px "
+                                                                               "(default the camera simulator's)")
     p.add_argument("--jog-feed", type=float, default=500.0, help="jog feed, mm/min")
     p.set_defaults(func=run)
 
 
-def is_modbus(url: str | None, profile: MachineProfile) -> bool:
-    return bool(url and url.startswith(("tcp://", "rtu://"))) or profile.controller == "modbus"
-
-
-def make_backend(url: str, profile: MachineProfile, baud: int | None = None,
-                 regmap: str | None = None, job_dir: Path | None = None) -> MachineBackend:
-    """The GRBL or Modbus backend for ``url`` (a tcp:// or rtu:// URL means Modbus)."""
-    try:
-        from cellctl.machine.factory import open_backend
-    except ImportError:
-        open_backend = None   # the one machine layer is not merged yet: the two backends directly
-    if open_backend is not None:
-        return open_backend(profile, url=url, baud=baud, regmap=regmap)
-    if is_modbus(url, profile):
-        from cellctl.modbus_profiles import load_regmap
-        from drivers.modbus.machine import ModbusMachine
-
-        return ModbusMachine(url, load_regmap(regmap), profile, job_dir=job_dir)
-    from cellctl.machine.grbl import GrblMachine
-
-    return GrblMachine(url, baud or profile.baud, rx_size=profile.rx_buffer)
-
-
-def job_maker(ctl: MachineController, profile: MachineProfile, keep_envelope: bool
-              ) -> Callable[[Path, bool], Job | None]:
-    """Pre-flight a program against the controller's settings and offsets (GRBL: $$ and $#; Modbus:
-    the profile's work origin) and its position; :class:`EnvelopeError` for a move outside the envelope.
-
-    ``make(path, check)`` returns the Job (``check``: Grbl's $C check mode); for a check on a machine
-    without a check mode it returns None once the pre-flight passed. Runs on a worker thread.
-    """
-    backend = ctl.backend
-    grbl = hasattr(backend, "read_info")
-
-    def make(path: Path, check: bool) -> Job | None:
-        if grbl:
-            offsets = ctl.submit(lambda: (backend.read_info(), backend.link.offsets())[1]).result(30)  # type: ignore[attr-defined]
-            prof = profile.with_grbl_settings(backend.settings)  # type: ignore[attr-defined]
-            if keep_envelope:
-                prof = replace(prof, envelope=profile.envelope)
-            wcs = {k: v for k, v in offsets.items() if k.startswith("G5")}
-            g92 = offsets.get("G92", (0.0, 0.0, 0.0))
-        else:
-            prof, wcs, g92 = profile, {"G54": profile.work_origin}, (0.0, 0.0, 0.0)
-        start = ctl.snapshot().mpos or (0.0, 0.0, 0.0)
-        pre = preflight(read_program(path), prof.envelope, prof.kinematics, wcs=wcs, g92=g92, start=start)
-        if not pre.ok:
-            raise EnvelopeError(pre.envelope_message(str(path)), line=pre.envelope[0].line)
-        if check and not grbl:
-            return None
-        return Job(lines=read_program(path), total=pre.lines_total, name=path.name, check=check,
-                   time_marks=pre.time_marks, estimate_s=pre.estimate_s)
-
-    return make
+def sim_profile_path(args: argparse.Namespace) -> Path:
+    """The machine profile of the try-out: --machine, else the knife table of the simulator's kind."""
+    if args.machine:
+        return Path(args.machine)
+    name = "modbus_table.toml" if args.modbus else "knife-table.toml"
+    return Path(str(resources.files("cellctl.profiles").joinpath(name)))
 
 
 @contextlib.contextmanager
-def simulated_cell(scene: str, modbus: bool, profile: MachineProfile) -> Iterator[tuple[str, Path]]:
-    """Start the machine simulator (GRBL on a pty, or Modbus on 127.0.0.1) and make a job of a synthetic
-    capture of ``scene`` in a temporary folder; yields (machine URL, job folder). Both go on exit."""
-    with tempfile.TemporaryDirectory(prefix="cellctl-sim-") as tmp:
-        root = Path(tmp)
-        log = root / "executed.jsonl"
-        if modbus:
-            from simulators.modbus.server import ModbusCutterSimulator, SimConfig
+def simulated_machine(modbus: bool, profile: MachineProfile, log: Path) -> Iterator[str]:
+    """The machine simulator of the try-out, logging what it executes to ``log``; yields its link URL.
 
-            sim: Any = ModbusCutterSimulator(SimConfig(tcp=("127.0.0.1", 0), time_scale=SIM_SPEED, executed_log=log))
-        else:
-            from simulators.grbl import GrblSimulator, SimConfig as GrblConfig
+    GRBL: on a pty with the profile's rates, accelerations and travel as $110-$132, and G54 at the profile's work origin
+    (as an operator would zero it); Modbus: a cutter on 127.0.0.1 with the profile's envelope.
+    """
+    if modbus:
+        from simulators.modbus.server import ModbusCutterSimulator, SimConfig
 
-            sim = GrblSimulator(GrblConfig(time_scale=SIM_SPEED, executed_log=str(log)))
-        url = sim.start()
-        try:
-            yield url, root
-        finally:
-            sim.stop()
+        sim: Any = ModbusCutterSimulator(SimConfig(tcp=("127.0.0.1", 0), time_scale=SIM_SPEED, machine=profile,
+                                                   executed_log=log))
+    else:
+        from simulators.grbl import GrblSimulator, SimConfig as GrblConfig
+
+        sim = GrblSimulator(GrblConfig(time_scale=SIM_SPEED, executed_log=str(log),
+                                       settings=grbl_settings(profile)))
+    url = sim.start()
+    try:
+        yield url
+    finally:
+        sim.stop()
+
+
+def grbl_settings(profile: MachineProfile) -> dict[int, float]:
+    """The profile's kinematics and envelope as Grbl settings ($110-$112 mm/min, $120-$122 mm/s^2, $130-$132 mm)."""
+    k, env = profile.kinematics, profile.envelope.limits()
+    out = {110 + i: k.max_rate[i] for i in range(3)}
+    out.update({120 + i: k.acceleration[i] for i in range(3)})
+    out.update({130 + i: -env[i][0] for i in range(3)})
+    return out
+
+
+def zero_work_origin(profile: MachineProfile) -> Any:
+    """After connecting a GRBL simulator: G54 = the profile's work origin (machine mm)."""
+    x, y, z = profile.work_origin
+
+    def hook(ctl: MachineController) -> None:
+        if getattr(ctl.backend, "kind", "grbl") == "grbl" and hasattr(ctl.backend, "command"):
+            ctl.submit(lambda: ctl.backend.command(f"G10 L2 P1 X{x:.3f} Y{y:.3f} Z{z:.3f}")).result(10)  # type: ignore[attr-defined]
+
+    return hook
 
 
 def open_or_make_job(path: Path, args: argparse.Namespace) -> Any:
@@ -140,37 +122,45 @@ def open_or_make_job(path: Path, args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cellctl.tui import CellApp
-
     profile = load_profile(args.machine)
     if args.modbus and not args.sim:
         raise ConfigError("--modbus goes with --sim (for a real Modbus machine give --port tcp://HOST:PORT)")
     if args.sim:
-        from simulators.camera.scenes import SCENES
-
-        if args.sim not in SCENES:
-            raise ConfigError(f"--sim {args.sim}: no such scene (choose from {', '.join(sorted(SCENES))})")
-        if args.modbus and profile.controller != "modbus":
-            profile = replace(profile, controller="modbus")
-        with simulated_cell(args.sim, args.modbus, profile) as (url, root):
-            from cellctl.cell import create_job
-
-            job = create_job(root / "job", sim=args.sim, machine=Path(args.machine) if args.machine else None)
-            return _run_app(CellApp, args, profile, url, job=job, job_dir=root)
+        return run_sim(args)
     target = Path(args.target) if args.target else None
     if target is not None and target.is_file():
-        return _run_app(CellApp, args, profile, args.port or profile.port, program=target)
+        return _run_app(args, profile, args.port, program=target)
     if target is None:
         raise ConfigError("give a job folder, a G-code file, or --sim to try the cell on the simulators")
     job = open_or_make_job(target, args)
-    return _run_app(CellApp, args, profile, args.port or profile.port, job=job, job_dir=target)
+    return _run_app(args, profile, args.port, job=job)
 
 
-def _run_app(app_cls: type, args: argparse.Namespace, profile: MachineProfile, url: str, *,
-             job: Any = None, program: Path | None = None, job_dir: Path | None = None) -> int:
-    backend = make_backend(url, profile, args.baud, args.regmap, job_dir)
-    ctl = MachineController(backend)
-    kind = "Modbus" if is_modbus(url, profile) else "GRBL"
-    app = app_cls(ctl, job=job, program=program, profile=profile, kind=kind, jog_feed=args.jog_feed,
-                  make_job=job_maker(ctl, profile, args.machine is not None))
+def run_sim(args: argparse.Namespace) -> int:
+    """The try-out: simulators, a synthetic capture in a temporary job, the UI over both."""
+    from cellctl.cell import create_job
+    from simulators.camera.scenes import SCENES
+
+    if args.sim not in SCENES:
+        raise ConfigError(f"--sim {args.sim}: no such scene (choose from {', '.join(sorted(SCENES))})")
+    machine = sim_profile_path(args)
+    profile = load_profile(machine)
+    opts: dict[str, Any] = {"resolution": list(args.sim_resolution)} if args.sim_resolution else {}
+    with tempfile.TemporaryDirectory(prefix="cellctl-sim-") as tmp:
+        root = Path(tmp)
+        print(f"cellctl tui --sim: rendering a synthetic capture of {args.sim} ({args.sim_views} views) "
+              f"in {root} …", file=sys.stderr, flush=True)
+        job = create_job(root / "job", sim=args.sim, machine=machine, grab=args.sim_views, sim_options=opts)
+        with simulated_machine(args.modbus, profile, root / "executed.jsonl") as url:
+            return _run_app(args, profile, url, job=job, on_connected=zero_work_origin(profile))
+
+
+def _run_app(args: argparse.Namespace, profile: MachineProfile, url: str | None, *, job: Any = None,
+             program: Path | None = None, on_connected: Any = None) -> int:
+    from cellctl.tui import CellApp
+
+    ctl = MachineController(open_backend(profile, url=url, baud=args.baud, regmap=args.regmap))
+    kind = "Modbus" if backend_kind(profile, url) == "modbus" else "GRBL"
+    app = CellApp(ctl, job=job, program=program, profile=profile, kind=kind, jog_feed=args.jog_feed,
+                  on_connected=on_connected)
     return int(app.run() or 0)

@@ -26,7 +26,7 @@ from cellctl.errors import CellError
 from cellctl.machine import JOB_HOLD, JOB_RUNNING, MachineController, MachineSnapshot
 from cellctl.profile import MachineProfile, load_profile
 from cellctl.tui.dialogs import Confirm
-from cellctl.tui.operations import JobLike, JobMaker, Operations
+from cellctl.tui.operations import JobLike, Operations
 from cellctl.tui.safety import Interlock
 from cellctl.tui.screens import SCREENS
 from cellctl.tui.screens.base import CellScreen
@@ -58,14 +58,14 @@ class CellApp(App[int]):
     ]
 
     def __init__(self, controller: MachineController | None = None, *, job: JobLike | None = None,
-                 program: Path | None = None, make_job: JobMaker | None = None,
-                 profile: MachineProfile | None = None, kind: str = "GRBL", jog_feed: float = 500.0,
-                 refresh_hz: float = 5.0, first_screen: str | None = None, connect: bool = True) -> None:
+                 program: Path | None = None, profile: MachineProfile | None = None, kind: str = "GRBL", jog_feed: float = 500.0,
+                 refresh_hz: float = 5.0, first_screen: str | None = None, connect: bool = True,
+                 on_connected: Callable[[MachineController], None] | None = None) -> None:
         super().__init__()
         self.controller = controller
         self.job = job
-        self.ops = Operations(controller, job, program, make_job)
         self.profile = profile or load_profile()
+        self.ops = Operations(controller, job, program, self.profile)
         self.kind = kind
         self.jog_feed = jog_feed   # mm/min
         self.refresh_hz = refresh_hz
@@ -77,6 +77,7 @@ class CellApp(App[int]):
         self.connected = False
         self.last_snapshot: MachineSnapshot | None = None
         self._connect = connect and controller is not None
+        self._on_connected = on_connected
         self._first = first_screen or ("job" if job is not None else "cut")
 
     # ------------------------------------------------------------ lifecycle
@@ -94,6 +95,8 @@ class CellApp(App[int]):
         assert self.controller is not None
         try:
             self.controller.open()
+            if self._on_connected is not None:
+                self._on_connected(self.controller)
         except CellError as err:
             self.call_from_thread(self.say, f"cannot connect: {err}")
             return

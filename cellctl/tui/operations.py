@@ -9,18 +9,16 @@ as before it started (the cell stages its outputs and renames them in on success
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 from cellctl.errors import CellError, ConfigError
-from cellctl.machine import JOB_ENDED, JOB_FINISHED, Job, MachineController
+from cellctl.machine import MachineController
+from cellctl.profile import MachineProfile, load_profile
 from cellctl.tui.safety import CutGate, file_sha256
 
-#: (program, check) -> Job after pre-flight; None when the controller has no check mode (pre-flight only)
-JobMaker = Callable[[Path, bool], "Job | None"]
 Progress = Callable[[Any], None]
 STAGES = ("import", "calibrate", "reconstruct", "model", "flatten", "cam", "cut")
 PROGRAM_NAMES = ("program", "gcode", "nc")
@@ -62,11 +60,11 @@ class Operations:
     """The UI's blocking work: stage runs, dry runs and real cuts."""
 
     def __init__(self, controller: MachineController | None, job: JobLike | None = None,
-                 program: Path | None = None, make_job: JobMaker | None = None) -> None:
+                 program: Path | None = None, profile: MachineProfile | None = None) -> None:
         self.controller = controller
         self.job = job
         self._program = program
-        self.make_job = make_job
+        self.profile = profile
         self.gate = CutGate()
 
     # ----------------------------------------------------------- the program
@@ -79,6 +77,9 @@ class Operations:
     def program_sha(self) -> str | None:
         p = self.program()
         return file_sha256(p) if p is not None and p.is_file() else None
+
+    def job_mode(self) -> bool:
+        return self.job is not None and self._program is None
 
     # -------------------------------------------------------------- stages
     def next_stage(self) -> str | None:
@@ -109,71 +110,62 @@ class Operations:
 
     # ----------------------------------------------------------------- cut
     def dry_run(self, progress: Progress, cancel: threading.Event) -> DryRunResult:
-        """Dry-run the program that a real cut would run; a pass opens the cut gate for it."""
+        """Dry-run the program a real cut would run (GRBL: $C on this controller; Modbus: on the cutter
+        simulator); a pass opens the cut gate for exactly this program."""
         prog = self.program()
         if prog is None:
             raise ConfigError("no program to dry-run (run the stages to cam first)")
         sha = file_sha256(prog)
-        if self.job is not None and self._program is None:
-            states = self.job.run(until="cut", force=("cut",), progress=progress, cancel=cancel,
-                                  controller=self.controller)
-            cut = [s for s in states if s.name == "cut"]
-            ok = bool(cut) and cut[-1].state == "fresh" and not cut[-1].error
-            result = DryRunResult(ok, f"dry run of {prog.name}: " + ("passed" if ok else (cut[-1].error if cut
-                                                                                           else "no result")))
-        else:
-            result = self._check_program(prog, cancel)
+        try:
+            if self.job_mode():
+                assert self.job is not None
+                states = self.job.run(until="cut", force=("cut",), progress=progress, cancel=cancel,
+                                      controller=self.controller)
+                cut = [s for s in states if s.name == "cut"][-1]
+                ok = cut.state == "fresh" and not cut.error
+                how = cut.figures.get("check_kind") or "dry run"
+                result = DryRunResult(ok, f"dry run of {prog.name}: {'passed' if ok else 'failed'} ({how})")
+            else:
+                out = self._stream(prog, True, cancel)
+                result = DryRunResult(True, f"dry run of {prog.name}: passed ({out.check_kind}, "
+                                            f"{out.lines_acked} lines)")
+        except Cancelled:
+            self.gate.record(sha, False)
+            raise
+        except CellError as err:
+            result = DryRunResult(False, f"dry run of {prog.name}: failed: {err}")
         self.gate.record(sha, result.ok)
         return result
 
-    def _check_program(self, prog: Path, cancel: threading.Event) -> DryRunResult:
-        ctl = self._need_controller()
-        assert self.make_job is not None
-        job = self.make_job(prog, True)          # pre-flight: refuses a move outside the envelope
-        if job is None:
-            return DryRunResult(True, f"dry run of {prog.name}: pre-flight passed "
-                                      "(this controller has no check mode)")
-        ctl.start(job).result(30)
-        snap = self._follow(ctl, cancel)
-        ok = snap.job == JOB_FINISHED and not snap.errors
-        errs = "; ".join(f"line {e.line}: error:{e.code} {e.text}" for e in snap.errors[:3])
-        return DryRunResult(ok, f"dry run of {prog.name}: " + ("passed" if ok else f"failed ({errs or snap.job})"))
-
     def real_cut(self, progress: Progress, cancel: threading.Event) -> str:
-        """Start the real cut (the caller has asked the operator); refused without a passed dry run."""
+        """Run the real cut (the caller has asked the operator); refused without a passed dry run."""
         prog = self.program()
         why = self.gate.why_not(file_sha256(prog) if prog else None)
         if why is not None:
             raise ConfigError(why)
         assert prog is not None
-        if self.job is not None and self._program is None:
-            self.job.run(until="cut", force=("cut",), cut=True, progress=progress, cancel=cancel,
-                         controller=self.controller)
-            return f"cut of {prog.name} finished"
-        ctl = self._need_controller()
-        assert self.make_job is not None
-        job = self.make_job(prog, False)
-        assert job is not None
-        ctl.start(job).result(30)
-        return f"cutting {prog.name}"
+        if self.job_mode():
+            assert self.job is not None
+            self.job.run(until="cut", cut=True, progress=progress, cancel=cancel, controller=self.controller)
+        else:
+            self._stream(prog, False, cancel)
+        return f"cut of {prog.name} finished"
 
-    def _need_controller(self) -> MachineController:
-        if self.controller is None:
+    def _stream(self, prog: Path, check: bool, cancel: threading.Event) -> Any:
+        """One run of the program through the one job runner, on the UI's own controller."""
+        from cellctl.job.runner import StreamOptions, run_stream
+
+        ctl = self.controller
+        if ctl is None:
             raise ConfigError("no machine connected")
-        return self.controller
 
-    @staticmethod
-    def _follow(ctl: MachineController, cancel: threading.Event, timeout: float = 3600.0) -> Any:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            snap = ctl.snapshot()
-            if snap.job in JOB_ENDED:
-                return snap
+        def watch(_snap: Any) -> None:   # run_stream calls this about 4 Hz on this worker thread
             if cancel.is_set():
                 ctl.stop().result(10)
-                raise Cancelled("dry run cancelled; the machine was stopped")
-            time.sleep(0.05)
-        raise ConfigError("dry run did not finish in time")
+                raise Cancelled(f"{prog.name}: cancelled; the machine was stopped")
+
+        return run_stream(prog, self.profile or load_profile(), StreamOptions(check=check), controller=ctl,
+                          on_snapshot=watch)
 
 
-__all__ = ["Operations", "DryRunResult", "Cancelled", "find_artefact", "STAGES", "JobMaker"]
+__all__ = ["Operations", "DryRunResult", "Cancelled", "find_artefact", "STAGES"]

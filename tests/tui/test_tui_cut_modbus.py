@@ -35,8 +35,8 @@ async def test_modbus_start_hold_resume_stop(tmp_path: Path) -> None:
             await until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
             await pilot.pause(0.3)
             assert "Modbus" in status_text(app)
-            await pilot.press("d")      # the Modbus controller has no check mode: pre-flight only, says so
-            await until(pilot, lambda: "pre-flight passed" in app.message, what="dry run")
+            await pilot.press("d")      # no check mode on a Modbus controller: a dry run on the simulator
+            await until(pilot, lambda: "passed (modbus simulator" in app.message, what="dry run")
             await pilot.press("s", "y")
             await until(pilot, lambda: ctl.snapshot().state == "Run", what="running")
             await pilot.press("space")
@@ -73,7 +73,7 @@ async def test_modbus_alarm_and_lost_link_lock_until_rearm(tmp_path: Path) -> No
         async with app.run_test() as pilot:
             await until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
             await pilot.press("d")
-            await until(pilot, lambda: "pre-flight passed" in app.message)
+            await until(pilot, lambda: "passed (modbus simulator" in app.message)
             await pilot.press("s", "y")
             await until(pilot, lambda: ctl.snapshot().state == "Alarm", what="alarm")   # X -150 > -170
             await pilot.pause(0.3)

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from cellctl.commands.tui import job_maker, make_backend
+from cellctl.machine.factory import open_backend
 from cellctl.machine import MachineController
 from cellctl.profile import load_profile
 from cellctl.tui import CellApp
@@ -30,9 +30,8 @@ def machine_app(url: str, program: Path | None = None, job: Any = None, kind: st
                 ) -> tuple[CellApp, MachineController]:
     """A CellApp over a real backend at ``url`` (GRBL pty path or Modbus tcp:// URL)."""
     profile = load_profile()
-    ctl = MachineController(make_backend(url, profile))
-    app = CellApp(ctl, job=job, program=program, profile=profile, kind=kind,
-                  make_job=job_maker(ctl, profile, False), **kw)
+    ctl = MachineController(open_backend(profile, url=url))
+    app = CellApp(ctl, job=job, program=program, profile=profile, kind=kind, **kw)
     return app, ctl
 
 
