@@ -145,7 +145,9 @@ def run_sim(args: argparse.Namespace) -> int:
         raise ConfigError(f"--sim {args.sim}: no such scene (choose from {', '.join(sorted(SCENES))})")
     machine = sim_profile_path(args)
     profile = load_profile(machine)
-    opts: dict[str, Any] = {"resolution": list(args.sim_resolution)} if args.sim_resolution else {}
+    opts: dict[str, Any] = {"calib_views": max(5, min(12, args.sim_views))}
+    if args.sim_resolution:
+        opts["resolution"] = list(args.sim_resolution)
     with tempfile.TemporaryDirectory(prefix="cellctl-sim-") as tmp:
         root = Path(tmp)
         print(f"cellctl tui --sim: rendering a synthetic capture of {args.sim} ({args.sim_views} views) "

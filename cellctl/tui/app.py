@@ -139,8 +139,7 @@ class CellApp(App[int]):
             self.say(f"busy: {self.stage_run.label} is running (c cancels it)")
             return False
         run = self.stage_run = StageRun(label)
-        if label.startswith("flatten") or label.startswith("run"):
-            self.flatten_rows = []
+        self.flatten_rows = []
         self._work(run, fn, done)
         return True
 

@@ -27,7 +27,8 @@ def _row(r: dict[str, Any]) -> tuple[str, ...]:
 
 class FlattenScreen(CellScreen):
     DEFAULT_CSS = """
-    FlattenScreen #table2 { height: 1fr; }
+    FlattenScreen #table2 { height: auto; max-height: 70%; }
+    FlattenScreen #stretch { height: auto; padding: 1 0; }
     FlattenScreen #flatten-side { width: 60; }
     """
 
@@ -80,7 +81,7 @@ class FlattenScreen(CellScreen):
             text = f"[green]within the stretch limit {st['limit_pct']:.2f} %[/] (max {st['max_strain_pct']:.2f} %)"
         self.query_one("#stretch", Static).update(text)
         pic = self.query_one("#distortion", Picture)
-        path = find_artefact(self.cell.job, "flatten", "distortion", "distortion_map")
+        path = find_artefact(self.cell.job, "flatten", "map", "distortion")
         if path is None:
             pic.show(None, "no pattern yet")
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from PIL import Image
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Static
@@ -56,6 +57,12 @@ class ModelScreen(CellScreen):
 
     def _show_points(self) -> None:
         pic = self.query_one("#points", Picture)
+        mesh = find_artefact(self.cell.job, "model", "picture")
+        if mesh is not None:
+            with Image.open(mesh) as im:
+                im.thumbnail((100, 72))
+                pic.show(im.convert("RGB"), "the model (model stage picture)")
+            return
         path = find_artefact(self.cell.job, "reconstruct", "points")
         if path is None:
             pic.show(None, "no points yet")

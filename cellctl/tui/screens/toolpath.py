@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from PIL import Image
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Static
 
 from cellctl.errors import CellError
+from cellctl.tui.operations import find_artefact
 from cellctl.tui.pictures import Picture
 from cellctl.tui.render import profile_blocks, toolpath_picture, toolpath_stats
 from cellctl.tui.screens.base import CellScreen
@@ -47,8 +49,15 @@ class ToolpathScreen(CellScreen):
         from cellctl.cam.estimate import estimate_seconds
 
         st = toolpath_stats(blocks, estimate_seconds(text, self.cell.profile))
-        pic.show(toolpath_picture(blocks, (120, 80)),
-                 f"{prog.name}: cuts coloured by order (blue first, orange last), rapids red")
+        cam_picture = find_artefact(self.cell.job, "cam", "picture") if self.cell.ops.job_mode() else None
+        if cam_picture is not None:   # CAM's own preview: cuts, leads, tabs, travels, the order numbered
+            with Image.open(cam_picture) as im:
+                im.thumbnail((120, 80))
+                pic.show(im.convert("RGB"), f"{prog.name}: cuts blue, leads green, tabs orange, travels red; "
+                                            "numbers = cut order")
+        else:
+            pic.show(toolpath_picture(blocks, (120, 80)),
+                     f"{prog.name}: cuts coloured by order (blue first, orange last), rapids red")
         figs = stage_figures(self.cell.job, "cam")
         extra = [f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in figs.items()
                  if not isinstance(v, (list, dict))]

@@ -1,0 +1,51 @@
+"""SVG snapshots of each screen (pytest-textual-snapshot) with fixed data: the in-test FakeCellJob, a
+fixed machine snapshot, no clock, half-block pictures. Update after a deliberate change with
+``pytest tests/tui/test_tui_snapshots.py --snapshot-update`` and look at the SVGs."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from cellctl.tui import CellApp
+from tests.tui.fakecell import FakeCellJob
+from tests.tui.fakemachine import ALARMED, SNAPSHOT, RecordingController
+
+ROOT = Path("/tmp/cellctl-tui-snapshots/job")   # shown on the Job screen: a fixed path
+SIZE = (120, 34)
+
+
+@pytest.fixture
+def app() -> CellApp:
+    shutil.rmtree(ROOT.parent, ignore_errors=True)
+    job = FakeCellJob(ROOT)
+    app = CellApp(RecordingController(SNAPSHOT), job=job, connect=False)  # type: ignore[arg-type]
+    app.connected = True
+    return app
+
+
+@pytest.mark.parametrize("key,name", [("1", "job"), ("2", "capture"), ("3", "model"), ("4", "flatten"),
+                                      ("5", "toolpath"), ("6", "cut")])
+def test_screen(snap_compare, app: CellApp, key: str, name: str) -> None:  # type: ignore[no-untyped-def]
+    assert snap_compare(app, press=[key, "_", "_"], terminal_size=SIZE)
+
+
+def test_cut_screen_in_alarm(snap_compare, app: CellApp) -> None:  # type: ignore[no-untyped-def]
+    app.controller.snap = ALARMED  # type: ignore[union-attr]
+    assert snap_compare(app, press=["6", "_", "_"], terminal_size=SIZE)
+
+
+def test_parameter_form_with_a_refused_value(snap_compare, app: CellApp) -> None:  # type: ignore[no-untyped-def]
+    async def type_bad_value(pilot) -> None:  # type: ignore[no-untyped-def]
+        await pilot.press("1", "down", "down", "down", "down", "p")
+        await pilot.pause(0.1)
+        field = pilot.app.screen.query_one("#param-max_iter")
+        field.value = ""
+        field.focus()
+        await pilot.press(*"600", "enter")
+        await pilot.pause(0.1)
+        field.blur()
+
+    assert snap_compare(app, press=["_"], terminal_size=SIZE, run_before=type_bad_value)
