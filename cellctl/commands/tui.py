@@ -53,6 +53,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sim-views", type=int, default=12, metavar="N", help="with --sim: views to render (default 12)")
     p.add_argument("--sim-resolution", type=_resolution, metavar="WxH", help="with --sim: frame size in px "
                                                                                "(default the camera simulator's)")
+    p.add_argument("--sim-dir", metavar="DIR", help="with --sim: make the try-out job (and the simulator's "
+                                                  "executed-block log) in DIR and keep it (default: a temp folder)")
     p.add_argument("--jog-feed", type=float, default=500.0, help="jog feed, mm/min")
     p.set_defaults(func=run)
 
@@ -148,11 +150,20 @@ def run_sim(args: argparse.Namespace) -> int:
     opts: dict[str, Any] = {"calib_views": max(5, min(12, args.sim_views))}
     if args.sim_resolution:
         opts["resolution"] = list(args.sim_resolution)
-    with tempfile.TemporaryDirectory(prefix="cellctl-sim-") as tmp:
-        root = Path(tmp)
+    with contextlib.ExitStack() as stack:
+        if args.sim_dir:
+            root = Path(args.sim_dir)
+            root.mkdir(parents=True, exist_ok=True)
+        else:
+            root = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="cellctl-sim-")))
         print(f"cellctl tui --sim: rendering a synthetic capture of {args.sim} ({args.sim_views} views) "
               f"in {root} …", file=sys.stderr, flush=True)
-        job = create_job(root / "job", sim=args.sim, machine=machine, grab=args.sim_views, sim_options=opts)
+        if (root / "job" / "job.toml").is_file():   # a kept try-out: go on with it
+            from cellctl.cell import open_job
+
+            job: Any = open_job(root / "job")
+        else:
+            job = create_job(root / "job", sim=args.sim, machine=machine, grab=args.sim_views, sim_options=opts)
         with simulated_machine(args.modbus, profile, root / "executed.jsonl") as url:
             return _run_app(args, profile, url, job=job, on_connected=zero_work_origin(profile))
 
@@ -165,4 +176,5 @@ def _run_app(args: argparse.Namespace, profile: MachineProfile, url: str | None,
     kind = "Modbus" if backend_kind(profile, url) == "modbus" else "GRBL"
     app = CellApp(ctl, job=job, program=program, profile=profile, kind=kind, jog_feed=args.jog_feed,
                   on_connected=on_connected)
-    return int(app.run() or 0)
+    app.run()
+    return int(app.return_code or 0)

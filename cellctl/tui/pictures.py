@@ -11,6 +11,9 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+# textual-image asks the terminal about its graphics support and cell size when it is imported; that
+# must happen before Textual owns the terminal, or the answer arrives as key presses.
+import textual_image.widget as tiw
 from PIL import Image as PILImage
 from textual.app import ComposeResult
 from textual.containers import Vertical
@@ -19,8 +22,6 @@ from textual_plotext import PlotextPlot
 
 
 def _image_class() -> type:
-    import textual_image.widget as tiw
-
     mode = os.environ.get("CELLCTL_TUI_PICTURES", "auto").lower()
     return {"halfcell": tiw.HalfcellImage, "unicode": tiw.UnicodeImage}.get(mode, tiw.Image)
 
@@ -34,12 +35,16 @@ class Picture(Vertical):
     Picture > .picture-caption { color: $text-muted; }
     """
 
-    def __init__(self, caption: str = "", *, id: str | None = None) -> None:  # noqa: A002
+    def __init__(self, caption: str = "", *, rows: int | None = None, id: str | None = None) -> None:  # noqa: A002
         super().__init__(id=id)
         self._caption = caption
+        self._rows = rows    # terminal rows for the image (None: as the image needs)
 
     def compose(self) -> ComposeResult:
-        yield _image_class()(None, classes="picture-image")
+        img = _image_class()(None, classes="picture-image")
+        if self._rows is not None:
+            img.styles.height = self._rows
+        yield img
         yield Static(self._caption, classes="picture-caption")
 
     def show(self, image: PILImage.Image | None, caption: str) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,7 +12,6 @@ from cellctl.machine import MachineController
 from cellctl.profile import load_profile
 from cellctl.tui import CellApp
 
-os.environ.setdefault("CELLCTL_TUI_PICTURES", "halfcell")
 #: fast axes for the GRBL simulator (mm/min, mm/s^2)
 FAST = {110: 6000.0, 111: 6000.0, 112: 6000.0, 120: 1000.0, 121: 1000.0, 122: 1000.0}
 

@@ -7,13 +7,20 @@ from typing import TYPE_CHECKING, Any
 from textual.app import ComposeResult
 from textual.containers import Horizontal
 from textual.screen import Screen
-from textual.widgets import Footer, Header, ProgressBar, Static
+from textual.widgets import DataTable, Footer, Header, ProgressBar, Static
 
 from cellctl.machine import MachineSnapshot
 from cellctl.tui.safety import alarm_advice
 
 if TYPE_CHECKING:
     from cellctl.tui.app import CellApp
+
+
+def table(columns: tuple[str, ...], **kw: Any) -> DataTable[Any]:
+    """A DataTable with its columns from the start (a screen may render before it is mounted)."""
+    t: DataTable[Any] = DataTable(**kw)
+    t.add_columns(*columns)
+    return t
 
 
 class StatusLine(Static):
@@ -40,7 +47,12 @@ class StatusLine(Static):
         if message:
             lines.append(message)
         self.set_class(bool(advice or locked), "-alarm")
-        self.update("\n".join(lines))
+        text = "\n".join(lines)
+        if text != self._shown:   # re-render only what changed
+            self._shown = text
+            self.update(text)
+
+    _shown = ""
 
 
 class RunBar(Horizontal):

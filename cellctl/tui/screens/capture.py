@@ -9,7 +9,7 @@ from textual.widgets import DataTable, Static
 
 from cellctl.tui.pictures import Picture
 from cellctl.tui.render import thumbnail
-from cellctl.tui.screens.base import CellScreen
+from cellctl.tui.screens.base import CellScreen, table
 
 
 def _n(v: object, fmt: str = "{}") -> str:
@@ -29,13 +29,13 @@ class CaptureScreen(CellScreen):
 
     def body(self) -> ComposeResult:
         with Horizontal():
-            yield DataTable(id="frames", cursor_type="row", zebra_stripes=True)
+            yield table(("frame", "use", "targets", "dots", "view err px"), id="frames", cursor_type="row",
+                        zebra_stripes=True)
             with Vertical(id="capture-side"):
-                yield Picture("no frame", id="thumb")
                 yield Static(id="calibration")
+                yield Picture("no frame", rows=12, id="thumb")
 
     def on_mount(self) -> None:
-        self.query_one("#frames", DataTable).add_columns("frame", "use", "targets", "dots", "view err px")
         self.refresh_view()
 
     def refresh_view(self) -> None:

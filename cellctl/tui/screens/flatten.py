@@ -12,38 +12,41 @@ from textual.widgets import DataTable, Static
 
 from cellctl.tui.operations import find_artefact
 from cellctl.tui.pictures import Picture
-from cellctl.tui.screens.base import CellScreen
+from cellctl.tui.screens.base import CellScreen, table
 from cellctl.tui.screens.reports import stage_report
 
-TABLE2_COLUMNS = ("iteration", "distance mean %", "distance max %", "angle mean %", "angle max %", "total")
-KEYS = ("distance_mean", "distance_max", "angle_mean", "angle_max", "total")
+TABLE2_COLUMNS = ("iteration", "dist. mean %", "dist. max %", "angle mean %", "angle max %", "total")
+#: Table 2's figures (%, total dimensionless) and the other names they go by (flatten's report rows)
+KEYS = (("distance_mean", "dist_mean"), ("distance_max", "dist_max"), ("angle_mean",), ("angle_max",), ("total",))
 
 
 def _row(r: dict[str, Any]) -> tuple[str, ...]:
     it = r.get("iteration")
-    return ("initial" if it == 0 else str(it), *(f"{r[k]:.4f}" if isinstance(r.get(k), (int, float)) else "—"
-                                                 for k in KEYS))
+    cells = []
+    for names in KEYS:
+        v = next((r[k] for k in names if isinstance(r.get(k), (int, float))), None)
+        cells.append("—" if v is None else f"{v:.4f}")
+    return ("initial" if it == 0 else str(it), *cells)
 
 
 class FlattenScreen(CellScreen):
     DEFAULT_CSS = """
     FlattenScreen #table2 { height: auto; max-height: 70%; }
     FlattenScreen #stretch { height: auto; padding: 1 0; }
-    FlattenScreen #flatten-side { width: 60; }
+    FlattenScreen #flatten-side { width: 50; }
     """
 
     def body(self) -> ComposeResult:
         yield Static("[b]Table 2[/b] distortion during the energy minimisation", id="table2-title")
         with Horizontal():
             with Vertical():
-                yield DataTable(id="table2", show_cursor=False)
+                yield table(TABLE2_COLUMNS, id="table2", show_cursor=False)
                 yield Static(id="stretch")
             with Vertical(id="flatten-side"):
                 yield Picture("no pattern yet", id="distortion")
         self._shown = 0
 
     def on_mount(self) -> None:
-        self.query_one("#table2", DataTable).add_columns(*TABLE2_COLUMNS)
         self.refresh_view()
 
     def _rows(self) -> list[dict[str, Any]]:
@@ -86,5 +89,5 @@ class FlattenScreen(CellScreen):
             pic.show(None, "no pattern yet")
         else:
             with Image.open(path) as im:
-                im.thumbnail((116, 90))
+                im.thumbnail((96, 76))
                 pic.show(im.convert("RGB"), "pattern by principal strain: blue compressed, red stretched")

@@ -9,7 +9,7 @@ from textual.binding import Binding
 from textual.widgets import DataTable, Static
 
 from cellctl.tui.dialogs import ParamForm
-from cellctl.tui.screens.base import CellScreen
+from cellctl.tui.screens.base import CellScreen, table
 
 STATE_MARK = {"fresh": "[green]● fresh[/]", "stale": "[yellow]◐ stale[/]", "failed": "[red]✗ failed[/]",
               "never": "[dim]○ never[/]", "running": "[cyan]▶ running[/]"}
@@ -37,12 +37,10 @@ class JobScreen(CellScreen):
 
     def body(self) -> ComposeResult:
         yield Static(id="job-title")
-        yield DataTable(id="stages", cursor_type="row", zebra_stripes=True)
+        yield table(("stage", "state", "key figures", "time"), id="stages", cursor_type="row", zebra_stripes=True)
         yield Static(id="stage-error")
 
     def on_mount(self) -> None:
-        table = self.query_one("#stages", DataTable)
-        table.add_columns("stage", "state", "key figures", "time")
         self.refresh_view()
 
     def _selected(self) -> str | None:

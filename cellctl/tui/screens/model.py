@@ -10,7 +10,7 @@ from textual.widgets import DataTable, Static
 from cellctl.tui.operations import find_artefact
 from cellctl.tui.pictures import Histogram, Picture
 from cellctl.tui.render import points_picture
-from cellctl.tui.screens.base import CellScreen
+from cellctl.tui.screens.base import CellScreen, table
 from cellctl.tui.screens.reports import stage_figures, stage_report
 
 TABLE1_COLUMNS = ("", "X (mm)", "Y (mm)", "Z (mm)", "RMS residual (px)", "Residual max (px)")
@@ -25,7 +25,7 @@ class ModelScreen(CellScreen):
     def body(self) -> ComposeResult:
         yield Static("[b]Table 1[/b] 3D model accuracy: vertex position error (95 % confidence), "
                      "RMS and maximum image residual", id="table1-title")
-        yield DataTable(id="table1", show_cursor=False)
+        yield table(TABLE1_COLUMNS, id="table1", show_cursor=False)
         with Horizontal():
             with Vertical():
                 yield Histogram(id="residuals")
@@ -34,7 +34,6 @@ class ModelScreen(CellScreen):
                 yield Picture("no points yet", id="points")
 
     def on_mount(self) -> None:
-        self.query_one("#table1", DataTable).add_columns(*TABLE1_COLUMNS)
         self.refresh_view()
 
     def refresh_view(self) -> None:

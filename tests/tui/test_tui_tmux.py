@@ -1,0 +1,112 @@
+"""``cellctl tui --sim`` driven inside tmux like a person would: keys with send-keys, the screen read
+with capture-pane. Every stage is run, then a dry run and a real cut on the GRBL simulator; what the
+simulator executed (its executed-block log) is compared with the program read by cellctl.gcode.
+The Makefile installs tmux (make sysdeps); without it this test fails, it does not skip."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cellctl.gcode import Interpreter, clean_line
+from cellctl.profile import load_profile
+
+
+class Tmux:
+    def __init__(self, tmp: Path, cmd: list[str], env: dict[str, str]) -> None:
+        self.sock = f"cellctl-tui-{os.getpid()}"
+        self.name = "tui"
+        # the pane stays after the program ends, showing its exit status (and a traceback, were there one)
+        # (COLUMNS / LINES from the test's environment would override the pane's size)
+        shell = ("env -u COLUMNS -u LINES " + " ".join(f"{k}={v}" for k, v in env.items()) + " " + " ".join(cmd)
+                 + "; echo EXITED $?; sleep 600")
+        self._tmux("new-session", "-d", "-s", self.name, "-x", "132", "-y", "42", shell)
+        self._tmux("set-option", "-t", self.name, "window-size", "manual")
+        self._tmux("resize-window", "-t", self.name, "-x", "132", "-y", "42")
+
+    def _tmux(self, *args: str) -> str:
+        return subprocess.run(["tmux", "-L", self.sock, *args], capture_output=True, text=True, timeout=10).stdout
+
+    def keys(self, *keys: str) -> None:
+        for k in keys:
+            self._tmux("send-keys", "-t", self.name, k)
+            time.sleep(0.15)
+
+    def screen(self) -> str:
+        return self._tmux("capture-pane", "-p", "-t", self.name)
+
+    def wait_for(self, text: str, timeout: float) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            shown = self.screen()
+            if text in shown:
+                return shown
+            time.sleep(0.25)
+        raise AssertionError(f"{text!r} not on the screen within {timeout} s; the screen:\n{self.screen()}")
+
+    def kill(self) -> None:
+        self._tmux("kill-server")
+
+
+def _program_ends(program: Path, origin: tuple[float, float, float]) -> list[tuple[float, ...]]:
+    it = Interpreter(position=(0.0, 0.0, 0.0), wcs={"G54": origin})
+    ends: list[tuple[float, ...]] = []
+    for n, raw in enumerate(program.read_text().splitlines(), 1):
+        line = clean_line(raw)
+        if line:
+            ends += [tuple(round(v, 3) for v in b.end) for b in it.execute(line, n) if b.kind in ("rapid", "line", "arc")]
+    return ends
+
+
+@pytest.mark.slow
+def test_tui_sim_in_tmux_runs_every_stage_and_cuts(tmp_path: Path) -> None:
+    if shutil.which("tmux") is None:
+        pytest.fail("tmux is not installed: run `make sysdeps` (apt-get install tmux)")
+    env = {"TMPDIR": str(tmp_path), "CELLCTL_TUI_PICTURES": "halfcell", "TERM": "xterm-256color",
+           "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
+    keep = tmp_path / "try"
+    cmd = [sys.executable, "-m", "cellctl.cli", "tui", "--sim", "saddle", "--sim-views", "5",
+           "--sim-resolution", "1024x683", "--sim-dir", str(keep)]
+    t = Tmux(tmp_path, cmd, env)
+    try:
+        t.wait_for("n run next", 120)                         # the Job screen and its footer
+        t.wait_for("link connected", 30)
+        t.keys("e")                                           # run to the end: import .. cam
+        t.wait_for("run to the end: done", 400)
+        shown = t.screen()
+        for stage in ("import", "calibrate", "reconstruct", "model", "flatten", "cam"):
+            assert any(stage in ln and "fresh" in ln for ln in shown.splitlines()), shown
+        t.keys("2")
+        t.wait_for("calibration", 10)
+        t.keys("3")
+        t.wait_for("Table 1", 10)
+        t.keys("4")
+        t.wait_for("Table 2", 10)
+        t.keys("5")
+        t.wait_for("cut length", 10)
+        t.keys("6")
+        t.wait_for("d dry run", 10)
+        t.keys("s")                                           # no dry run yet: refused
+        t.wait_for("needs a passed dry run", 10)
+        t.keys("d")
+        t.wait_for("dry run of pattern.nc: passed", 120)
+        t.keys("s")
+        t.wait_for("REAL cut", 10)
+        t.keys("y")
+        t.wait_for("cut of pattern.nc finished", 300)
+        t.keys("q")
+        t.wait_for("EXITED 0", 15)
+    finally:
+        t.kill()
+    recs = [json.loads(x) for x in (keep / "executed.jsonl").read_text().splitlines() if x.strip()]
+    moves = [tuple(round(v, 3) for v in r["end"]) for r in recs if r["mode"] in ("G0", "G1", "G2", "G3")]
+    origin = load_profile(keep / "job" / "machine.toml").work_origin
+    expected = _program_ends(keep / "job" / "cam" / "pattern.nc", origin)
+    assert len(expected) > 10 and moves == expected
