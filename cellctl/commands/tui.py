@@ -3,7 +3,7 @@
 Screens (keys 1-6): Job, Capture, Model, Flatten, Toolpath, Cut. Everywhere: space feed hold,
 ctrl+x soft reset, x stop, r resume, a re-arm after an alarm or a lost link, c cancel the running
 stage, q quit (holds the machine first, then asks). Job: n run next, e run to the end, f rerun the
-selected stage, p edit its parameters. Capture: t exclude / include a frame, g grab frames, n rerun
+selected stage, p edit its parameters. Capture: t exclude / include a frame, n rerun
 calibrate and reconstruct. Cut: d dry run, s real cut (asks; needs a passed dry run of the same
 program), arrows / PgUp / PgDn jog one step, j jog step (0.1 / 1 / 10 mm), k jog cancel,
 + / - / 0 feed override, h home, u unlock. ``--sim`` starts the GRBL simulator (``--modbus``: the
@@ -46,7 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--machine", help="machine profile TOML (its envelope wins over the controller's $130-$132)")
     p.add_argument("--regmap", help="Modbus register map TOML (Modbus machines)")
     p.add_argument("--frames", help="with a new JOB: import frames from this folder")
-    p.add_argument("--camera", help="with a new JOB: grab frames from this camera URL")
+    p.add_argument("--camera", help="with a new JOB: grab frames from this live camera (URL or device number)")
+    p.add_argument("--grab", type=int, default=24, metavar="N", help="with --camera: frames to grab (default 24)")
+    p.add_argument("--interval", type=float, metavar="S", help="with --camera: seconds between frames")
     p.add_argument("--sim", nargs="?", const="saddle", metavar="SCENE",
                    help="try-out: simulators and a synthetic capture of SCENE (default saddle) in a temp job")
     p.add_argument("--modbus", action="store_true", help="with --sim: the Modbus cutter simulator, not GRBL")
@@ -117,8 +119,12 @@ def open_or_make_job(path: Path, args: argparse.Namespace) -> Any:
     if (path / "job.toml").is_file():
         return open_job(path)
     if args.frames or args.camera:
+        if args.camera and args.interval is None:
+            raise ConfigError("--camera grabs at an interval here: give --interval SECONDS")
+        print(f"cellctl tui: making the job {path} …", file=sys.stderr, flush=True)
         return create_job(path, frames=Path(args.frames) if args.frames else None, camera=args.camera,
-                          machine=Path(args.machine) if args.machine else None)
+                          machine=Path(args.machine) if args.machine else None, grab=args.grab,
+                          interval_s=args.interval)
     raise ConfigError(f"{path}: not a job folder; make one with cellctl tui {path} --frames FOLDER "
                       "(or --camera URL), or try cellctl tui --sim")
 

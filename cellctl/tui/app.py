@@ -108,27 +108,33 @@ class CellApp(App[int]):
         if snap is not None:
             self.interlock.observe(snap)
         self.last_snapshot = snap
-        if isinstance(self.screen, CellScreen):
-            self.screen.tick(snap)
+        screen = self._cell_screen()
+        if screen is not None:
+            screen.tick(snap)
+
+    def _cell_screen(self) -> CellScreen | None:
+        """The screen shown, when it is one of the cell's (not a dialog; none while closing)."""
+        screen = self.screen_stack[-1] if self.screen_stack else None
+        return screen if isinstance(screen, CellScreen) else None
 
     def say(self, text: str) -> None:
         """The latest event in words, shown on every screen's status line."""
         self.message = text
         self.history.append(text)
-        if isinstance(self.screen, CellScreen):
-            self.screen.tick(self.last_snapshot)
+        screen = self._cell_screen()
+        if screen is not None:
+            screen.tick(self.last_snapshot)
 
     def refresh_screens(self) -> None:
         for name in SCREENS:
             scr = self.get_screen(name)
-            if isinstance(scr, CellScreen) and scr.is_mounted:
+            if isinstance(scr, CellScreen) and scr.is_mounted and scr.composed():
                 scr.refresh_view()
 
     # ---------------------------------------------------------- navigation
     def action_show(self, name: str) -> None:
-        if self.screen is self.get_screen(name):
-            return
-        if isinstance(self.screen, CellScreen):
+        current = self._cell_screen()
+        if current is not None and current is not self.get_screen(name):
             self.switch_screen(name)
 
     # ------------------------------------------------------------- workers

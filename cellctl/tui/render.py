@@ -57,14 +57,14 @@ def points_picture(xyz: np.ndarray, size: tuple[int, int] = (160, 120)) -> Image
 
 @dataclass(frozen=True)
 class ToolpathStats:
-    cut_mm: float        # length cut at feed, mm
+    feed_mm: float       # length moved at feed (cuts, leads, plunges), mm
     rapid_mm: float      # length of rapid travel, mm
     entries: int         # cuts entered (feed moves after a rapid)
     estimate_s: float | None   # planner estimate of the run time, s
 
     def lines(self) -> list[str]:
         est = "—" if self.estimate_s is None else f"{self.estimate_s // 60:.0f} min {self.estimate_s % 60:04.1f} s"
-        return [f"cut length   {self.cut_mm:10.1f} mm", f"rapid travel {self.rapid_mm:10.1f} mm",
+        return [f"feed travel  {self.feed_mm:10.1f} mm", f"rapid travel {self.rapid_mm:10.1f} mm",
                 f"cut entries  {self.entries:10d}", f"estimated    {est:>13}"]
 
 

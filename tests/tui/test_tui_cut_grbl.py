@@ -84,7 +84,7 @@ async def test_refuses_a_program_outside_the_envelope(tmp_path: Path) -> None:
 async def test_hold_resume_stop_then_nothing_more_runs(tmp_path: Path) -> None:
     """space holds whatever has focus; r resumes; after x the simulator executes nothing more."""
     prog = tmp_path / "long.nc"
-    prog.write_text("G21 G90\n" + "".join(f"G1 X{-10 * (i % 2) - 1:.0f} Y{-i:.0f} F1500\n" for i in range(1, 41)))
+    prog.write_text("G21 G90\n" + "".join(f"G1 X{-100 * (i % 2) - 1:.0f} Y{-i:.0f} F1500\n" for i in range(1, 41)))
     with running_simulator(time_scale=5.0, settings=FAST) as sim:
         app, ctl = machine_app(sim.path, program=prog)
         async with app.run_test() as pilot:

@@ -36,7 +36,7 @@ def test_every_key_in_the_help_is_bound() -> None:
     bound = {b.key for b in CellApp.BINDINGS}
     for _, (_, cls) in SCREENS.items():
         bound |= {k for b in cls.BINDINGS for k in b.key.split(",")}
-    documented = {"space", "ctrl+x", "x", "r", "a", "c", "q", "n", "e", "f", "p", "t", "g", "d", "s", "j", "k",
+    documented = {"space", "ctrl+x", "x", "r", "a", "c", "q", "n", "e", "f", "p", "t", "d", "s", "j", "k",
                   "h", "u", "0", "left", "right", "up", "down", "pageup", "pagedown", "plus", "minus",
                   *"123456"}
     for key in ("space", "ctrl+x", "PgUp", "PgDn", "arrows", "1-6"):
@@ -114,12 +114,16 @@ async def test_screen_keys_and_job_keys(tmp_path: Path) -> None:
 
 
 async def test_stage_run_cancelled_leaves_the_job_as_before(tmp_path: Path) -> None:
+    """Table 2 fills in while flatten runs (from its progress events); c cancels it."""
     ctl = RecordingController(IDLE)
-    job = FakeCellJob(tmp_path / "job", fresh_until="model", step_s=0.3)
+    job = FakeCellJob(tmp_path / "job", fresh_until="model", step_s=1.0)
     app = CellApp(ctl, job=job, connect=False)  # type: ignore[arg-type]
     async with app.run_test() as pilot:
-        await pilot.press("n")                             # run next: flatten
-        await until(pilot, lambda: app.stage_run is not None and app.stage_run.fraction is not None)
+        await pilot.press("n", "4")                        # run next (flatten), watch the Flatten screen
+        table = app.screen.query_one("#table2")
+        await until(pilot, lambda: table.row_count >= 2, what="two live Table 2 rows")
+        assert app.stage_run is not None and "flatten" in app.stage_run.message
+        assert [table.get_row_at(i)[0] for i in range(2)] == ["initial", "1"]
         await pilot.press("c")
         await until(pilot, lambda: app.stage_run is None, what="cancelled")
         assert "cancelled" in app.message

@@ -83,14 +83,24 @@ def test_tui_sim_in_tmux_runs_every_stage_and_cuts(tmp_path: Path) -> None:
         shown = t.screen()
         for stage in ("import", "calibrate", "reconstruct", "model", "flatten", "cam"):
             assert any(stage in ln and "fresh" in ln for ln in shown.splitlines()), shown
+        job = keep / "job"
+        cam = json.loads((job / "calibrate" / "camera.json").read_text())
         t.keys("2")
-        t.wait_for("calibration", 10)
+        assert f"{cam['rms_px']:.4g}" in t.wait_for("calibration", 10)          # camera.json's RMS
+        t1 = json.loads((job / "reconstruct" / "report.json").read_text())["table1"]
         t.keys("3")
-        t.wait_for("Table 1", 10)
+        shown = t.wait_for("Table 1", 10)
+        assert " ".join(f"{v:.3f}" for v in t1["Average"][:3]) in " ".join(shown.split())   # report.json's Table 1
+        rows = json.loads((job / "flatten" / "flatten.json").read_text())["iterations"]
         t.keys("4")
-        t.wait_for("Table 2", 10)
+        shown = t.wait_for("Table 2", 10)
+        assert f"{rows[-1]['total']:.4f}" in shown and f"{rows[0]['total']:.4f}" in shown
+        cut_mm = json.loads((job / "manifest.json").read_text())["stages"]["cam"]["ok"]["figures"]["cut_length_mm"]
         t.keys("5")
-        t.wait_for("cut length", 10)
+        shown = t.wait_for("feed travel", 10)
+        line = next(ln for ln in shown.splitlines() if "feed travel" in ln)
+        feed_mm = float(line.split("feed travel")[1].split()[0])
+        assert cut_mm <= feed_mm <= 1.05 * cut_mm, line   # CAM's own cut length, plus leads and plunges
         t.keys("6")
         t.wait_for("d dry run", 10)
         t.keys("s")                                           # no dry run yet: refused

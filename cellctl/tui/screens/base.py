@@ -98,15 +98,20 @@ class CellScreen(Screen[None]):
     def body(self) -> ComposeResult:
         yield from ()
 
+    def composed(self) -> bool:
+        """True once the screen's widgets exist (a screen may be asked to render before)."""
+        return bool(self.query(StatusLine))
+
     def on_screen_resume(self) -> None:
-        self.tick(self.cell.last_snapshot)
-        self.refresh_view()
+        if self.composed():
+            self.tick(self.cell.last_snapshot)
+            self.refresh_view()
 
     def tick(self, snap: MachineSnapshot | None) -> None:
         """Called at the app's refresh rate while this screen is shown."""
         app = self.cell
-        if not self.query(StatusLine):
-            return   # not composed yet
+        if not self.composed():
+            return
         self.query_one(StatusLine).show(app.kind, snap, app.interlock.why_locked(), app.message)
         self.query_one(RunBar).show(app.stage_run)
         self.on_tick(snap)

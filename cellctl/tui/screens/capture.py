@@ -19,7 +19,6 @@ def _n(v: object, fmt: str = "{}") -> str:
 class CaptureScreen(CellScreen):
     BINDINGS = [
         Binding("t", "toggle_frame", "exclude/include"),
-        Binding("g", "grab", "grab frames"),
         Binding("n", "rerun", "rerun calibrate+"),
     ]
     DEFAULT_CSS = """
@@ -86,11 +85,6 @@ class CaptureScreen(CellScreen):
         self.cell.job.exclude_frame(f.name, not f.excluded)
         self.cell.say(f"{f.name} {'excluded' if not f.excluded else 'included'}: calibrate and reconstruct are stale")
         self.refresh_view()
-
-    def action_grab(self) -> None:
-        ops = self.cell.ops
-        self.cell.start_work("grab frames", lambda p, c: ops.run_stages("rerun", "import", p, c),
-                             done=lambda states: f"frames grabbed: {len(self.cell.job.frames())}")  # type: ignore[union-attr]
 
     def action_rerun(self) -> None:
         ops = self.cell.ops

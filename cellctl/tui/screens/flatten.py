@@ -50,11 +50,13 @@ class FlattenScreen(CellScreen):
         self.refresh_view()
 
     def _rows(self) -> list[dict[str, Any]]:
-        live = self.cell.flatten_rows
-        return live if live else list(stage_report(self.cell.job, "flatten").get("iterations", []))
+        """While a run is on, the rows its flatten reports as it goes; else the last flatten's report."""
+        if self.cell.stage_run is not None:
+            return self.cell.flatten_rows
+        return list(stage_report(self.cell.job, "flatten").get("iterations", []))
 
     def on_tick(self, snap: object) -> None:
-        if self.cell.flatten_rows and len(self.cell.flatten_rows) != self._shown:
+        if self.cell.stage_run is not None and len(self.cell.flatten_rows) != self._shown:
             self._fill_table()
 
     def _fill_table(self) -> None:
