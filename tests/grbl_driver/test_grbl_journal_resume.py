@@ -94,6 +94,60 @@ def test_controller_reset_inside_a_line_re_runs_it_with_reentry(tmp_path) -> Non
     assert pre[-1].startswith(("S", "M", "G", "F"))
 
 
+def test_reset_just_short_of_a_corner_re_runs_the_line_not_the_next(tmp_path) -> None:
+    # decelerating into the corner at the end of line 9 (10, 10), the reset stops the tool 0.01 mm
+    # short: line 9 is not done (a 0.01 mm stub would be left uncut), so it is re-run, never skipped
+    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
+    e = ends()
+    short = (e[9][0], e[9][1] - 0.01, e[9][2])
+    p = plan(s, short)
+    assert p.start_line == 9 and p.reentry
+    pre = list(p.prelude)
+    assert pre[0] == "G53G0Z-5" and pre[1] == f"G53G0X{e[8][0]:g}Y{e[8][1]:g}"   # up, across to its start
+    assert [x for x in pre if x.startswith("G53G1Z")] == ["G53G1Z-11F200"]      # down at the plunge feed
+    at_end = plan(s, (e[9][0], e[9][1] - 0.0004, e[9][2]))   # at the end to the status report's rounding
+    assert at_end.start_line == 10
+
+
+def test_reset_just_past_a_line_start_returns_to_the_exact_start_without_retract(tmp_path) -> None:
+    # 0.01 mm into line 10 (from (10, 10) towards (0, 10)): the line re-runs from its exact start,
+    # reached by a feed move on the cut (no retract); at the start to the rounding, no move at all
+    s = journal(tmp_path, sent=11, acked=11, pos_line=8)
+    e = ends()
+    p = plan(s, (e[9][0] - 0.01, e[9][1], e[9][2]))
+    assert p.start_line == 10 and p.reentry
+    moves = [x for x in p.prelude if x.startswith("G53")]
+    assert moves == [f"G53G1X{e[9][0]:g}Y{e[9][1]:g}Z{e[9][2]:g}F200"]
+    assert p.prelude.index(moves[0]) > p.prelude.index(next(x for x in p.prelude if "M3" in x))
+    exact = plan(s, (e[9][0] - 0.0004, e[9][1], e[9][2]))
+    assert exact.start_line == 10 and not exact.reentry
+    assert not [x for x in exact.prelude if x.startswith("G53")]
+
+
+def test_just_past_the_start_of_an_inch_line_the_feed_back_meets_the_start_exactly(tmp_path) -> None:
+    prog = ["G20G90G94", "G10L2P1X-100Y-100Z-10", "G0Z0.2", "G0X0Y0", "M3S1000", "G1Z-0.04F10", "G93",
+            "G1X1.2345F2", "G1Y0.6789F3", "G1X0F2", "G94", "G0Z0.2"]
+    pls = list(clean_program(prog))
+    ref = Interpreter()
+    before = {}
+    for pl in pls:
+        before[pl.source] = ref.copy()
+        ref.execute(pl.text, pl.source)
+    j = JobJournal(tmp_path, header={"sha256": "x"}, interpreter=Interpreter())
+    for pl in pls[:10]:
+        j.on_sent(pl)
+        j.on_ack(pl, True, None)
+    j.close()
+    start9 = before[9].position                       # line 9 (G1 Y0.6789) starts at the end of line 8
+    mpos = (start9[0], start9[1] + 0.013, start9[2])   # 0.013 mm into it
+    wcs = {"G54": (0.0, 0.0, 0.0)}
+    p = plan_resume(pls, read_journal(tmp_path), mpos, wcs=wcs, safe_z=5.0, z_max=0.0, plunge_feed=200.0)
+    assert p.start_line == 9 and p.reentry and not any(x.startswith("G53G0") for x in p.prelude)
+    after = _replay_prelude(p, {"G54": before[9].wcs["G54"]}, mpos)
+    assert after.position == pytest.approx(start9, abs=1e-4)      # the start itself, not 0.0013 mm off
+    assert after.state == before[9].state                          # G20, G93, F3 ... as before line 9
+
+
 def test_position_off_the_path_is_refused_and_operator_may_choose(tmp_path) -> None:
     s = journal(tmp_path, sent=11, acked=11, pos_line=8)
     with pytest.raises(JournalError, match="not on the program path"):
