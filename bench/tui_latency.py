@@ -7,7 +7,8 @@ over and over (how the cell runs its stages); ``--ba thread``: the same solve in
 process (the worst case: it competes for the GIL). Each trial presses ``j`` (the jog step, shown on the
 Cut screen) and times from the key press to the first compositor update of the screen that shows the
 new step. Also: how often the Cut screen re-rendered the machine snapshot while the load ran.
-Targets: median < 50 ms, p99 < 150 ms. Prints the figures and writes bench/results/tui_latency.json.
+``--ba none`` measures an idle UI in the same run, the baseline the loaded figures are compared
+with. Targets (under load): median < 50 ms, p99 < 150 ms. Prints the figures and writes bench/results/tui_latency.json.
 """
 
 from __future__ import annotations
@@ -98,6 +99,8 @@ async def measure(tty: Path, prog: Path, presses: int, ba: BundleAdjustments) ->
     from cellctl.machine.factory import open_backend
     from cellctl.profile import load_profile
     from cellctl.tui import CellApp
+    from textual import events
+
     from cellctl.tui.screens.cut import CutScreen
 
     profile = load_profile()
@@ -119,11 +122,12 @@ async def measure(tty: Path, prog: Path, presses: int, ba: BundleAdjustments) ->
         while not (app.connected and ctl.snapshot().state == "Idle"):
             assert time.monotonic() < t_end, "no connection to the simulator"
             await pilot.pause(0.05)
-        # the stream, through the UI's own worker (the dry-run gate is not what is measured here)
-        app.start_work("cut", lambda p, c: app.ops._stream(prog, False, c), done=str)
-        while ctl.snapshot().state != "Run":
-            await pilot.pause(0.05)
-        ba.start()
+        if ba.mode != "none":
+            # the stream, through the UI's own worker (the dry-run gate is not what is measured here)
+            app.start_work("cut", lambda p, c: app.ops._stream(prog, False, c), done=str)
+            while ctl.snapshot().state != "Run":
+                await pilot.pause(0.05)
+            ba.start()
         await pilot.pause(2.0)                                  # let the BA get going
         screen = app.screen
         assert isinstance(screen, CutScreen)
@@ -140,7 +144,7 @@ async def measure(tty: Path, prog: Path, presses: int, ba: BundleAdjustments) ->
             before = screen.jog_step
             paints.clear()
             t0 = time.perf_counter()
-            await pilot.press("j")
+            app._driver.send_message(events.Key("j", "j"))   # as the terminal driver delivers a key press
             while screen.jog_step == before or f"{screen.jog_step:g} mm" not in str(jog.render()):
                 await asyncio.sleep(0.0005)
             changed = time.perf_counter()
@@ -152,7 +156,8 @@ async def measure(tty: Path, prog: Path, presses: int, ba: BundleAdjustments) ->
         streaming = ctl.snapshot().state
         ctl.stop().result(10)
         await pilot.pause(0.3)
-        ba.stop()
+        if ba.mode != "none":
+            ba.stop()
         await pilot.press("q")
     lat = sorted(latencies)
     return {"presses": len(lat), "median_ms": statistics.median(lat),
@@ -164,11 +169,12 @@ async def measure(tty: Path, prog: Path, presses: int, ba: BundleAdjustments) ->
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--presses", type=int, default=200)
-    ap.add_argument("--ba", choices=("process", "thread", "both"), default="both")
+    ap.add_argument("--ba", choices=("none", "process", "thread", "all"), default="all",
+                    help="none: an idle UI (the baseline), no stream and no BA; all: none, process, thread")
     ap.add_argument("--quick", action="store_true", help="40 presses")
     args = ap.parse_args()
     presses = 40 if args.quick else args.presses
-    modes = ("process", "thread") if args.ba == "both" else (args.ba,)
+    modes = ("none", "process", "thread") if args.ba == "all" else (args.ba,)
     out: dict[str, Any] = {"targets": {"median_ms": 50, "p99_ms": 150}, "load_before": os.getloadavg(),
                            "cpus": os.cpu_count(), "bal": str(BAL), "runs": {}}
     with tempfile.TemporaryDirectory() as tmp:
@@ -183,11 +189,12 @@ def main() -> None:
                 tty.unlink(missing_ok=True)
             res["load_after"] = os.getloadavg()
             out["runs"][mode] = res
-            print(f"BA in a {mode:7}: key -> screen median {res['median_ms']:.1f} ms, p99 {res['p99_ms']:.1f} ms, "
+            what = "idle (no stream, no BA)" if mode == "none" else f"stream + BA in a {mode}"
+            print(f"{what:26}: key -> screen median {res['median_ms']:.1f} ms, p99 {res['p99_ms']:.1f} ms, "
                   f"max {res['max_ms']:.1f} ms over {res['presses']} presses; Cut screen refreshed "
                   f"{res['cut_screen_refresh_hz']:.1f} Hz; machine {res['machine_state_at_end']}; "
                   f"{res['ba_runs_during']} BA runs; load {res['load_after'][0]:.1f}")
-    ok = all(r["median_ms"] < 50 and r["p99_ms"] < 150 for r in out["runs"].values())
+    ok = all(r["median_ms"] < 50 and r["p99_ms"] < 150 for m, r in out["runs"].items() if m != "none")
     out["targets_met"] = ok
     results = ROOT / "bench" / "results"
     results.mkdir(parents=True, exist_ok=True)
