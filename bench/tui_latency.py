@@ -4,11 +4,12 @@ The UI (headless Textual, 120x40) sits on its Cut screen over the GRBL simulator
 time scale 1, 115200 baud pacing) that is streaming a long program through the UI's own worker, while a
 bundle adjustment runs — ``--ba process``: ``cellctl ba`` on the shared BAL problem in a child process,
 over and over (how the cell runs its stages); ``--ba thread``: the same solve in a thread of the UI's own
-process (the worst case: it competes for the GIL). Each trial presses ``j`` (the jog step, shown on the
+process (the worst case: it competes for the GIL). Both run at the priority the TUI gives its stage
+workers (``cellctl.tui.app.lower_priority``: nice +10 for that thread and what it starts). Each trial presses ``j`` (the jog step, shown on the
 Cut screen) and times from the key press to the first compositor update of the screen that shows the
 new step. Also: how often the Cut screen re-rendered the machine snapshot while the load ran.
 ``--ba none`` measures an idle UI in the same run, the baseline the loaded figures are compared
-with. Targets (under load): median < 50 ms, p99 < 150 ms. Prints the figures and writes bench/results/tui_latency.json.
+with; ``process-same-priority`` the BA process without the lower priority, for the ratio. Targets (under load): median < 50 ms, p99 < 150 ms. Prints the figures and writes bench/results/tui_latency.json.
 """
 
 from __future__ import annotations
@@ -64,8 +65,8 @@ def start_simulator(tmp: Path) -> tuple[subprocess.Popen[str], Path]:
 class BundleAdjustments:
     """BA load until stopped: child processes (``cellctl ba``) or solves in a thread of this process."""
 
-    def __init__(self, mode: str) -> None:
-        self.mode, self.runs = mode, 0
+    def __init__(self, mode: str, nice: bool = True) -> None:
+        self.mode, self.runs, self.nice = mode, 0, nice
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._proc: subprocess.Popen[bytes] | None = None
@@ -74,6 +75,10 @@ class BundleAdjustments:
         self._thread.start()
 
     def _loop(self) -> None:
+        from cellctl.tui.app import lower_priority
+
+        if self.nice:
+            lower_priority()   # as the TUI runs its stage workers (and the processes they start)
         if self.mode == "thread":
             from cellctl.photogrammetry.bal import load_bal, solve_bal
 
@@ -169,12 +174,13 @@ async def measure(tty: Path, prog: Path, presses: int, ba: BundleAdjustments) ->
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--presses", type=int, default=200)
-    ap.add_argument("--ba", choices=("none", "process", "thread", "all"), default="all",
-                    help="none: an idle UI (the baseline), no stream and no BA; all: none, process, thread")
+    ap.add_argument("--ba", choices=("none", "process", "process-same-priority", "thread", "all"), default="all",
+                    help="none: an idle UI (the baseline), no stream and no BA; process-same-priority: the BA "
+                         "process at the UI's own priority (what lower_priority buys); all: each of these")
     ap.add_argument("--quick", action="store_true", help="40 presses")
     args = ap.parse_args()
     presses = 40 if args.quick else args.presses
-    modes = ("none", "process", "thread") if args.ba == "all" else (args.ba,)
+    modes = ("none", "process", "process-same-priority", "thread") if args.ba == "all" else (args.ba,)
     out: dict[str, Any] = {"targets": {"median_ms": 50, "p99_ms": 150}, "load_before": os.getloadavg(),
                            "cpus": os.cpu_count(), "bal": str(BAL), "runs": {}}
     with tempfile.TemporaryDirectory() as tmp:
@@ -182,7 +188,8 @@ def main() -> None:
             sim, tty = start_simulator(Path(tmp))
             try:
                 prog = program(Path(tmp) / "long.nc", 4000)
-                res = asyncio.run(measure(tty, prog, presses, BundleAdjustments(mode)))
+                ba = BundleAdjustments(mode.split("-")[0], nice=not mode.endswith("same-priority"))
+                res = asyncio.run(measure(tty, prog, presses, ba))
             finally:
                 sim.terminate()
                 sim.wait(10)
@@ -194,7 +201,8 @@ def main() -> None:
                   f"max {res['max_ms']:.1f} ms over {res['presses']} presses; Cut screen refreshed "
                   f"{res['cut_screen_refresh_hz']:.1f} Hz; machine {res['machine_state_at_end']}; "
                   f"{res['ba_runs_during']} BA runs; load {res['load_after'][0]:.1f}")
-    ok = all(r["median_ms"] < 50 and r["p99_ms"] < 150 for m, r in out["runs"].items() if m != "none")
+    ok = all(r["median_ms"] < 50 and r["p99_ms"] < 150 for m, r in out["runs"].items()
+             if m in ("process", "thread"))
     out["targets_met"] = ok
     results = ROOT / "bench" / "results"
     results.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,10 @@ the machine first, then asks. The screens render the controller's snapshot at ``
 
 from __future__ import annotations
 
+import contextlib
+import logging
+import os
+import sys
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -30,6 +34,20 @@ from cellctl.tui.operations import JobLike, Operations
 from cellctl.tui.safety import Interlock
 from cellctl.tui.screens import SCREENS
 from cellctl.tui.screens.base import CellScreen
+
+log = logging.getLogger("cellctl.tui")
+
+#: how far below the UI a worker's thread (and the stage processes it starts) runs on the CPU
+WORK_NICE = 10
+
+
+def lower_priority(step: int = WORK_NICE) -> None:
+    """Lower the calling thread's CPU priority by ``step`` (Linux: the nice value is per thread, and
+    processes it starts inherit it), so the keys and the machine screen win the CPU over a bundle
+    adjustment or a flattening. Elsewhere nice is per process, so nothing is done."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError):
+            os.nice(step)
 
 
 @dataclass
@@ -58,7 +76,8 @@ class CellApp(App[int]):
     ]
 
     def __init__(self, controller: MachineController | None = None, *, job: JobLike | None = None,
-                 program: Path | None = None, profile: MachineProfile | None = None, kind: str = "GRBL", jog_feed: float = 500.0,
+                 program: Path | None = None, profile: MachineProfile | None = None, kind: str = "GRBL",
+                 jog_feed: float = 500.0,
                  refresh_hz: float = 5.0, first_screen: str | None = None, connect: bool = True,
                  on_connected: Callable[[MachineController], None] | None = None) -> None:
         super().__init__()
@@ -151,6 +170,7 @@ class CellApp(App[int]):
 
     @work(thread=True, group="stage")
     def _work(self, run: StageRun, fn: Callable[..., Any], done: Callable[[Any], str] | None) -> None:
+        lower_priority()   # this thread only; the controller thread streams at the normal priority
         def progress(ev: Any) -> None:   # on the worker thread: plain attribute writes, rendered at tick
             run.fraction = getattr(ev, "fraction", None)
             run.message = f"{getattr(ev, 'stage', '')} {getattr(ev, 'message', '')}".strip()
@@ -163,6 +183,9 @@ class CellApp(App[int]):
             text = done(result) if done else f"{run.label}: done"
         except CellError as err:
             text = f"{run.label}: {err}"
+        except Exception as err:  # a bug in a stage must not take the operator's screen (and keys) away
+            log.exception("%s failed", run.label)
+            text = f"{run.label}: internal error: {type(err).__name__}: {err}"
         self.call_from_thread(self._work_finished, text)
 
     def _work_finished(self, text: str) -> None:
@@ -179,10 +202,11 @@ class CellApp(App[int]):
 
     # ------------------------------------------------------------- intents
     def intent(self, name: str, future: Future[Any]) -> None:
-        def done(f: Future[Any]) -> None:
+        def done(f: Future[Any]) -> None:   # on the controller's thread
             err = f.exception()
-            if err is not None:
-                self.call_from_thread(self.say, f"{name}: {err}")
+            if err is not None and self.is_running:
+                with contextlib.suppress(RuntimeError):   # the app closed meanwhile
+                    self.call_from_thread(self.say, f"{name}: {err}")
 
         future.add_done_callback(done)
 

@@ -20,8 +20,7 @@ from cellctl.profile import MachineProfile, load_profile
 from cellctl.tui.safety import CutGate, file_sha256
 
 Progress = Callable[[Any], None]
-STAGES = ("import", "calibrate", "reconstruct", "model", "flatten", "cam", "cut")
-PROGRAM_NAMES = ("program", "gcode", "nc")
+PROGRAM_NAMES = ("program",)   # the cam stage's G-code artefact
 
 
 class Cancelled(CellError):
@@ -168,4 +167,4 @@ class Operations:
                           on_snapshot=watch)
 
 
-__all__ = ["Operations", "DryRunResult", "Cancelled", "find_artefact", "STAGES"]
+__all__ = ["Operations", "DryRunResult", "Cancelled", "find_artefact"]

@@ -24,7 +24,18 @@ def _clock(seconds: float | None) -> str:
     return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-class MachinePanel(Static):
+class LiveText(Static):
+    """A Static re-rendered only when its text changes (the screens refresh at 5 Hz; most of it stands)."""
+
+    _text: str | None = None
+
+    def put(self, text: str) -> None:
+        if text != self._text:
+            self._text = text
+            self.update(text)
+
+
+class MachinePanel(LiveText):
     """Controller state, link, positions, feed and overrides, last alarm."""
 
     DEFAULT_CSS = """
@@ -45,7 +56,7 @@ class MachinePanel(Static):
             f"RX free {snap.rx_free if snap.rx_free is not None else '—'}   in flight {snap.window_used} B",
             f"last alarm: {alarm}",
         ]
-        self.update("\n".join(lines))
+        self.put("\n".join(lines))
 
 
 class JobPanel(Vertical):
@@ -57,22 +68,24 @@ class JobPanel(Vertical):
     """
 
     def compose(self) -> ComposeResult:
-        yield Static(id="job-title")
+        yield LiveText(id="job-title")
         yield ProgressBar(total=100, show_eta=False, id="job-progress")
-        yield Static(id="job-lines")
+        yield LiveText(id="job-lines")
 
     def show(self, snap: MachineSnapshot, program: str) -> None:
-        self.query_one("#job-title", Static).update(f"job: [b]{program or '—'}[/b]   state: {snap.job}")
-        self.query_one("#job-progress", ProgressBar).update(progress=100.0 * snap.progress)
+        self.query_one("#job-title", LiveText).put(f"job: [b]{program or '—'}[/b]   state: {snap.job}")
+        bar = self.query_one("#job-progress", ProgressBar)
+        if bar.progress != 100.0 * snap.progress:
+            bar.update(progress=100.0 * snap.progress)
         errors = "; ".join(f"line {e.line}: error:{e.code} {e.text}" for e in snap.errors[-3:]) or "none"
-        self.query_one("#job-lines", Static).update(
+        self.query_one("#job-lines", LiveText).put(
             f"line {snap.line}   acked {snap.lines_acked}/{snap.lines_total}   sent {snap.lines_sent}   "
             f"elapsed {_clock(snap.elapsed_s)}   ETA {_clock(snap.eta_s)}\n"
             f"errors: {errors}\n{snap.message}"
         )
 
 
-class ProgramWindow(Static):
+class ProgramWindow(LiveText):
     """The program lines around the current one (the last acknowledged), the current marked."""
 
     DEFAULT_CSS = "ProgramWindow { border: round $panel; padding: 0 1; height: auto; }"
@@ -86,7 +99,7 @@ class ProgramWindow(Static):
     def show(self, path: object, line: int) -> None:
         """``path`` the program file (or None), ``line`` the 1-based source line now running."""
         if path is None:
-            self.update("no program")
+            self.put("no program")
             return
         if str(path) != self._path:
             self._path = str(path)
@@ -103,4 +116,4 @@ class ProgramWindow(Static):
             text = self._lines[n - 1] if n - 1 < len(self._lines) else ""
             mark = "▶" if n == cur and line > 0 else " "
             out.append(f"{mark}{n:6d}  {text}" if mark == " " else f"[reverse]{mark}{n:6d}  {text}[/]")
-        self.update("\n".join(out) or "empty program")
+        self.put("\n".join(out) or "empty program")

@@ -7,9 +7,10 @@ from typing import TYPE_CHECKING, Any
 from textual.app import ComposeResult
 from textual.containers import Horizontal
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, ProgressBar, Static
+from textual.widgets import DataTable, Footer, Header, ProgressBar
 
 from cellctl.machine import MachineSnapshot
+from cellctl.tui.panels import LiveText
 from cellctl.tui.safety import alarm_advice
 
 if TYPE_CHECKING:
@@ -23,7 +24,7 @@ def table(columns: tuple[str, ...], **kw: Any) -> DataTable[Any]:
     return t
 
 
-class StatusLine(Static):
+class StatusLine(LiveText):
     """Machine state, link, job, interlock; the alarm in words with the action to take."""
 
     DEFAULT_CSS = """
@@ -47,12 +48,7 @@ class StatusLine(Static):
         if message:
             lines.append(message)
         self.set_class(bool(advice or locked), "-alarm")
-        text = "\n".join(lines)
-        if text != self._shown:   # re-render only what changed
-            self._shown = text
-            self.update(text)
-
-    _shown = ""
+        self.put("\n".join(lines))
 
 
 class RunBar(Horizontal):
@@ -67,7 +63,7 @@ class RunBar(Horizontal):
 
     def compose(self) -> ComposeResult:
         yield ProgressBar(total=100, show_eta=False)
-        yield Static()
+        yield LiveText()
 
     def show(self, run: Any | None) -> None:
         self.set_class(run is not None, "-running")
@@ -75,10 +71,11 @@ class RunBar(Horizontal):
             return
         bar = self.query_one(ProgressBar)
         if run.fraction is None:
-            bar.update(total=None)
-        else:
+            if bar.total is not None:
+                bar.update(total=None)
+        elif bar.total != 100 or bar.progress != 100.0 * run.fraction:
             bar.update(total=100, progress=100.0 * run.fraction)
-        self.query_one(Static).update(f"{run.label}: {run.message}  (c cancels)")
+        self.query_one(LiveText).put(f"{run.label}: {run.message}  (c cancels)")
 
 
 class CellScreen(Screen[None]):

@@ -9,11 +9,10 @@ from __future__ import annotations
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.widgets import Static
 
 from cellctl.machine import MachineSnapshot
 from cellctl.tui.dialogs import Confirm
-from cellctl.tui.panels import JobPanel, MachinePanel, ProgramWindow
+from cellctl.tui.panels import JobPanel, LiveText, MachinePanel, ProgramWindow
 from cellctl.tui.safety import JOG_STEPS, jog_delta
 from cellctl.tui.screens.base import CellScreen
 
@@ -49,13 +48,13 @@ class CutScreen(CellScreen):
                 yield JobPanel(id="job")
             with Vertical(id="cut-side"):
                 yield ProgramWindow(id="program")
-                yield Static(id="jog")
+                yield LiveText(id="jog")
 
     def on_mount(self) -> None:
         self._show_jog()
 
     def _show_jog(self) -> None:
-        self.query_one("#jog", Static).update(
+        self.query_one("#jog", LiveText).put(
             f"jog step [b]{self.jog_step:g} mm[/b] at {self.cell.jog_feed:g} mm/min  "
             "(arrows X/Y, PgUp/PgDn Z, j step, k cancel)\n"
             f"cut gate: {self.cell.ops.gate.why_not(self.cell.ops.program_sha()) or 'dry run passed: s cuts'}")
