@@ -18,6 +18,8 @@ import pytest
 from cellctl.gcode import Interpreter, clean_line
 from cellctl.profile import load_profile
 
+ROOT = Path(__file__).resolve().parents[2]   # the checkout: the pane runs the cellctl found here
+
 
 class Tmux:
     def __init__(self, tmp: Path, cmd: list[str], env: dict[str, str]) -> None:
@@ -27,7 +29,7 @@ class Tmux:
         # (COLUMNS / LINES from the test's environment would override the pane's size)
         shell = ("env -u COLUMNS -u LINES " + " ".join(f"{k}={v}" for k, v in env.items()) + " " + " ".join(cmd)
                  + "; echo EXITED $?; sleep 600")
-        self._tmux("new-session", "-d", "-s", self.name, "-x", "132", "-y", "42", shell)
+        self._tmux("new-session", "-d", "-s", self.name, "-x", "132", "-y", "42", "-c", str(ROOT), shell)
         self._tmux("set-option", "-t", self.name, "window-size", "manual")
         self._tmux("resize-window", "-t", self.name, "-x", "132", "-y", "42")
 
@@ -106,7 +108,7 @@ def test_tui_sim_in_tmux_runs_every_stage_and_cuts(tmp_path: Path) -> None:
         t.keys("s")                                           # no dry run yet: refused
         t.wait_for("needs a passed dry run", 10)
         t.keys("d")
-        t.wait_for("dry run of pattern.nc: passed", 120)
+        t.wait_for("dry run of pattern.nc: passed", 60)
         t.keys("s")
         t.wait_for("REAL cut", 10)
         t.keys("y")
@@ -120,3 +122,32 @@ def test_tui_sim_in_tmux_runs_every_stage_and_cuts(tmp_path: Path) -> None:
     origin = load_profile(keep / "job" / "machine.toml").work_origin
     expected = _program_ends(keep / "job" / "cam" / "pattern.nc", origin)
     assert len(expected) > 10 and moves == expected
+
+
+@pytest.mark.slow
+def test_tui_sim_modbus_in_tmux_jogs_the_modbus_cutter(tmp_path: Path) -> None:
+    """``--sim --modbus``: the Modbus cutter simulator behind the Cut screen; one jog key is one move."""
+    if shutil.which("tmux") is None:
+        pytest.fail("tmux is not installed: run `make sysdeps` (apt-get install tmux)")
+    keep = tmp_path / "try"
+    env = {"CELLCTL_TUI_PICTURES": "halfcell", "TERM": "xterm-256color", "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
+    cmd = [sys.executable, "-m", "cellctl.cli", "tui", "--sim", "saddle", "--modbus", "--sim-views", "5",
+           "--sim-resolution", "640x427", "--sim-dir", str(keep)]
+    t = Tmux(tmp_path, cmd, env)
+    try:
+        t.wait_for("Modbus Idle  link connected", 120)
+        t.keys("6")
+        t.wait_for("d dry run", 10)
+        t.keys("Left")                                        # jog X- by the 1 mm step
+        end = time.monotonic() + 30
+        log = keep / "executed.jsonl"
+        while time.monotonic() < end and not (log.is_file() and log.read_text().strip()):
+            time.sleep(0.2)
+        t.keys("q")
+        t.wait_for("EXITED 0", 15)
+    finally:
+        t.kill()
+    recs = [json.loads(x) for x in log.read_text().splitlines() if x.strip()]
+    assert len(recs) == 1, recs
+    (x0, y0, z0), (x1, y1, z1) = recs[0]["start"], recs[0]["end"]
+    assert (round(x1 - x0, 3), round(y1 - y0, 3), round(z1 - z0, 3)) == (-1.0, 0.0, 0.0)
