@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageOps
+from PIL import Image, ImageDraw, ImageFilter, ImageOps
 
 from cellctl.gcode import Block, arc_points
 from cellctl.profile import MachineProfile
@@ -129,6 +129,18 @@ def toolpath_picture(blocks: list[Block], size: tuple[int, int] = (200, 120), to
     return img
 
 
+def line_drawing(path: Path, size: tuple[int, int]) -> Image.Image:
+    """A line drawing on a light ground (CAM's preview, the model picture) scaled to fit ``size`` px
+    with its lines kept: each line is first widened as much as the scaling will narrow it."""
+    with Image.open(path) as im:
+        im = im.convert("RGB")
+        k = int(max(im.width / size[0], im.height / size[1]))
+        if k >= 2:
+            im = im.filter(ImageFilter.MinFilter(k | 1))   # dark lines grow by k px (odd kernel)
+        im.thumbnail(size, Image.Resampling.LANCZOS)
+        return im
+
+
 def thumbnail(path: Path, size: tuple[int, int] = (96, 64)) -> Image.Image:
     """A frame (any Pillow-readable file) scaled to fit ``size`` px, letterboxed."""
     with Image.open(path) as im:
@@ -142,4 +154,5 @@ def profile_blocks(text: str, prof: MachineProfile) -> list[Block]:
     return program_blocks(text, prof)
 
 
-__all__ = ["points_picture", "toolpath_picture", "toolpath_stats", "ToolpathStats", "thumbnail", "profile_blocks"]
+__all__ = ["points_picture", "toolpath_picture", "toolpath_stats", "ToolpathStats", "thumbnail", "line_drawing",
+           "profile_blocks"]

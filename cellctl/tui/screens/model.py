@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from PIL import Image
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Static
 
 from cellctl.tui.operations import find_artefact
 from cellctl.tui.pictures import Histogram, Picture
-from cellctl.tui.render import points_picture
+from cellctl.tui.render import line_drawing, points_picture
 from cellctl.tui.screens.base import CellScreen, table
 from cellctl.tui.screens.reports import stage_figures, stage_report
 
@@ -58,9 +57,7 @@ class ModelScreen(CellScreen):
         pic = self.query_one("#points", Picture)
         mesh = find_artefact(self.cell.job, "model", "picture")
         if mesh is not None:
-            with Image.open(mesh) as im:
-                im.thumbnail((100, 72))
-                pic.show(im.convert("RGB"), "the model (model stage picture)")
+            pic.show(line_drawing(mesh, (100, 72)), "measured points (red) and the mesh (grey), oblique view")
             return
         path = find_artefact(self.cell.job, "reconstruct", "points")
         if path is None:

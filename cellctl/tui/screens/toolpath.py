@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from PIL import Image
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Static
@@ -10,7 +9,7 @@ from textual.widgets import Static
 from cellctl.errors import CellError
 from cellctl.tui.operations import find_artefact
 from cellctl.tui.pictures import Picture
-from cellctl.tui.render import profile_blocks, toolpath_picture, toolpath_stats
+from cellctl.tui.render import line_drawing, profile_blocks, toolpath_picture, toolpath_stats
 from cellctl.tui.screens.base import CellScreen
 from cellctl.tui.screens.reports import stage_figures
 
@@ -51,10 +50,8 @@ class ToolpathScreen(CellScreen):
         st = toolpath_stats(blocks, estimate_seconds(text, self.cell.profile))
         cam_picture = find_artefact(self.cell.job, "cam", "picture") if self.cell.ops.job_mode() else None
         if cam_picture is not None:   # CAM's own preview: cuts, leads, tabs, travels, the order numbered
-            with Image.open(cam_picture) as im:
-                im.thumbnail((120, 80))
-                pic.show(im.convert("RGB"), f"{prog.name}: cuts blue, leads green, tabs orange, travels red; "
-                                            "numbers = cut order")
+            pic.show(line_drawing(cam_picture, (120, 80)), f"{prog.name}: cuts blue, leads green, tabs orange, "
+                                                            "travels red; numbers = cut order")
         else:
             pic.show(toolpath_picture(blocks, (120, 80)),
                      f"{prog.name}: cuts coloured by order (blue first, orange last), rapids red")
