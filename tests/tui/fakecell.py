@@ -92,9 +92,10 @@ PROGRAM = ("G21 G90 G94 G54\nG0 Z5\nG0 X10 Y10\nG1 Z-1 F300\nG1 X60 F1200\nG2 X8
 class FakeCellJob:
     """Fixed data: six frames, a reconstruction report, a flatten report and map, a G-code program."""
 
-    def __init__(self, root: Path, fresh_until: str = "cam", step_s: float = 0.0) -> None:
+    def __init__(self, root: Path, fresh_until: str = "cam", step_s: float = 0.0, steps: int = 4) -> None:
         self.root = root
         self.step_s = step_s       # seconds per progress step of run (a cancellable window)
+        self.steps = steps         # progress steps per stage (flatten reports a Table 2 row in the first 4)
         self.values = {s: {p.name: p.default for p in specs} for s, specs in SPECS.items()}
         self._excluded: set[str] = set()
         root.mkdir(parents=True, exist_ok=True)
@@ -167,14 +168,14 @@ class FakeCellJob:
         for s in todo:
             staging = self.root / f".{s}.staging"
             staging.mkdir(exist_ok=True)
-            for k in range(4):
+            for k in range(self.steps):
                 if cancel is not None and cancel.is_set():
                     shutil.rmtree(staging)
                     raise RunCancelled(f"{s} cancelled")
                 data = dict(zip(("iteration", "distance_mean", "distance_max", "angle_mean", "angle_max", "total"),
-                                TABLE2[k])) if s == "flatten" else {}
+                                TABLE2[k])) if s == "flatten" and k < len(TABLE2) else {}
                 if progress:
-                    progress(ProgressEvent(s, k / 4, f"step {k + 1}/4", data))
+                    progress(ProgressEvent(s, k / self.steps, f"step {k + 1}/{self.steps}", data))
                 time.sleep(self.step_s)
             self._write_outputs(s, staging)
             shutil.rmtree(self.root / s, ignore_errors=True)

@@ -116,7 +116,7 @@ async def test_screen_keys_and_job_keys(tmp_path: Path) -> None:
 async def test_stage_run_cancelled_leaves_the_job_as_before(tmp_path: Path) -> None:
     """Table 2 fills in while flatten runs (from its progress events); c cancels it."""
     ctl = RecordingController(IDLE)
-    job = FakeCellJob(tmp_path / "job", fresh_until="model", step_s=1.0)
+    job = FakeCellJob(tmp_path / "job", fresh_until="model", step_s=0.5, steps=20)
     app = CellApp(ctl, job=job, connect=False)  # type: ignore[arg-type]
     async with app.run_test() as pilot:
         await pilot.press("n", "4")                        # run next (flatten), watch the Flatten screen
