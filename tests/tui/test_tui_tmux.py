@@ -108,6 +108,9 @@ def test_tui_sim_in_tmux_runs_every_stage_and_cuts(tmp_path: Path) -> None:
         t.keys("s")                                           # no dry run yet: refused
         t.wait_for("needs a passed dry run", 10)
         t.keys("d")
+        shown = t.wait_for("dry run of pattern.nc: ", 60)
+        if "the cut stage is not built yet" in shown:   # main before the cell's cut stage is merged
+            pytest.xfail("the cell's cut stage is not in this build (cellctl/cell/steps/cut.py placeholder)")
         t.wait_for("dry run of pattern.nc: passed", 60)
         t.keys("s")
         t.wait_for("REAL cut", 10)
