@@ -1,6 +1,10 @@
-"""Capture screen: the frames with a thumbnail, detections per frame, the calibration and per-view error."""
+"""Capture screen: the frames with thumbnails (a strip around the selected one, and the selected one
+larger), detections per frame, the calibration and per-view error."""
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
 
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -22,14 +26,22 @@ class CaptureScreen(CellScreen):
         Binding("n", "rerun", "rerun calibrate+"),
     ]
     DEFAULT_CSS = """
-    CaptureScreen #frames { width: 1fr; }
+    CaptureScreen #frames { height: 1fr; }
+    CaptureScreen #strip { height: auto; }
+    CaptureScreen #strip Picture { width: 1fr; }
     CaptureScreen #capture-side { width: 52; }
     """
+    STRIP = 5   # thumbnails in the strip
 
     def body(self) -> ComposeResult:
+        self._thumbs: dict[tuple[str, float, tuple[int, int]], Any] = {}
         with Horizontal():
-            yield table(("frame", "use", "targets", "dots", "view err px"), id="frames", cursor_type="row",
-                        zebra_stripes=True)
+            with Vertical():
+                yield table(("frame", "use", "targets", "dots", "view err px"), id="frames", cursor_type="row",
+                            zebra_stripes=True)
+                with Horizontal(id="strip"):
+                    for i in range(self.STRIP):
+                        yield Picture("", rows=5, id=f"strip-{i}")
             with Vertical(id="capture-side"):
                 yield Static(id="calibration")
                 yield Picture("no frame", rows=12, id="thumb")
@@ -67,13 +79,32 @@ class CaptureScreen(CellScreen):
         frames = job.frames() if job is not None else []
         return frames[table.cursor_row] if 0 <= table.cursor_row < len(frames) else None
 
+    def _thumb(self, path: Path, size: tuple[int, int]) -> Any:
+        """The frame scaled to ``size`` px, decoded once per file version."""
+        key = (str(path), path.stat().st_mtime, size)
+        if key not in self._thumbs:
+            self._thumbs[key] = thumbnail(path, size)
+        return self._thumbs[key]
+
     def _show_thumb(self) -> None:
         f = self._frame()
         pic = self.query_one("#thumb", Picture)
         if f is None or not f.path.is_file():
             pic.show(None, "no frame")
-            return
-        pic.show(thumbnail(f.path, (96, 64)), f"{f.name}{'  (excluded)' if f.excluded else ''}")
+        else:
+            pic.show(self._thumb(f.path, (96, 64)), f"{f.name}{'  (excluded)' if f.excluded else ''}")
+        frames = self.cell.job.frames() if self.cell.job is not None else []
+        cur = self.query_one("#frames", DataTable).cursor_row
+        first = max(0, min(cur - self.STRIP // 2, len(frames) - self.STRIP))
+        for i in range(self.STRIP):
+            k = first + i
+            strip = self.query_one(f"#strip-{i}", Picture)
+            if k < len(frames) and frames[k].path.is_file():
+                mark = "▶" if k == cur else " "
+                strip.show(self._thumb(frames[k].path, (30, 20)),
+                           f"{mark}{frames[k].path.stem}{' ✗' if frames[k].excluded else ''}")
+            else:
+                strip.show(None, "")
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         self._show_thumb()
