@@ -51,7 +51,8 @@ async def test_stages_run_cancel_and_refuse_on_the_real_job(tmp_path: Path) -> N
             before = _tree(tmp_path / "job")
             await pilot.press("n")
             await until(pilot, lambda: [s.state for s in job.status()][2] == "running", 60, "reconstruct running")
-            await pilot.pause(0.5)
+            stages = app.screen.query_one("#stages")
+            await until(pilot, lambda: "running" in str(stages.get_row("reconstruct")[1]), 10, "shown running")
             await pilot.press("c")
             await until(pilot, lambda: app.stage_run is None, 60, "cancelled")
             assert "cancelled" in app.message

@@ -43,6 +43,14 @@ class JobScreen(CellScreen):
     def on_mount(self) -> None:
         self.refresh_view()
 
+    _ticks = 0
+
+    def on_tick(self, snap: object) -> None:
+        """While a run is on, the stage graph is re-read about once a second (a stage shows 'running')."""
+        self._ticks += 1
+        if self.cell.stage_run is not None and self._ticks % max(1, round(self.cell.refresh_hz)) == 0:
+            self.refresh_view()
+
     def _selected(self) -> str | None:
         job = self.cell.job
         if job is None:
