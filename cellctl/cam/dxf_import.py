@@ -10,7 +10,9 @@ bulges exact and fits SPLINE/ELLIPSE with biarcs within the chord tolerance.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import re
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -23,20 +25,18 @@ from ezdxf.entities import DXFGraphic
 from ezdxf.lldxf.const import DXFError as EzDXFError
 from ezdxf.math import Vec3
 
-from cellctl.cam.curves import bspline_segments, ellipse_segments, path_segments, polyline_spline_segments
+from cellctl.cam.dxf_fast import _Header, read_fast
+from cellctl.cam.dxf_units import UNIT_CODES, drawing_units, layout_named, space_units
+from cellctl.cam.curves import ellipse_segments, path_segments, polyline_spline_segments, spline_jobs
+from cellctl.cam.splinefit import SplineJob, fit_splines
 from cellctl.cam.segments import Segments, Source, point_at, split_bulge
 from cellctl.cam.tolerances import Tolerances
 from cellctl.errors import DxfError
 
 log = logging.getLogger("cellctl.cam")
 
-#: unit names an operator may give with ``--units``, to ezdxf InsertUnits codes
-UNIT_CODES: dict[str, int] = {
-    "in": 1, "inch": 1, "ft": 2, "mi": 3, "mm": 4, "cm": 5, "m": 6, "km": 7, "uin": 8, "mil": 9,
-    "yd": 10, "um": 13, "dm": 14,
-}
-_CODE_NAMES = {1: "in", 2: "ft", 3: "mi", 4: "mm", 5: "cm", 6: "m", 7: "km", 8: "uin", 9: "mil", 10: "yd",
-               13: "um", 14: "dm"}
+#: fit the splines of a block once and place them per INSERT (similarity transforms); False: per copy
+BLOCK_SPLINE_CACHE = True
 CUTTABLE = {"LINE", "ARC", "CIRCLE", "LWPOLYLINE", "POLYLINE", "SPLINE", "ELLIPSE", "POINT", "INSERT"}
 _FLAT = 1e-9
 
@@ -51,13 +51,15 @@ class Drawing:
     points: np.ndarray                       # (P, 2) mm, POINT entities (pierce / drill marks)
     point_src: np.ndarray                    # (P,) index into sources
     units: str                               # unit of the file ("mm", "in", ...)
-    units_from: str                          # "$INSUNITS", "$MEASUREMENT" or "--units"
+    units_from: str                          # "$INSUNITS", "$MEASUREMENT", "profile" or "--units"
     scale: float                             # file units -> mm
     dxfversion: str = ""
     repairs: list[str] = field(default_factory=list)
     ignored: Counter = field(default_factory=Counter)   # entity types that are not cut
     notes: list[str] = field(default_factory=list)      # degenerate entities skipped, with handles
     layers: list[str] = field(default_factory=list)     # layers that held cut geometry
+    units_note: str = ""                                # "units: inches, from $MEASUREMENT = 0; no $INSUNITS"
+    space: str = "model space"                          # or "layout 'NAME'" (paper space)
 
 
 def _check_complete(path: Path) -> list[str]:
@@ -87,44 +89,60 @@ def _check_complete(path: Path) -> list[str]:
     raise DxfError(f"{path}: truncated DXF: the file ends inside a section (no ENDSEC/EOF at the end)")
 
 
+class _LibraryNotes(logging.Handler):
+    """Collects what ezdxf logs (warnings and worse) while it reads, to report them as repairs in one
+    place; the records still reach the log file and, with -v, the console."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: Counter = Counter()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages[re.sub(r"#[0-9A-Fa-f]+\b", "#...", record.getMessage())] += 1
+
+    def repairs(self) -> list[str]:
+        out = []
+        for msg, n in self.messages.items():
+            if "non-unique entity handle" in msg:
+                out.append(f"{n} duplicate handle(s) given new handles by ezdxf")
+            else:
+                out.append(f"ezdxf: {msg}" + (f" ({n} times)" if n > 1 else ""))
+        return out
+
+
+@contextlib.contextmanager
+def _library_notes() -> Iterator[_LibraryNotes]:
+    notes = _LibraryNotes()
+    lib = logging.getLogger("ezdxf")
+    lib.addHandler(notes)
+    try:
+        yield notes
+    finally:
+        lib.removeHandler(notes)
+
+
 def read_document(path: str | Path) -> tuple[ezdxf.document.Drawing, list[str]]:
     """Open a DXF (text or binary); damaged files go through ``ezdxf.recover``. Returns (doc, repairs)."""
     p = Path(path)
     if not p.is_file():
         raise DxfError(f"{p}: no such DXF file")
     repairs = _check_complete(p)
-    try:
-        return ezdxf.readfile(p), repairs
-    except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError) as err:
-        first = f"{type(err).__name__}: {err}"
-    try:
-        doc, auditor = recover.readfile(p)
-    except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError, OSError) as err:
-        raise DxfError(f"{p}: not a DXF file or damaged beyond recovery: {type(err).__name__}: {err}") from err
+    with _library_notes() as notes:
+        try:
+            doc = ezdxf.readfile(p)
+            return doc, repairs + notes.repairs()
+        except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError) as err:
+            first = f"{type(err).__name__}: {err}"
+        notes.messages.clear()
+        try:
+            doc, auditor = recover.readfile(p)
+        except (EzDXFError, UnicodeDecodeError, ValueError, KeyError, TypeError, IndexError, OSError) as err:
+            raise DxfError(f"{p}: not a DXF file or damaged beyond recovery: {type(err).__name__}: {err}") from err
     repairs.append(f"read with ezdxf.recover ({first})")
+    repairs.extend(notes.repairs())
     repairs.extend(f"fixed: {fix.message}" for fix in auditor.fixes)
     repairs.extend(f"error: {e.message}" for e in auditor.errors)
     return doc, repairs
-
-
-def drawing_units(doc: ezdxf.document.Drawing, path: str, override: str | None) -> tuple[str, str, float]:
-    """(unit name, where it came from, factor to mm); raises DxfError when the drawing says nothing."""
-    if override:
-        code = UNIT_CODES.get(override.lower())
-        if code is None:
-            raise DxfError(f"{path}: unknown unit '{override}' (use one of {', '.join(sorted(UNIT_CODES))})")
-        return _CODE_NAMES[code], "--units", float(ezdxf.units.conversion_factor(code, 4))
-    ins = doc.header.get("$INSUNITS", None)
-    if ins is not None and int(ins) != 0:
-        if int(ins) not in _CODE_NAMES:
-            raise DxfError(f"{path}: $INSUNITS={ins} is not a length unit this stage supports; pass --units")
-        return _CODE_NAMES[int(ins)], "$INSUNITS", float(ezdxf.units.conversion_factor(int(ins), 4))
-    meas = doc.header.get("$MEASUREMENT", None)
-    if meas is not None:
-        code = 4 if int(meas) == 1 else 1
-        return _CODE_NAMES[code], "$MEASUREMENT", float(ezdxf.units.conversion_factor(code, 4))
-    raise DxfError(f"{path}: drawing has no units ($INSUNITS unset or unitless, no $MEASUREMENT); "
-                   f"pass --units mm|in|cm|m|ft")
 
 
 class _Collector:
@@ -139,6 +157,12 @@ class _Collector:
         self.b: list[float] = []
         self.src: list[int] = []
         self.parts: list[Segments] = []
+        self.splines: list[SplineJob] = []   # fitted all at once in result()
+        # splines of blocks, fitted once per (block, spline, insert scale) in block coordinates and placed
+        # by each INSERT's similarity transform: cache key -> index; per index its jobs and local tolerance
+        self.block_keys: dict[tuple[str, str, float], int] = {}
+        self.block_jobs: list[tuple[list[SplineJob], float]] = []
+        self.block_uses: list[tuple[int, np.ndarray, int]] = []  # (index, 2x3 affine, source)
         self.points: list[tuple[float, float]] = []
         self.point_src: list[int] = []
         self.ignored: Counter = Counter()
@@ -170,9 +194,58 @@ class _Collector:
     def result(self) -> tuple[Segments, np.ndarray, np.ndarray]:
         own = Segments(np.array(self.s, dtype=float).reshape(-1, 2), np.array(self.e, dtype=float).reshape(-1, 2),
                        np.array(self.b, dtype=float), np.array(self.src, dtype=np.int64))
-        seg = Segments.concat([own, *self.parts]).transformed(self.scale)
+        fitted = fit_splines(self.splines, self.tol.chord / self.scale)
+        seg = Segments.concat([own, *self.parts, fitted, *self._placed_block_splines()]).transformed(self.scale)
         pts = np.array(self.points, dtype=float).reshape(-1, 2) * self.scale
         return seg, pts, np.array(self.point_src, dtype=np.int64)
+
+
+    def block_spline(self, block: str, sp: DXFGraphic, aff: np.ndarray, src: int) -> None:
+        """A SPLINE of ``block`` placed by the similarity ``aff`` (2x3, block -> WCS file units)."""
+        scale = float(np.sqrt(abs(np.linalg.det(aff[:, :2]))))
+        key = (block, str(sp.dxf.handle), round(scale, 12))
+        k = self.block_keys.get(key)
+        if k is None:
+            try:
+                bs = sp.construction_tool()
+            except (EzDXFError, ValueError, IndexError, ZeroDivisionError) as err:
+                raise DxfError(f"{self.sources[src].describe()}: invalid spline: {err}") from err
+            k = self.block_keys[key] = len(self.block_jobs)
+            self.block_jobs.append((spline_jobs(bs, k), self.tol.chord / self.scale / scale))
+        self.block_uses.append((k, aff, src))
+
+    def _placed_block_splines(self) -> list[Segments]:
+        if not self.block_uses:
+            return []
+        fits: list[Segments | None] = [None] * len(self.block_jobs)
+        for tol in sorted({t for _, t in self.block_jobs}):
+            ks = [k for k, (_, t) in enumerate(self.block_jobs) if t == tol]
+            seg = fit_splines([j for k in ks for j in self.block_jobs[k][0]], tol)
+            for k in ks:
+                fits[k] = seg.take(np.flatnonzero(seg.src == k))
+        out = []
+        for k, aff, src in self.block_uses:
+            f = fits[k]
+            assert f is not None
+            a, o = aff[:, :2], aff[:, 2]
+            mirror = np.linalg.det(a) < 0
+            out.append(Segments(f.start @ a.T + o, f.end @ a.T + o, -f.bulge if mirror else f.bulge.copy(),
+                                np.full(len(f), src, dtype=np.int64)))
+        return out
+
+
+def _similarity(insert: DXFGraphic) -> np.ndarray | None:
+    """The INSERT's block -> WCS transform as a 2x3 affine when it is a plane similarity (uniform scale,
+    rotation, mirror, translation, Z up), else None."""
+    m = insert.matrix44()
+    ux, uy, uz = (m.transform_direction(Vec3(v)) for v in ((1, 0, 0), (0, 1, 0), (0, 0, 1)))
+    o = m.transform(Vec3(0, 0, 0))
+    if abs(ux.z) > 1e-9 * ux.magnitude or abs(uy.z) > 1e-9 * uy.magnitude or \
+            abs(uz.x) + abs(uz.y) > 1e-9 * uz.magnitude:
+        return None
+    if abs(ux.magnitude - uy.magnitude) > 1e-9 * ux.magnitude or abs(ux.dot(uy)) > 1e-9 * ux.magnitude ** 2:
+        return None
+    return np.array([[ux.x, uy.x, o.x], [ux.y, uy.y, o.y]], dtype=float)
 
 
 def _planar(ent: DXFGraphic) -> tuple[bool, float]:
@@ -231,7 +304,7 @@ def _add_entity(col: _Collector, ent: DXFGraphic, top: DXFGraphic | None, layer:
             bs = ent.construction_tool()
         except (EzDXFError, ValueError, IndexError, ZeroDivisionError) as err:
             raise DxfError(f"{col.sources[src].describe()}: invalid spline: {err}") from err
-        col.parts.append(bspline_segments(bs, tol, src))
+        col.splines.extend(spline_jobs(bs, src))
     elif kind == "ELLIPSE":
         src = col.source(ent, top, layer)
         col.parts.append(ellipse_segments(ent, tol, src))
@@ -291,7 +364,17 @@ def _walk(col: _Collector, entities: Iterable[DXFGraphic], top: DXFGraphic | Non
                 raise DxfError(f"INSERT #{(top or ent).dxf.handle}: blocks nested deeper than 32 levels")
             try:
                 for vi in ent.multi_insert():
-                    _walk(col, vi.virtual_entities(), top or ent, layer, layers, depth + 1)
+                    aff = _similarity(vi) if BLOCK_SPLINE_CACHE else None
+                    if aff is None:
+                        _walk(col, vi.virtual_entities(), top or ent, layer, layers, depth + 1)
+                        continue
+                    _walk(col, (v for v in vi.virtual_entities() if v.dxftype() != "SPLINE"), top or ent,
+                          layer, layers, depth + 1)
+                    for sp in vi.block().query("SPLINE"):  # fitted once per block, placed per INSERT
+                        sp_layer = sp.dxf.get("layer", "0")
+                        sp_layer = layer if sp_layer == "0" else sp_layer
+                        if layers is None or sp_layer.lower() in layers:
+                            col.block_spline(vi.dxf.name, sp, aff, col.source(sp, top or ent, sp_layer))
             except (EzDXFError, ValueError, KeyError, ZeroDivisionError) as err:
                 raise DxfError(f"INSERT #{(top or ent).dxf.handle} of block '{ent.dxf.name}' on layer "
                                f"'{layer}': cannot expand: {err}") from err
@@ -302,26 +385,84 @@ def _walk(col: _Collector, entities: Iterable[DXFGraphic], top: DXFGraphic | Non
 
 
 def load_drawing(path: str | Path, tol: Tolerances | None = None, units: str | None = None,
-                 layers: Iterable[str] | None = None) -> Drawing:
-    """Read ``path`` into a :class:`Drawing` (segments in mm, work XY = DXF WCS XY)."""
+                 layers: Iterable[str] | None = None, layout: str | None = None,
+                 default_units: str | None = None, fast: bool = True) -> Drawing:
+    """Read ``path`` into a :class:`Drawing` (segments in mm, work XY = DXF WCS XY).
+
+    A plain drawing (only LINE, ARC, CIRCLE, LWPOLYLINE, POINT in model space) is read by the array
+    fast path of :mod:`cellctl.cam.dxf_fast` unless ``fast`` is False; anything else by ezdxf.
+
+    Model space, or the paper-space ``layout`` named (case-insensitive); when model space holds nothing
+    to cut, the first layout (tab order) that does. A layout's geometry is in its paper units and, when
+    it has one scaled viewport (1:N), drawn at that scale: it is cut N times larger.
+    """
     tol = tol or Tolerances()
-    doc, repairs = read_document(path)
-    name, how, scale = drawing_units(doc, str(path), units)
     wanted = {lay.lower() for lay in layers} if layers else None
+    if layout is None and fast:
+        drw = _load_fast(Path(path), wanted, units, default_units)
+        if drw is not None:
+            return drw
+    doc, repairs = read_document(path)
+    if layout is not None:
+        chosen = layout_named(doc, layout, str(path))
+        spaces = [chosen] if chosen is not None else [doc.modelspace()]
+    else:
+        spaces = [doc.modelspace(), *(doc.layouts.get(n) for n in doc.layouts.names_in_taborder()
+                                      if n.lower() != "model")]
     if wanted is not None:
-        known = {lay.dxf.name.lower() for lay in doc.layers} | {e.dxf.get("layer", "0").lower() for e in doc.modelspace()}
+        known = {lay.dxf.name.lower() for lay in doc.layers}
+        for sp in spaces:
+            known |= {e.dxf.get("layer", "0").lower() for e in sp}
         missing = sorted(wanted - known)
         if missing:
             raise DxfError(f"{path}: no layer named {', '.join(repr(m) for m in missing)} "
                            f"(layers: {', '.join(sorted(known))})")
-    col = _Collector(tol, scale)
-    try:
-        _walk(col, doc.modelspace(), None, None, wanted, 0)
-    except DxfError as err:
-        raise DxfError(f"{path}: {err}") from err
+    first: tuple | None = None
+    for sp in spaces:
+        name, how, scale, note = space_units(doc, sp, str(path), units, default_units)
+        col = _Collector(tol, scale)
+        try:
+            _walk(col, sp, None, None, wanted, 0)
+        except DxfError as err:
+            raise DxfError(f"{path}: {err}") from err
+        found = (name, how, scale, note, col, sp)
+        first = first or found
+        if col.s or col.parts or col.splines or col.block_uses or col.points or layout is not None:
+            break
+    else:
+        found = first  # nothing anywhere: report model space (its ignored entities)
+    assert found is not None
+    name, how, scale, note, col, sp = found
     seg, pts, psrc = col.result()
+    where = "model space" if sp.is_modelspace else f"layout '{sp.name}'"
+    if not sp.is_modelspace and layout is None:
+        col.notes.insert(0, f"model space is empty: cut {where} (choose another with --layout)")
     return Drawing(str(path), seg, col.sources, pts, psrc, name, how, scale, doc.dxfversion, repairs,
-                   col.ignored, col.notes, sorted(col.layers))
+                   col.ignored, col.notes, sorted(col.layers), note, where)
+
+
+def _load_fast(path: Path, wanted: set[str] | None, units: str | None, default_units: str | None
+               ) -> Drawing | None:
+    if not path.is_file():
+        raise DxfError(f"{path}: no such DXF file")
+    repairs = _check_complete(path)
+    try:
+        fd = read_fast(path.read_bytes(), wanted)
+    except OSError as err:
+        raise DxfError(f"{path}: cannot read: {err.strerror}") from err
+    if fd is None or (len(fd.segments) == 0 and len(fd.points) == 0 and wanted is None):
+        return None
+    if wanted is not None:
+        known = {n.lower() for n in fd.layer_names} | {n.lower() for n in fd.entity_layers}
+        missing = sorted(wanted - known)
+        if missing:
+            raise DxfError(f"{path}: no layer named {', '.join(repr(m) for m in missing)} "
+                           f"(layers: {', '.join(sorted(known))})")
+    hdr = _Header(fd.header)
+    name, how, scale, note = drawing_units(hdr, str(path), units, default_units)  # type: ignore[arg-type]
+    pts = fd.points * scale
+    return Drawing(str(path), fd.segments.transformed(scale), fd.sources, pts, fd.point_src, name, how, scale,
+                   hdr.dxfversion, repairs, fd.ignored, fd.notes, fd.layers, note, "model space")
 
 
 def iter_layers(doc: ezdxf.document.Drawing) -> Iterator[str]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from cellctl.cam import PLACEMENTS
 from cellctl.cam.chaining import chain
-from cellctl.cam.contours import build_contours, nest
+from cellctl.cam.contours import Repairs, build_contours, merge_overlapping, nest
 from cellctl.cam.dxf_import import Drawing, load_drawing
 from cellctl.cam.kerf import compensate
 from cellctl.cam.operations import plan_marks, split_by_operation
@@ -24,7 +24,7 @@ from cellctl.cam.post import CutSettings, Program, emit_program, program_stats
 from cellctl.cam.segments import Segments, bounds
 from cellctl.cam.tolerances import Tolerances
 from cellctl.cam.toolpath import Cut, add_leads, add_leads_batch, add_tabs, candidates_many, oriented, rotate_to
-from cellctl.errors import ConfigError, GeometryError
+from cellctl.errors import ConfigError, EnvelopeError, GeometryError
 from cellctl.profile import CUTTER_MODES, MachineProfile, load_profile
 
 log = logging.getLogger("cellctl.cam")
@@ -50,6 +50,7 @@ class CamOptions:
     margin: float = 5.0             # lower-left placement: distance from the envelope corner
     optimise: bool = True           # False: file order, first vertex (for comparisons)
     layer_ops: tuple[tuple[str, str], ...] = ()  # (layer, cut|mark|ignore); other layers are cut
+    layout: str | None = None       # paper-space layout to cut (default: model space, else the first layout)
     tol: Tolerances = field(default_factory=Tolerances)
 
 
@@ -102,7 +103,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     if opt.lead not in ("arc", "line", "none"):
         raise ConfigError(f"unknown lead '{opt.lead}' (use arc, line or none)")
     tol = opt.tol
-    drw = load_drawing(path, tol, opt.units, opt.layers)
+    drw = load_drawing(path, tol, opt.units, opt.layers, opt.layout, prof.default_units or None)
     warnings: list[str] = list(drw.notes)
     warnings += [f"repair: {r}" for r in drw.repairs]
     shift = _placement(drw.segments, drw.points, prof, opt)
@@ -119,18 +120,26 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
                         + (": cut as is" if opt.cut_open else ": not cut"))
     if len(open_chains) > 20:
         warnings.append(f"... and {len(open_chains) - 20} more open contours")
-    contours = build_contours(chains, drw.sources, tol.chord, str(path))
-    if not contours and not (opt.cut_open and open_chains) and len(pts) == 0 and not marks:
+    fixed = Repairs()
+    contours = build_contours(chains, drw.sources, tol.chord, str(path), fixed, tol.arc_fit)
+    contours = merge_overlapping(contours, drw.sources, tol.chord, tol.arc_fit, fixed, tol.duplicate)
+    warnings += [f"repaired: {note}" for note in fixed.notes]
+    if not contours and not (opt.cut_open and open_chains) and len(pts) == 0 and not marks and not fixed.as_drawn:
         if len(seg) == 0 and not open_chains:
             what = ", ".join(f"{n} {k}" for k, n in drw.ignored.most_common(4)) or "nothing"
             raise GeometryError(f"{path}: empty drawing: no cuttable entities on the selected layers "
                                 f"(found {what})")
+        if not open_chains:  # closed chains that enclose no area (there and back), nothing else
+            c = next(ch for ch in chains if ch.closed)
+            s = c.seg.start[0]
+            raise GeometryError(f"{path}: nothing to cut: every closed chain encloses no area; the first starts at "
+                                f"({s[0]:.3f}, {s[1]:.3f}) mm at {drw.sources[int(c.seg.src[0])].describe()}")
         c = open_chains[0]
         s = c.seg.end[-1]
         raise GeometryError(f"{path}: no closed contour: {len(open_chains)} open chain(s); the first ends open at "
                             f"({s[0]:.3f}, {s[1]:.3f}) mm at {drw.sources[int(c.seg.src[-1])].describe()} "
                             f"(gap tolerance {tol.gap} mm; use --gap or --cut-open)")
-    parts = nest(contours)
+    parts = nest(contours, tol.duplicate + 2 * tol.chord)
     offsets = compensate(contours, kerf, tol.chord, tol.arc_fit, drw.sources)
     # cut items: one per offset path; precedence: every contour before the contour around it
     cuts: list[Cut] = []
@@ -145,10 +154,10 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         for p, reg in zip(off.paths, off.regions or [None] * len(off.paths)):
             cuts.append(Cut(c.role, c.part, oriented(p, c.role), src=int(p.src[0]), region=reg))
             owner_contour.append(off.contour)
-    if opt.cut_open:
-        for c in open_chains:
-            cuts.append(Cut("open", -1, c.seg, src=int(c.seg.src[0])))
-            owner_contour.append(-1)
+    as_drawn = [c.seg for c in open_chains] if opt.cut_open else []
+    for seg_open in as_drawn + fixed.as_drawn:
+        cuts.append(Cut("open", -1, seg_open, src=int(seg_open.src[0])))
+        owner_contour.append(-1)
     first_cut_of: dict[int, int] = {}
     for k, oc in enumerate(owner_contour):
         first_cut_of.setdefault(oc, k)
@@ -167,7 +176,8 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
     start = np.asarray(mark_end, dtype=float)
     if opt.optimise:
         tour = plan_tour(items, mark_end, budget_s=min(1.0, 0.2 + 5e-5 * len(items)))
-        small = len(items) <= 5000  # the comparison tours are for the report, skipped on huge jobs
+        # the comparison tours are for the report, skipped on huge jobs (many contours or entry points)
+        small = len(items) <= 5000 and sum(len(it.cands) for it in items) <= 50_000
         nn_fixed = nearest_neighbour(items, start, fixed_start=True) if small else None
         nn_free = nearest_neighbour(items, start) if small else None
     else:
@@ -198,12 +208,16 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         add_tabs(cut, opt.tabs, opt.tab_width)
     warnings += [f"{drw.sources[c.src].describe()}: {c.note}" for c in ordered if c.note]
     points = [(float(x), float(y), int(s)) for (x, y), s in zip(pts, pt_src)]
-    prog = emit_program(marks + ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
+    try:
+        prog = emit_program(marks + ordered, points, prof, st, opt.post, drw.sources, str(path), str(path))
+    except EnvelopeError as err:
+        raise EnvelopeError(f"{err}; {_size_hint(drw, prof, opt)}") from err
     stats: dict[str, Any] = dict(program_stats(prog))
     allcut = Segments.concat([c.path for c in ordered])
     stats.update({
         "file": str(path),
-        "units": drw.units, "units_from": drw.units_from, "scale_to_mm": drw.scale,
+        "units": drw.units, "units_from": drw.units_from, "scale_to_mm": drw.scale, "units_note": drw.units_note,
+        "space": drw.space,
         "mode": st.mode, "post": opt.post, "kerf_mm": kerf, "placement_shift_mm": list(shift),
         "pierces": prog.pierces,
         "estimated_time_s": None,
@@ -213,7 +227,7 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "cuts": len(ordered), "marks": len(marks), "gcode_lines": len(prog.lines),
         "duplicates_removed": crep.exact_duplicates, "overlap_groups": crep.overlaps,
         "overlap_length_mm": crep.overlap_length, "endpoints_snapped": crep.snapped,
-        "vanished": vanished, "repairs": drw.repairs,
+        "vanished": vanished, "repairs": drw.repairs, "geometry_repairs": fixed.notes,
         "ignored_entities": dict(drw.ignored), "layers": drw.layers,
         "travel_file_order_mm": file_order,
         "travel_nearest_fixed_mm": nn_fixed.travel if opt.optimise and nn_fixed else None,
@@ -221,8 +235,43 @@ def plan_job(path: str, prof: MachineProfile | None = None, opt: CamOptions | No
         "travel_tour_mm": tour.travel if tour else file_order,
         "tolerances_mm": {"gap": tol.gap, "chord": tol.chord, "arc_fit": tol.arc_fit, "duplicate": tol.duplicate},
         "warnings": warnings,
+        "repair_summary": repair_summary(drw.repairs, fixed),
     })
     return CamResult(prog, ordered, drw, stats, warnings)
+
+
+def _size_hint(drw: Drawing, prof: MachineProfile, opt: CamOptions) -> str:
+    """Where the unit came from, the drawing's size, and whether it would fit read in mm."""
+    if len(drw.segments) == 0 and len(drw.points) == 0:
+        return drw.units_note
+    x0, y0, x1, y1 = bounds(drw.segments) if len(drw.segments) else (np.inf, np.inf, -np.inf, -np.inf)
+    if len(drw.points):
+        x0, y0 = min(x0, drw.points[:, 0].min()), min(y0, drw.points[:, 1].min())
+        x1, y1 = max(x1, drw.points[:, 0].max()), max(y1, drw.points[:, 1].max())
+    w, h = x1 - x0, y1 - y0
+    env = prof.work_envelope()
+    room_w = env.x[1] - env.x[0] - (opt.margin if opt.place == "lower-left" else 0.0)
+    room_h = env.y[1] - env.y[0] - (opt.margin if opt.place == "lower-left" else 0.0)
+    text = f"{drw.units_note}; the drawing is {w:.1f} x {h:.1f} mm"
+    if drw.units != "mm" and w / drw.scale <= room_w and h / drw.scale <= room_h:
+        text += (f"; read in mm it would be {w / drw.scale:.1f} x {h / drw.scale:.1f} mm and fit the "
+                 f"{env.x[1] - env.x[0]:.0f} x {env.y[1] - env.y[0]:.0f} mm table: if it was drawn in mm, "
+                 "pass --units mm" + ("" if opt.place != "as-is" else " (and --place lower-left)"))
+    return text
+
+
+def repair_summary(read: list[str], fixed: Repairs) -> str:
+    """One line for the operator on everything mended instead of refused ('' when nothing was)."""
+    parts = []
+    recovered = [r for r in read if r.startswith("read with ezdxf.recover")]
+    if recovered:
+        fixes = sum(r.startswith(("fixed:", "error:")) for r in read)
+        parts.append(f"damaged file read by ezdxf.recover ({fixes} fixes)")
+    parts += [r for r in read if not r.startswith(("read with ezdxf.recover", "fixed:", "error:"))]
+    if fixed.notes:
+        parts.append(fixed.notes[0] + (f"; {len(fixed.notes) - 1} more geometry repair(s)" if len(fixed.notes) > 1
+                                       else ""))
+    return "repaired: " + "; ".join(parts) if parts else ""
 
 
 def _start_with_lead(cut: Cut, cands: np.ndarray, choice: int, with_vertices: bool, opt: CamOptions,
