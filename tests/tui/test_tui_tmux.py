@@ -58,12 +58,13 @@ class Tmux:
 
 
 def _program_ends(program: Path, origin: tuple[float, float, float]) -> list[tuple[float, ...]]:
+    """Machine end points (mm) of the program's moves, read by cellctl.gcode from power-up (0, 0, 0)."""
     it = Interpreter(position=(0.0, 0.0, 0.0), wcs={"G54": origin})
     ends: list[tuple[float, ...]] = []
     for n, raw in enumerate(program.read_text().splitlines(), 1):
         line = clean_line(raw)
         if line:
-            ends += [tuple(round(v, 3) for v in b.end) for b in it.execute(line, n) if b.kind in ("rapid", "line", "arc")]
+            ends += [tuple(b.end) for b in it.execute(line, n) if b.kind in ("rapid", "line", "arc")]
     return ends
 
 
@@ -121,10 +122,12 @@ def test_tui_sim_in_tmux_runs_every_stage_and_cuts(tmp_path: Path) -> None:
     finally:
         t.kill()
     recs = [json.loads(x) for x in (keep / "executed.jsonl").read_text().splitlines() if x.strip()]
-    moves = [tuple(round(v, 3) for v in r["end"]) for r in recs if r["mode"] in ("G0", "G1", "G2", "G3")]
+    moves = [r["end"] for r in recs if r["mode"] in ("G0", "G1", "G2", "G3")]
     origin = load_profile(keep / "job" / "machine.toml").work_origin
     expected = _program_ends(keep / "job" / "cam" / "pattern.nc", origin)
-    assert len(expected) > 10 and moves == expected
+    assert len(expected) > 10 and len(moves) == len(expected)
+    worst = max(abs(a - b) for m, e in zip(moves, expected) for a, b in zip(m, e))
+    assert worst < 0.002, f"an executed end is {worst:.4f} mm from the program's"   # Grbl's position resolution
 
 
 @pytest.mark.slow
