@@ -4,7 +4,9 @@ fixed machine snapshot, no clock, half-block pictures. Update after a deliberate
 
 from __future__ import annotations
 
+import fcntl
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,12 +20,15 @@ SIZE = (120, 34)
 
 
 @pytest.fixture
-def app() -> CellApp:
-    shutil.rmtree(ROOT.parent, ignore_errors=True)
-    job = FakeCellJob(ROOT)
-    app = CellApp(RecordingController(SNAPSHOT), job=job, connect=False)  # type: ignore[arg-type]
-    app.connected = True
-    return app
+def app() -> Iterator[CellApp]:
+    # the path is fixed (the Job screen shows it): tests in other processes take turns with it
+    with open(f"{ROOT.parent}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        shutil.rmtree(ROOT.parent, ignore_errors=True)
+        job = FakeCellJob(ROOT)
+        app = CellApp(RecordingController(SNAPSHOT), job=job, connect=False)  # type: ignore[arg-type]
+        app.connected = True
+        yield app
 
 
 @pytest.mark.parametrize("key,name", [("1", "job"), ("2", "capture"), ("3", "model"), ("4", "flatten"),
