@@ -30,7 +30,7 @@ def cellctl(*args: str, timeout: float = 900) -> subprocess.CompletedProcess[str
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     dt = time.monotonic() - t0
-    for line in proc.stdout.strip().splitlines()[-12:]:
+    for line in proc.stdout.strip().splitlines()[-14:]:  # a job's stage table fits
         print("    " + line)
     if proc.returncode != 0:
         err = proc.stderr.strip().splitlines()

@@ -14,8 +14,6 @@ import fcntl
 import json
 import os
 import shutil
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -75,7 +73,7 @@ class CellJob:
         return out
 
     def set_param(self, stage: str, name: str, raw: str) -> Any:
-        value = P.parse(_stage_name(stage), name, raw)
+        value = P.parse(stage, name, raw)  # ParamError for an unknown stage or name too
         with self._locked_toml():
             doc = self.doc()
             if name in P.MATERIAL:
@@ -140,7 +138,7 @@ class CellJob:
         man = manifest if manifest is not None else self.manifest()
         g = GRAPH[stage]
         parts: dict[str, Any] = {"stage": stage, "params": self.params(stage),
-                                 "upstream": {u: man["stages"].get(u, {}).get("outputs") for u in g.needs}}
+                                 "reads": {rel: self._recorded(man, rel) for rel in g.reads}}
         if "frames" in g.inputs:
             parts["frames"] = [self._index(), self.excluded()]
         if "camera_cal" in g.inputs:
@@ -149,6 +147,12 @@ class CellJob:
         if "machine" in g.inputs:
             parts["machine"] = M.sha256_file(self.root / J.MACHINE_TOML)
         return M.sha256_json(parts)
+
+    @staticmethod
+    def _recorded(man: dict[str, Any], rel: str) -> str | None:
+        """The sha256 the manifest records for artefact ``rel`` (None: not produced)."""
+        rec = (man["stages"].get(rel.split("/")[0], {}).get("ok") or {}).get("outputs", {})
+        return rec.get(rel, {}).get("sha256")
 
     def _running_stage(self, man: dict[str, Any]) -> str | None:
         if self._running:
@@ -210,7 +214,7 @@ class CellJob:
                 if not want:
                     emit(ProgressEvent(stage, 1.0, "fresh, skipped", {"skipped": True}))
                     continue
-                self._run_stage(stage, emit, cancel, {"cut": cut}, controller)
+                self._run_stage(stage, emit, cancel, {"cut": cut, "recut": stage in forced}, controller)
         return self.status()
 
     @contextlib.contextmanager
@@ -280,55 +284,12 @@ class CellJob:
 
     def _run_child(self, stage: str, staging: Path, emit: Progress, cancel: threading.Event,
                    options: dict[str, Any]) -> dict[str, Any]:
-        logs = self.root / LOGS
-        logs.mkdir(exist_ok=True)
-        with open(logs / f"{stage}.log", "w") as log:
-            proc = subprocess.Popen([sys.executable, "-m", "cellctl.cell.worker", str(self.root), stage, str(staging),
-                                     json.dumps(options)], stdout=subprocess.PIPE, stderr=log, text=True)
-            lines: list[str] = []
-            reader = threading.Thread(target=self._pump, args=(proc, stage, emit, lines), daemon=True)
-            reader.start()
-            try:
-                while proc.poll() is None:
-                    if cancel.is_set():
-                        proc.terminate()
-                        try:
-                            proc.wait(5)
-                        except subprocess.TimeoutExpired:
-                            proc.kill()
-                            proc.wait()
-                        raise RunCancelled(f"{stage}: cancelled; the job is as it was before the stage")
-                    time.sleep(0.05)
-            except BaseException:
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
-                raise
-            reader.join(5)
-        results = [json.loads(x) for x in lines]
-        for r in results:
-            if "result" in r:
-                return r["result"]
-        for r in results:
-            if "error" in r:
-                raise error_from(stage, r["error"]["type"], r["error"]["message"])
-        tail = (logs / f"{stage}.log").read_text().strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
-        raise CellError(f"{stage}: the stage process ended without a result ({tail[0]}; see {logs / (stage + '.log')})")
+        from cellctl.cell.process import run_stage_process
 
-    @staticmethod
-    def _pump(proc: subprocess.Popen, stage: str, emit: Progress, keep: list[str]) -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            try:
-                msg = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if "event" in msg:
-                ev = msg["event"]
-                with contextlib.suppress(Exception):  # a faulty progress callback must not stop the stage
-                    emit(ProgressEvent(stage, ev.get("fraction"), ev.get("message", ""), ev.get("data", {})))
-            else:
-                keep.append(line)
+        kind, value = run_stage_process(self.root, stage, staging, options, emit, cancel, self.root / LOGS)
+        if kind == "error":
+            raise error_from(stage, value["type"], value["message"])
+        return value
 
     def _run_inprocess(self, stage: str, staging: Path, emit: Progress, cancel: threading.Event,
                        options: dict[str, Any], controller: Any) -> dict[str, Any]:
