@@ -122,11 +122,16 @@ class CellApp(App[int]):
         self.connected = True
         self.call_from_thread(self.say, "connected")
 
-    def tick(self) -> None:
+    def fresh_snapshot(self) -> MachineSnapshot | None:
+        """The controller's snapshot now (fed to the interlock), or None without a machine."""
         snap = self.controller.snapshot() if self.controller is not None else None
         if snap is not None:
             self.interlock.observe(snap)
         self.last_snapshot = snap
+        return snap
+
+    def tick(self) -> None:
+        snap = self.fresh_snapshot()
         screen = self._cell_screen()
         if screen is not None:
             screen.tick(snap)

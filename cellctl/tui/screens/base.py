@@ -101,7 +101,7 @@ class CellScreen(Screen[None]):
 
     def on_screen_resume(self) -> None:
         if self.composed():
-            self.tick(self.cell.last_snapshot)
+            self.tick(self.cell.fresh_snapshot())   # not the last tick's: it may not have come yet
             self.refresh_view()
 
     def tick(self, snap: MachineSnapshot | None) -> None:
