@@ -31,15 +31,31 @@ def app() -> Iterator[CellApp]:
         yield app
 
 
+def show(key: str):  # type: ignore[no-untyped-def]
+    """Press ``key`` and wait until the screen has settled (its footer keys are laid out)."""
+
+    async def run(pilot) -> None:  # type: ignore[no-untyped-def]
+        from textual.widgets import Footer
+
+        await pilot.press(key)
+        for _ in range(100):
+            await pilot.pause(0.05)
+            if pilot.app.screen.query_one(Footer).children:
+                break
+        await pilot.pause(0.2)
+
+    return run
+
+
 @pytest.mark.parametrize("key,name", [("1", "job"), ("2", "capture"), ("3", "model"), ("4", "flatten"),
                                       ("5", "toolpath"), ("6", "cut")])
 def test_screen(snap_compare, app: CellApp, key: str, name: str) -> None:  # type: ignore[no-untyped-def]
-    assert snap_compare(app, press=[key, "_", "_"], terminal_size=SIZE)
+    assert snap_compare(app, terminal_size=SIZE, run_before=show(key))
 
 
 def test_cut_screen_in_alarm(snap_compare, app: CellApp) -> None:  # type: ignore[no-untyped-def]
     app.controller.snap = ALARMED  # type: ignore[union-attr]
-    assert snap_compare(app, press=["6", "_", "_"], terminal_size=SIZE)
+    assert snap_compare(app, terminal_size=SIZE, run_before=show("6"))
 
 
 def test_parameter_form_with_a_refused_value(snap_compare, app: CellApp) -> None:  # type: ignore[no-untyped-def]
