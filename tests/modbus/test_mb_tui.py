@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-from cellctl.commands.tui import job_maker
 from cellctl.machine import MachineController
 from cellctl.machine.factory import open_backend
 from cellctl.profile import load_profile
@@ -35,13 +34,16 @@ async def test_tui_jogs_holds_and_runs_a_modbus_job(modbus_sim, mbkit, tmp_path:
     prog.write_text(text)
     machine = open_backend(profile, url=sim.url)
     ctl = MachineController(machine)
-    app = CellApp(ctl, program=prog, make_job=job_maker(ctl, machine, profile, True))
+    app = CellApp(ctl, program=prog, profile=profile, kind="Modbus")
     async with app.run_test() as pilot:
         await _until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
         await pilot.press("left")                      # one jog step, X -1 mm, as a one-block job
         await _until(pilot, lambda: sim.cutter.counters.accepted == 1 and ctl.snapshot().state == "Idle")
         assert ctl.snapshot().mpos == pytest.approx((-1.0, 0.0, 0.0), abs=1e-3)
-        await pilot.press("s")
+        await pilot.press("d")                         # the dry run a real cut needs (on its own simulator)
+        await _until(pilot, lambda: "dry run of square.nc: passed" in app.message, 60)
+        assert sim.cutter.counters.accepted == 1       # the dry run moved nothing here
+        await pilot.press("s", "y")                    # the real cut asks first
         await _until(pilot, lambda: ctl.snapshot().state == "Run" and len(sim.executed) >= 5)
         await pilot.press("space")
         await _until(pilot, lambda: ctl.snapshot().state == "Hold:0")
@@ -51,7 +53,7 @@ async def test_tui_jogs_holds_and_runs_a_modbus_job(modbus_sim, mbkit, tmp_path:
         await pilot.press("r")
         await _until(pilot, lambda: ctl.snapshot().job == "finished", 60)
         await pilot.pause(0.3)
-        assert "acked 9/9" in str(app.query_one("#job-lines").render())
+        assert "acked 9/9" in str(app.screen.query_one("#job-lines").render())
         await pilot.press("q")
     # the job started where the jog left the tool; every block once, in order
     mbkit.assert_log_matches(sim.executed[1:], mbkit.truth(text, (-1.0, 0.0, 0.0), profile.work_origin))
