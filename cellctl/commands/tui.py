@@ -1,72 +1,186 @@
-"""``cellctl tui [PROGRAM] --port PORT``: the terminal UI over one machine (and one program).
+"""``cellctl tui [JOB | PROGRAM] [--port URL] [--sim [SCENE] [--modbus]]``: the operator's terminal UI.
 
-Keys: s start, space feed hold, r resume, x stop, ctrl+x soft reset, u unlock ($X), h home,
-a re-arm after a lost link, arrows / PgUp / PgDn jog X, Y, Z by one step, j cycles the jog step
-(0.1 / 1 / 10 mm), + / - / 0 feed override, q quit. The UI never streams by itself: it sends
-intents to the machine controller, which owns the link. Before a job starts, the same
-pre-flight as ``cellctl stream`` runs against the controller's own settings and offsets: a
-program with a move outside the travel envelope is refused.
+Screens (keys 1-6): Job, Capture, Model, Flatten, Toolpath, Cut. Everywhere: space feed hold,
+ctrl+x soft reset, x stop, r resume, a re-arm after an alarm or a lost link, c cancel the running
+stage, q quit (holds the machine first, then asks). Job: n run next, e run to the end, f rerun the
+selected stage, p edit its parameters. Capture: t exclude / include a frame, n rerun
+calibrate and reconstruct. Cut: d dry run, s real cut (asks; needs a passed dry run of the same
+program), arrows / PgUp / PgDn jog one step, j jog step (0.1 / 1 / 10 mm), k jog cancel,
++ / - / 0 feed override, h home, u unlock. ``--sim`` starts the GRBL simulator (``--modbus``: the
+Modbus one) and the synthetic camera and makes a job in a temporary folder: nothing needs hardware.
 """
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-from dataclasses import replace
+import contextlib
+import sys
+import tempfile
+from importlib import resources
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
-from cellctl.errors import ConfigError, EnvelopeError
-from cellctl.machine import Job, MachineBackend, MachineController
-from cellctl.machine.factory import open_backend
-from cellctl.machine.preflight import preflight
+from cellctl.errors import ConfigError
+from cellctl.machine import MachineController
+from cellctl.machine.factory import backend_kind, open_backend
 from cellctl.profile import MachineProfile, load_profile
-from drivers.grbl.program import read_program
+
+SIM_SPEED = 20.0   # simulated seconds per real second in --sim (a try-out, not a timing test)
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    from cellctl.commands.sim_camera import _resolution as parse
+
+    return parse(text)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tui", help="terminal UI: watch and drive the machine and its job",
-                       description=__doc__.split("\n\n")[0])
-    p.add_argument("program", nargs="?", help="G-code program to run with 's'")
-    p.add_argument("--port", help="device path, pty path or pyserial URL; tcp:// or rtu:// for a Modbus cutter "
+    p = sub.add_parser("tui", help="the operator's terminal UI: run the cell from frames to cut",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("target", nargs="?", metavar="JOB|PROGRAM",
+                   help="a job folder (made when missing, with --frames / --camera), or a G-code file to cut")
+    p.add_argument("--port", help="machine link: device path, pty path, pyserial URL, tcp:// or rtu:// "
                                   "(default: the machine profile's)")
     p.add_argument("--baud", type=int, help="baud rate (default: the machine profile's)")
     p.add_argument("--machine", help="machine profile TOML (its envelope wins over the controller's $130-$132)")
+    p.add_argument("--regmap", help="Modbus register map TOML (Modbus machines)")
+    p.add_argument("--frames", help="with a new JOB: import frames from this folder")
+    p.add_argument("--camera", help="with a new JOB: grab frames from this live camera (URL or device number)")
+    p.add_argument("--grab", type=int, default=24, metavar="N", help="with --camera: frames to grab (default 24)")
+    p.add_argument("--interval", type=float, metavar="S", help="with --camera: seconds between frames")
+    p.add_argument("--sim", nargs="?", const="saddle", metavar="SCENE",
+                   help="try-out: simulators and a synthetic capture of SCENE (default saddle) in a temp job")
+    p.add_argument("--modbus", action="store_true", help="with --sim: the Modbus cutter simulator, not GRBL")
+    p.add_argument("--sim-views", type=int, default=12, metavar="N", help="with --sim: views to render (default 12)")
+    p.add_argument("--sim-resolution", type=_resolution, metavar="WxH", help="with --sim: frame size in px "
+                                                                               "(default the camera simulator's)")
+    p.add_argument("--sim-dir", metavar="DIR", help="with --sim: make the try-out job (and the simulator's "
+                                                  "executed-block log) in DIR and keep it (default: a temp folder)")
     p.add_argument("--jog-feed", type=float, default=500.0, help="jog feed, mm/min")
     p.set_defaults(func=run)
 
 
-def job_maker(ctl: MachineController, machine: MachineBackend, profile: MachineProfile,
-              keep_envelope: bool) -> Callable[[Path], Job]:
-    """Build jobs after pre-flight against the controller's settings ($$), offsets ($#) and position.
+def sim_profile_path(args: argparse.Namespace) -> Path:
+    """The machine profile of the try-out: --machine, else the knife table of the simulator's kind."""
+    if args.machine:
+        return Path(args.machine)
+    name = "modbus_table.toml" if args.modbus else "knife-table.toml"
+    return Path(str(resources.files("cellctl.profiles").joinpath(name)))
 
-    Runs on a worker thread (it waits for the controller); raises :class:`EnvelopeError` for a
-    program that would leave the travel envelope.
+
+@contextlib.contextmanager
+def simulated_machine(modbus: bool, profile: MachineProfile, log: Path) -> Iterator[str]:
+    """The machine simulator of the try-out, logging what it executes to ``log``; yields its link URL.
+
+    GRBL: on a pty with the profile's rates, accelerations and travel as $110-$132, and G54 at the profile's work origin
+    (as an operator would zero it); Modbus: a cutter on 127.0.0.1 with the profile's envelope.
     """
+    if modbus:
+        from simulators.modbus.server import ModbusCutterSimulator, SimConfig
 
-    def make(path: Path) -> Job:
-        info = ctl.submit(machine.machine_info).result(30)
-        prof = profile.with_grbl_settings(info.settings) if info.settings else profile
-        if keep_envelope:
-            prof = replace(prof, envelope=profile.envelope)
-        start = ctl.snapshot().mpos or (0.0, 0.0, 0.0)
-        pre = preflight(read_program(path), prof.envelope, prof.kinematics, wcs=info.wcs, g92=info.g92, start=start)
-        if not pre.ok:
-            raise EnvelopeError(pre.envelope_message(str(path)), line=pre.envelope[0].line)
-        return Job(lines=read_program(path), total=pre.lines_total, name=path.name,
-                   time_marks=pre.time_marks, estimate_s=pre.estimate_s)
+        sim: Any = ModbusCutterSimulator(SimConfig(tcp=("127.0.0.1", 0), time_scale=SIM_SPEED, machine=profile,
+                                                   executed_log=log))
+    else:
+        from simulators.grbl import GrblSimulator, SimConfig as GrblConfig
 
-    return make
+        sim = GrblSimulator(GrblConfig(time_scale=SIM_SPEED, executed_log=str(log),
+                                       settings=grbl_settings(profile)))
+    url = sim.start()
+    try:
+        yield url
+    finally:
+        sim.stop()
+
+
+def grbl_settings(profile: MachineProfile) -> dict[int, float]:
+    """The profile's kinematics and envelope as Grbl settings ($110-$112 mm/min, $120-$122 mm/s^2, $130-$132 mm)."""
+    k, env = profile.kinematics, profile.envelope.limits()
+    out = {110 + i: k.max_rate[i] for i in range(3)}
+    out.update({120 + i: k.acceleration[i] for i in range(3)})
+    out.update({130 + i: -env[i][0] for i in range(3)})
+    return out
+
+
+def zero_work_origin(profile: MachineProfile) -> Any:
+    """After connecting a GRBL simulator: G54 = the profile's work origin (machine mm)."""
+    x, y, z = profile.work_origin
+
+    def hook(ctl: MachineController) -> None:
+        if getattr(ctl.backend, "kind", "grbl") == "grbl" and hasattr(ctl.backend, "command"):
+            ctl.submit(lambda: ctl.backend.command(f"G10 L2 P1 X{x:.3f} Y{y:.3f} Z{z:.3f}")).result(10)  # type: ignore[attr-defined]
+
+    return hook
+
+
+def open_or_make_job(path: Path, args: argparse.Namespace) -> Any:
+    from cellctl.cell import create_job, open_job
+
+    if (path / "job.toml").is_file():
+        return open_job(path)
+    if args.frames or args.camera:
+        if args.camera and args.interval is None:
+            raise ConfigError("--camera grabs at an interval here: give --interval SECONDS")
+        print(f"cellctl tui: making the job {path} …", file=sys.stderr, flush=True)
+        return create_job(path, frames=Path(args.frames) if args.frames else None, camera=args.camera,
+                          machine=Path(args.machine) if args.machine else None, grab=args.grab,
+                          interval_s=args.interval)
+    raise ConfigError(f"{path}: not a job folder; make one with cellctl tui {path} --frames FOLDER "
+                      "(or --camera URL), or try cellctl tui --sim")
 
 
 def run(args: argparse.Namespace) -> int:
+    profile = load_profile(args.machine)
+    if args.modbus and not args.sim:
+        raise ConfigError("--modbus goes with --sim (for a real Modbus machine give --port tcp://HOST:PORT)")
+    if args.sim:
+        return run_sim(args)
+    target = Path(args.target) if args.target else None
+    if target is not None and target.is_file():
+        return _run_app(args, profile, args.port, program=target)
+    if target is None:
+        raise ConfigError("give a job folder, a G-code file, or --sim to try the cell on the simulators")
+    job = open_or_make_job(target, args)
+    return _run_app(args, profile, args.port, job=job)
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    """The try-out: simulators, a synthetic capture in a temporary job, the UI over both."""
+    from cellctl.cell import create_job
+    from simulators.camera.scenes import SCENES
+
+    if args.sim not in SCENES:
+        raise ConfigError(f"--sim {args.sim}: no such scene (choose from {', '.join(sorted(SCENES))})")
+    machine = sim_profile_path(args)
+    profile = load_profile(machine)
+    opts: dict[str, Any] = {"calib_views": max(5, min(12, args.sim_views))}
+    if args.sim_resolution:
+        opts["resolution"] = list(args.sim_resolution)
+    with contextlib.ExitStack() as stack:
+        if args.sim_dir:
+            root = Path(args.sim_dir)
+            root.mkdir(parents=True, exist_ok=True)
+        else:
+            root = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="cellctl-sim-")))
+        print(f"cellctl tui --sim: rendering a synthetic capture of {args.sim} ({args.sim_views} views) "
+              f"in {root} …", file=sys.stderr, flush=True)
+        if (root / "job" / "job.toml").is_file():   # a kept try-out: go on with it
+            from cellctl.cell import open_job
+
+            job: Any = open_job(root / "job")
+        else:
+            job = create_job(root / "job", sim=args.sim, machine=machine, grab=args.sim_views, sim_options=opts)
+        with simulated_machine(args.modbus, profile, root / "executed.jsonl") as url:
+            return _run_app(args, profile, url, job=job, on_connected=zero_work_origin(profile))
+
+
+def _run_app(args: argparse.Namespace, profile: MachineProfile, url: str | None, *, job: Any = None,
+             program: Path | None = None, on_connected: Any = None) -> int:
     from cellctl.tui import CellApp
 
-    profile = load_profile(args.machine)
-    program = Path(args.program) if args.program else None
-    if program is not None and not program.is_file():
-        raise ConfigError(f"{program}: no such G-code file")
-    machine = open_backend(profile, url=args.port, baud=args.baud)
-    ctl = MachineController(machine)
-    app = CellApp(ctl, program=program, make_job=job_maker(ctl, machine, profile, args.machine is not None),
-                  jog_feed=args.jog_feed)
-    return int(app.run() or 0)
+    ctl = MachineController(open_backend(profile, url=url, baud=args.baud, regmap=args.regmap))
+    kind = "Modbus" if backend_kind(profile, url) == "modbus" else "GRBL"
+    app = CellApp(ctl, job=job, program=program, profile=profile, kind=kind, jog_feed=args.jog_feed,
+                  on_connected=on_connected)
+    app.run()
+    return int(app.return_code or 0)
