@@ -10,8 +10,8 @@ from typing import Any
 from cellctl.cell import jobfile as J
 from cellctl.cell import manifest as M
 from cellctl.cell.job import CellJob
-from cellctl.errors import CaptureError, CellError, ConfigError
-from cellctl.fsio import atomic_write_bytes, atomic_write_text
+from cellctl.errors import CellError, ConfigError
+from cellctl.fsio import atomic_write_text
 
 SIM_KEYS = ("views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radius", "spurious")
 
@@ -90,22 +90,9 @@ def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[s
 
 def _grab(source: str, out: Path, count: int, interval_s: float | None,
           wait_key: Callable[[int], bool] | None) -> dict[str, Any]:
-    import cv2
+    from cellctl.cell.grabbing import write_grabs
 
-    from drivers.camera.grab import grab_frames
-
-    if count < 1:
-        raise ConfigError(f"--grab {count}: give at least 1 frame")
-    if interval_s is None and wait_key is None:
-        raise ConfigError("a live camera grabs on a key or at an interval: give --interval SECONDS")
-    out.mkdir(parents=True, exist_ok=True)
-    n = 0
-    for frame in grab_frames(source, count, interval_s, wait_key):
-        ok, buf = cv2.imencode(".png", frame.image)
-        if not ok:
-            raise CaptureError(f"{source}: frame {frame.name} could not be encoded")
-        atomic_write_bytes(out / f"{frame.name}.png", buf.tobytes())
-        n += 1
+    n = len(write_grabs(source, out, count, interval_s=interval_s, wait_key=wait_key))
     if n == 0:
         raise CellError(f"{source}: no frame grabbed")
     return {"kind": "camera", "source": source, "grabbed": n,

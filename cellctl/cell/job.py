@@ -123,6 +123,19 @@ class CellJob:
             doc["frames"]["excluded"] = sorted(cur + [name]) if excluded else cur
             J.write_job_toml(self.root, doc)
 
+    def add_frames(self, source: str, count: int, interval_s: float = 0.0, *, progress: Progress | None = None,
+                   cancel: threading.Event | None = None) -> list[str]:
+        """Grab ``count`` more frames from a live camera (an index, a device path or a URL; a video
+        file plays as one) every ``interval_s`` s into frames/ as ``grab_NNN.png``, numbered on after
+        the job's grabs, and re-index frames.json (sha256, size, EXIF) as the import does: the
+        import stage and everything after it go stale. Returns the new frame names. Refused while a
+        stage runs. A frame that cannot be read (or a cancel) ends the grab with one line; the
+        frames grabbed before it are kept and indexed."""
+        from cellctl.cell.grabbing import add_frames
+
+        with self._run_lock():
+            return add_frames(self.root, str(source), int(count), float(interval_s), progress, cancel)
+
     # ------------------------------------------------------------------ artefacts and state
     def artefact(self, stage: str, name: str) -> Path:
         outs = GRAPH[_stage_name(stage)].outputs

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from cellctl.cell import create_job
+from cellctl.errors import CellError
 
 from .conftest import CELLCTL, cellctl
 
@@ -64,3 +65,42 @@ def test_a_camera_that_does_not_open(tmp_path: Path) -> None:
     assert proc.returncode != 0 and "cannot open the camera" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "job").exists()                               # nothing left behind
+
+
+def test_add_frames_to_a_job_makes_import_and_after_stale(video: Path, tmp_path: Path) -> None:
+    import json
+
+    from cellctl.cell import RunCancelled
+
+    job = create_job(tmp_path / "job", camera=str(video), grab=3, interval_s=0.1)
+    job.run(until="import")
+    assert job.status()[0].state == "fresh"
+    events = []
+    added = job.add_frames(str(video), 3, 0.2, progress=events.append)
+    assert added == ["grab_003.png", "grab_004.png", "grab_005.png"]          # numbered on after the job's
+    index = json.loads((tmp_path / "job" / "frames.json").read_text())["views"]
+    assert sorted(index) == [f"grab_{k:03d}.png" for k in range(6)]
+    import hashlib
+
+    for name in added:                                                      # checksummed as the import does it
+        assert index[name]["sha256"] == hashlib.sha256((tmp_path / "job" / "frames" / name).read_bytes()).hexdigest()
+    idx = [frame_index(tmp_path / "job" / "frames" / n) for n in added]
+    assert all(b > a for a, b in zip(idx, idx[1:]))                          # later frames of the stream
+    assert [e.fraction for e in events] == [1 / 3, 2 / 3, 1.0]
+    assert [s.state for s in job.status()][:2] == ["stale", "never"]
+    job.run(until="import")
+    assert json.loads((tmp_path / "job" / "import" / "frames.json").read_text())["frames"].keys() == index.keys()
+    # the video ends (40 frames at 10 fps = 4 s) after some grabs at 1.5 s: one line, the grabbed ones kept
+    with pytest.raises(CellError) as err:
+        job.add_frames(str(video), 5, 1.5)
+    kept = sorted(json.loads((tmp_path / "job" / "frames.json").read_text())["views"])
+    assert len(str(err.value).splitlines()) == 1 and "video ended" in str(err.value)
+    assert f"the {len(kept) - 6} frames grabbed before are kept" in str(err.value) and len(kept) == 9
+    assert sorted(p.name for p in (tmp_path / "job" / "frames").glob("*.png")) == kept
+    # a cancel between frames keeps what was grabbed
+    import threading
+
+    cancel = threading.Event()
+    with pytest.raises(RunCancelled):
+        job.add_frames(str(video), 5, 0.3, progress=lambda ev: cancel.set(), cancel=cancel)
+    assert len(json.loads((tmp_path / "job" / "frames.json").read_text())["views"]) == 10
