@@ -1,5 +1,5 @@
 """Capture screen: the frames with thumbnails (a strip around the selected one, and the selected one
-larger), detections per frame, the calibration and per-view error."""
+larger), detections per frame, the calibration and per-view error; grab more frames from a live camera."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Static
 
+from cellctl.tui.forms import grab_form
 from cellctl.tui.pictures import Picture
 from cellctl.tui.render import thumbnail
 from cellctl.tui.screens.base import CellScreen, table
@@ -24,6 +25,7 @@ class CaptureScreen(CellScreen):
     BINDINGS = [
         Binding("t", "toggle_frame", "exclude/include"),
         Binding("n", "rerun", "rerun calibrate+"),
+        Binding("g", "grab", "grab frames"),
     ]
     DEFAULT_CSS = """
     CaptureScreen #frames { height: 1fr; }
@@ -122,3 +124,23 @@ class CaptureScreen(CellScreen):
         self.cell.start_work("run calibrate", lambda p, c: ops.job.run(  # type: ignore[union-attr]
             from_="calibrate", until="reconstruct", force=("calibrate",), progress=p, cancel=c),
             done=lambda states: "calibrate and reconstruct rerun")
+
+    grab_source = "0"   # the camera of the last grab (the form offers it again)
+
+    def action_grab(self) -> None:
+        """Ask camera, count and interval; grab in a worker (progress, c cancels); the list refreshes after."""
+        job = self.cell.job
+        if job is None:
+            self.cell.say("no job open: make one first")
+            return
+
+        def grab(values: dict[str, str] | None) -> None:
+            if values is None:
+                return
+            src, n, dt = values["source"], int(values["count"]), float(values["interval"])
+            self.grab_source = src
+            self.cell.start_work(f"grab from {src}", lambda p, c: job.add_frames(src, n, dt, progress=p, cancel=c),
+                                 done=lambda names: f"grabbed {len(names)} frames from {src} "
+                                                    f"({names[0]} … {names[-1]}): import and after are stale")
+
+        self.app.push_screen(grab_form(self.grab_source), grab)
