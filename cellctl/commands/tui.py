@@ -2,9 +2,11 @@
 
 Screens (keys 1-6): Job, Capture, Model, Flatten, Toolpath, Cut. Everywhere: space feed hold,
 ctrl+x soft reset, x stop, r resume, a re-arm after an alarm or a lost link, c cancel the running
-stage, q quit (holds the machine first, then asks). Job: n run next, e run to the end, f rerun the
-selected stage, p edit its parameters. Capture: t exclude / include a frame, n rerun
-calibrate and reconstruct. Cut: d dry run, s real cut (asks; needs a passed dry run of the same
+stage, q quit (holds the machine first, then asks). Without a job (or with a folder that is not
+one) the new-job form opens: folder, source (frames folder / simulated scene / camera), machine
+profile. Job: n run next, e run to the end, f rerun the selected stage, p edit its parameters,
+o new job. Capture: t exclude / include a frame, n rerun calibrate and reconstruct, g grab frames
+from a live camera. Cut: d dry run, s real cut (asks; needs a passed dry run of the same
 program), arrows / PgUp / PgDn jog one step, j jog step (0.1 / 1 / 10 mm), k jog cancel,
 + / - / 0 feed override, h home, u unlock. ``--sim`` starts the GRBL simulator (``--modbus``: the
 Modbus one) and the synthetic camera and makes a job in a temporary folder: nothing needs hardware.
@@ -39,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tui", help="the operator's terminal UI: run the cell from frames to cut",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("target", nargs="?", metavar="JOB|PROGRAM",
-                   help="a job folder (made when missing, with --frames / --camera), or a G-code file to cut")
+                   help="a job folder (made when missing, with --frames / --camera, else the new-job form "
+                        "opens), or a G-code file to cut")
     p.add_argument("--port", help="machine link: device path, pty path, pyserial URL, tcp:// or rtu:// "
                                   "(default: the machine profile's)")
     p.add_argument("--baud", type=int, help="baud rate (default: the machine profile's)")
@@ -114,6 +117,7 @@ def zero_work_origin(profile: MachineProfile) -> Any:
 
 
 def open_or_make_job(path: Path, args: argparse.Namespace) -> Any:
+    """The job at ``path``; made first with --frames / --camera; None when it is not a job (yet)."""
     from cellctl.cell import create_job, open_job
 
     if (path / "job.toml").is_file():
@@ -125,8 +129,7 @@ def open_or_make_job(path: Path, args: argparse.Namespace) -> Any:
         return create_job(path, frames=Path(args.frames) if args.frames else None, camera=args.camera,
                           machine=Path(args.machine) if args.machine else None, grab=args.grab,
                           interval_s=args.interval)
-    raise ConfigError(f"{path}: not a job folder; make one with cellctl tui {path} --frames FOLDER "
-                      "(or --camera URL), or try cellctl tui --sim")
+    return None   # the UI offers its new-job form
 
 
 def run(args: argparse.Namespace) -> int:
@@ -138,10 +141,9 @@ def run(args: argparse.Namespace) -> int:
     target = Path(args.target) if args.target else None
     if target is not None and target.is_file():
         return _run_app(args, profile, args.port, program=target)
-    if target is None:
-        raise ConfigError("give a job folder, a G-code file, or --sim to try the cell on the simulators")
-    job = open_or_make_job(target, args)
-    return _run_app(args, profile, args.port, job=job)
+    job = open_or_make_job(target, args) if target is not None else None
+    return _run_app(args, profile, args.port, job=job,
+                    new_job=None if job is not None else str(target or ""))
 
 
 def run_sim(args: argparse.Namespace) -> int:
@@ -175,12 +177,12 @@ def run_sim(args: argparse.Namespace) -> int:
 
 
 def _run_app(args: argparse.Namespace, profile: MachineProfile, url: str | None, *, job: Any = None,
-             program: Path | None = None, on_connected: Any = None) -> int:
+             program: Path | None = None, on_connected: Any = None, new_job: str | None = None) -> int:
     from cellctl.tui import CellApp
 
     ctl = MachineController(open_backend(profile, url=url, baud=args.baud, regmap=args.regmap))
     kind = "Modbus" if backend_kind(profile, url) == "modbus" else "GRBL"
     app = CellApp(ctl, job=job, program=program, profile=profile, kind=kind, jog_feed=args.jog_feed,
-                  on_connected=on_connected)
+                  on_connected=on_connected, new_job=new_job)
     app.run()
     return int(app.return_code or 0)

@@ -79,7 +79,8 @@ class CellApp(App[int]):
                  program: Path | None = None, profile: MachineProfile | None = None, kind: str = "GRBL",
                  jog_feed: float = 500.0,
                  refresh_hz: float = 5.0, first_screen: str | None = None, connect: bool = True,
-                 on_connected: Callable[[MachineController], None] | None = None) -> None:
+                 on_connected: Callable[[MachineController], None] | None = None,
+                 new_job: str | None = None) -> None:
         super().__init__()
         self.controller = controller
         self.job = job
@@ -97,13 +98,16 @@ class CellApp(App[int]):
         self.last_snapshot: MachineSnapshot | None = None
         self._connect = connect and controller is not None
         self._on_connected = on_connected
-        self._first = first_screen or ("job" if job is not None else "cut")
+        self._new_job = new_job   # not None: offer the new-job form at start, this folder filled in
+        self._first = first_screen or ("job" if job is not None or new_job is not None else "cut")
 
     # ------------------------------------------------------------ lifecycle
     def on_mount(self) -> None:
         for name, (_, cls) in SCREENS.items():
             self.install_screen(cls(), name=name)
         self.push_screen(self._first)
+        if self._new_job is not None:
+            self.offer_new_job(self._new_job)
         if self._connect:
             self.say(f"connecting to {getattr(self.controller.backend, 'url', 'the machine')} …")  # type: ignore[union-attr]
             self.connect()
@@ -205,6 +209,35 @@ class CellApp(App[int]):
         self.stage_run.cancel.set()
         self.say(f"cancelling {self.stage_run.label} …")
 
+    # ------------------------------------------------------------- a new job
+    def offer_new_job(self, folder: str = "") -> None:
+        """The new-job form (folder, source, machine profile); on submit create_job runs in a worker
+        and the Job screen opens the new job."""
+        from cellctl.tui.forms import new_job_form
+
+        if self.stage_run is not None:
+            self.say(f"busy: {self.stage_run.label} is running (c cancels it)")
+            return
+
+        def answered(values: dict[str, str] | None) -> None:
+            if values is None:
+                self.say("no new job" + ("" if self.job is not None else ": o on the Job screen makes one"))
+            else:
+                self.start_work(f"new job {values['folder']}", lambda p, c: make_job(values, p, c),
+                                done=self._job_made)
+
+        self.push_screen(new_job_form(folder), answered)
+
+    def _job_made(self, job: Any) -> str:   # on the worker thread
+        self.call_from_thread(self.set_job, job)
+        return f"job {job.root} made from {job.doc()['source']['kind']} ({len(job.frames())} frames): n runs the import"
+
+    def set_job(self, job: JobLike) -> None:
+        """Open ``job`` in place of the one open (the screens re-read it)."""
+        self.job = self.ops.job = job
+        self.refresh_screens()
+        self.action_show("job")
+
     # ------------------------------------------------------------- intents
     def intent(self, name: str, future: Future[Any]) -> None:
         def done(f: Future[Any]) -> None:   # on the controller's thread
@@ -286,3 +319,27 @@ class CellApp(App[int]):
         if self.controller is not None:
             self.controller.close()
         self.exit(0)
+
+
+def make_job(values: dict[str, str], progress: Callable[[Any], None], cancel: threading.Event) -> Any:
+    """create_job from the new-job form's values (checked by the form). A camera grabs at the
+    interval and stops at the next frame on cancel (the job keeps the frames grabbed)."""
+    from cellctl.cell import ProgressEvent, create_job
+    from cellctl.cell.grabbing import interval_trigger
+
+    kind, src, n = values["kind"], values["source"], int(values["count"])
+    machine = Path(values["machine"]).expanduser() if values.get("machine") else None
+    progress(ProgressEvent("new job", None, f"{kind} {src} …"))
+    if kind == "frames":
+        kw: dict[str, Any] = {"frames": Path(src).expanduser()}
+    elif kind == "sim":
+        kw = {"sim": src, "grab": n, "sim_options": {"calib_views": max(5, min(12, n))}}
+    else:
+        trigger = interval_trigger(float(values["interval"]), cancel)
+
+        def wait_key(k: int) -> bool:
+            progress(ProgressEvent("new job", k / n, f"grab {k + 1}/{n} from {src}"))
+            return trigger(k)
+
+        kw = {"camera": src, "grab": n, "wait_key": wait_key}
+    return create_job(Path(values["folder"]).expanduser(), machine=machine, **kw)

@@ -38,7 +38,7 @@ def test_every_key_in_the_help_is_bound() -> None:
         bound |= {k for b in cls.BINDINGS for k in b.key.split(",")}
     documented = {"space", "ctrl+x", "x", "r", "a", "c", "q", "n", "e", "f", "p", "t", "d", "s", "j", "k",
                   "h", "u", "0", "left", "right", "up", "down", "pageup", "pagedown", "plus", "minus",
-                  *"123456"}
+                  "o", "g", *"123456"}
     for key in ("space", "ctrl+x", "PgUp", "PgDn", "arrows", "1-6"):
         assert key in doc
     for word in re.findall(r"(?<![\w+-])([a-z0-9])(?= [a-z])", doc):

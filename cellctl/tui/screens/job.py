@@ -33,6 +33,7 @@ class JobScreen(CellScreen):
         Binding("e", "run('all')", "run to end"),
         Binding("f", "run('rerun')", "rerun stage"),
         Binding("p", "params", "parameters"),
+        Binding("o", "new_job", "new job"),
     ]
 
     def body(self) -> ComposeResult:
@@ -64,7 +65,7 @@ class JobScreen(CellScreen):
         title = self.query_one("#job-title", Static)
         table = self.query_one("#stages", DataTable)
         if job is None:
-            title.update("no job open — start with cellctl tui JOB or cellctl tui --sim")
+            title.update("no job open — o makes a new one (or start with cellctl tui JOB, cellctl tui --sim)")
             return
         title.update(f"job [b]{job.root}[/b]")
         row = table.cursor_row
@@ -84,6 +85,9 @@ class JobScreen(CellScreen):
         ops = self.cell.ops
         self.cell.start_work(label, lambda progress, cancel: ops.run_stages(kind, stage, progress, cancel),
                              done=lambda states: f"{label}: done ({', '.join(f'{s.name} {s.state}' for s in states)})")
+
+    def action_new_job(self) -> None:
+        self.cell.offer_new_job()
 
     def action_params(self) -> None:
         stage = self._selected()
