@@ -11,7 +11,10 @@ image residual (px) — average and maximum over the images. Here:
 * where a ``truth.json`` exists, ``truth`` compares each reconstructed point with its nearest
   true dot (within ``match_tolerance_mm``): counts of matched, unmatched (reconstructed, no true
   dot near) and missing (true dots seen in two or more views, not reconstructed), and the true
-  error per axis (mean |e|, 95th percentile |e|, max |e|) and in 3-D (mean, RMS, max), mm.
+  error per axis (mean |e|, 95th percentile |e|, max |e|) and in 3-D (mean, RMS, max), mm;
+* ``residuals`` lists every observation's image residual length |r| (px, to 1e-4 px): ``dots``
+  the dot observations (in the adjustment's order, ``dot_views`` their view index into
+  ``per_view``), ``targets`` the coded-target centre observations — for a residual histogram.
 """
 
 from __future__ import annotations
@@ -106,6 +109,15 @@ def truth_comparison(points: np.ndarray, truth: dict, tol_mm: float = 3.0) -> di
     return out
 
 
+def residual_lengths(model: Model, decimals: int = 4) -> dict:
+    """Every observation's image residual length |r| (px), compact: rounded to ``decimals``."""
+    def lengths(r: np.ndarray) -> list[float]:
+        return np.round(np.linalg.norm(r, axis=1), decimals).tolist() if len(r) else []
+
+    return {"unit": "px", "dots": lengths(model.residuals), "dot_views": np.asarray(model.obs_view).astype(int).tolist(),
+            "targets": lengths(model.control_residuals)}
+
+
 def build_report(model: Model, truth: dict | None = None, frames_total: int | None = None) -> dict:
     """The ``report.json`` document of a reconstruction."""
     per_view = _per_view(model)
@@ -138,6 +150,7 @@ def build_report(model: Model, truth: dict | None = None, frames_total: int | No
         "excluded_frames": model.excluded,
         "intrinsics": dict(zip(INTRINSIC_NAMES, model.intrinsics.tolist())),
         "per_view": per_view,
+        "residuals": residual_lengths(model),
         "stats": model.stats,
     }
     if truth is not None:

@@ -3,7 +3,7 @@
 ``Picture`` shows a Pillow image with textual-image: the terminal's graphics protocol where it has
 one (Kitty's, Sixel), half-block characters otherwise (tmux, SSH, plain xterm). ``CELLCTL_TUI_PICTURES=
 halfcell`` forces the half-block renderer (the tests do, so their screens do not depend on the
-terminal). ``Histogram`` is a textual-plotext bar histogram.
+terminal). ``Histogram`` is a textual-plotext bar histogram (its bins counted with numpy).
 """
 
 from __future__ import annotations
@@ -55,16 +55,29 @@ class Picture(Vertical):
 
 
 class Histogram(PlotextPlot):
-    """A histogram of ``values`` (any unit; ``xlabel`` names it)."""
+    """A histogram of ``values`` (any unit; ``xlabel`` names it): ``bins`` equal bins from 0 (or the
+    least value, when negative) to the largest; ``counts`` and ``edges`` hold what is drawn (a value
+    on an inner edge counts in the bin above it, the largest in the last bin)."""
 
     DEFAULT_CSS = "Histogram { height: 12; }"
+    counts: list[int] = []
+    edges: list[float] = []
 
     def show(self, values: Sequence[float], title: str, xlabel: str, bins: int = 20) -> None:
+        import numpy as np
+
         plt = self.plt
         plt.clear_data()
         plt.clear_figure()
-        if len(values):
-            plt.hist(list(values), bins)
+        v = np.asarray(values, dtype=float)
+        v = v[np.isfinite(v)]
+        if len(v):
+            hi = float(v.max()) if v.max() > 0 else 1.0
+            counts, edges = np.histogram(v, bins=bins, range=(min(0.0, float(v.min())), hi))
+            self.counts, self.edges = counts.astype(int).tolist(), edges.tolist()
+            plt.bar(((edges[:-1] + edges[1:]) / 2).tolist(), self.counts, width=1.0)
+        else:
+            self.counts, self.edges = [], []
         plt.title(title)
         plt.xlabel(xlabel)
         self.refresh()

@@ -194,7 +194,8 @@ class FakeCellJob:
         if stage == "reconstruct":
             views = [{"frame": f"view_{i:02d}.png", "rms_px": e} for i, e in enumerate(self._errors * 3)]
             rep = {"table1": {"Average": [0.21, 0.19, 0.24, 0.41, 1.10], "Maximum": [0.33, 0.38, 0.41, 0.62, 1.95]},
-                   "per_view": views}
+                   "per_view": views,   # |r| of 600 dot observations: Rayleigh, sigma 0.3 px (fixed seed)
+                   "residuals": {"unit": "px", "dots": np.round(np.random.default_rng(11).rayleigh(0.3, 600), 4).tolist()}}
             (out / "report.json").write_text(json.dumps(rep))
             lines = ["ply", "format ascii 1.0", f"element vertex {len(self._points)}", "property double x",
                      "property double y", "property double z", "property double sx", "property double sy",

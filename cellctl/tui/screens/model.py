@@ -44,14 +44,23 @@ class ModelScreen(CellScreen):
         for row in ("Average", "Maximum"):
             vals = t1.get(row)
             table.add_row(row, *(f"{v:.3f}" if isinstance(v, (int, float)) else "—" for v in (vals or [None] * 5)))
-        views = [v for v in rep.get("per_view", []) if v.get("rms_px") is not None]
-        self.query_one("#residuals", Histogram).show([v["rms_px"] for v in views],
-                                                     f"RMS residual per view ({len(views)} views)", "px")
+        self._show_residuals(rep)
         figs = {**stage_figures(job, "reconstruct"), **stage_figures(job, "model")}
         self.query_one("#model-figures", Static).update(
             "  ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                       for k, v in figs.items() if not isinstance(v, (list, dict))) or "not reconstructed yet")
         self._show_points()
+
+    def _show_residuals(self, rep: dict) -> None:
+        """Every dot observation's image residual |r| (report.json's ``residuals``); a report written
+        before those were kept: the RMS residual of each view."""
+        hist = self.query_one("#residuals", Histogram)
+        dots = (rep.get("residuals") or {}).get("dots")
+        if dots is not None:
+            hist.show(dots, f"image residual |r| of each dot observation ({len(dots)})", "px")
+            return
+        views = [v for v in rep.get("per_view", []) if v.get("rms_px") is not None]
+        hist.show([v["rms_px"] for v in views], f"RMS residual per view ({len(views)} views)", "px")
 
     def _show_points(self) -> None:
         pic = self.query_one("#points", Picture)
