@@ -44,6 +44,7 @@ class FieldForm(ModalScreen[dict[str, str] | None]):
     FieldForm .form-name { width: 24; padding-top: 1; }
     FieldForm Input { width: 1fr; }
     FieldForm .form-reason { color: $error; padding-left: 24; height: auto; }
+    FieldForm .form-reason.-empty { display: none; }
     FieldForm .form-help { color: $text-muted; padding-left: 24; height: auto; }
     FieldForm Button { margin-top: 1; }
     """
@@ -61,7 +62,7 @@ class FieldForm(ModalScreen[dict[str, str] | None]):
                     with Horizontal(classes="form-row"):
                         yield Label(f.label, classes="form-name")
                         yield Input(f.default, id=f"field-{f.name}")
-                    yield Static("", classes="form-reason", id=f"reason-{f.name}")
+                    yield Static("", classes="form-reason -empty", id=f"reason-{f.name}")
                     if f.help:
                         yield Static(f.help, classes="form-help")
             yield Button(f"{self.submit_label} (ctrl+s)", variant="primary", id="submit")
@@ -73,7 +74,9 @@ class FieldForm(ModalScreen[dict[str, str] | None]):
         """The field's reason for refusing its value now (None: accepted), shown at the field."""
         values = self.values()
         why = self.fields[name].check(values[name], values)
-        self.query_one(f"#reason-{name}", Static).update(why or "")
+        shown = self.query_one(f"#reason-{name}", Static)
+        shown.update(why or "")
+        shown.set_class(why is None, "-empty")
         self._refused.discard(name) if why is None else self._refused.add(name)
         return why
 

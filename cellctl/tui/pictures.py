@@ -76,6 +76,8 @@ class Histogram(PlotextPlot):
             counts, edges = np.histogram(v, bins=bins, range=(min(0.0, float(v.min())), hi))
             self.counts, self.edges = counts.astype(int).tolist(), edges.tolist()
             plt.bar(((edges[:-1] + edges[1:]) / 2).tolist(), self.counts, width=1.0)
+            ticks = edges[::max(1, bins // 4)].tolist()
+            plt.xticks(ticks, [f"{t:.3g}" for t in ticks])
         else:
             self.counts, self.edges = [], []
         plt.title(title)

@@ -70,3 +70,29 @@ def test_parameter_form_with_a_refused_value(snap_compare, app: CellApp) -> None
         field.blur()
 
     assert snap_compare(app, press=["_"], terminal_size=SIZE, run_before=type_bad_value)
+
+
+def test_new_job_form_with_a_refused_field(snap_compare) -> None:  # type: ignore[no-untyped-def]
+    app = CellApp(RecordingController(SNAPSHOT), new_job=str(ROOT.parent / "new-part"), connect=False)  # type: ignore[arg-type]
+    app.connected = True
+
+    async def type_bad_source(pilot) -> None:  # type: ignore[no-untyped-def]
+        await pilot.pause(0.2)
+        pilot.app.screen.query_one("#field-source").value = "/nonexistent/photos"
+        await pilot.press("ctrl+s")           # refused: the form stays, the bad field has the focus
+        await pilot.pause(0.1)
+        pilot.app.screen.query_one("#submit").focus()   # the "_" of the snapshot goes to the button
+
+    assert snap_compare(app, press=["_"], terminal_size=SIZE, run_before=type_bad_source)
+
+
+def test_grab_form(snap_compare, app: CellApp) -> None:  # type: ignore[no-untyped-def]
+    async def open_form(pilot) -> None:  # type: ignore[no-untyped-def]
+        await show("2")(pilot)
+        await pilot.press("g")
+        await pilot.pause(0.2)
+        pilot.app.screen.query_one("#field-interval").value = "-1"
+        pilot.app.screen.query_one("#submit").focus()
+        await pilot.pause(0.1)
+
+    assert snap_compare(app, press=["_"], terminal_size=SIZE, run_before=open_form)
