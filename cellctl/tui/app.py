@@ -226,7 +226,8 @@ class CellApp(App[int]):
                 self.start_work(f"new job {values['folder']}", lambda p, c: make_job(values, p, c),
                                 done=self._job_made)
 
-        self.push_screen(new_job_form(folder), answered)
+        machine = self.profile.source if Path(self.profile.source).is_file() else ""
+        self.push_screen(new_job_form(folder, machine), answered)
 
     def _job_made(self, job: Any) -> str:   # on the worker thread
         self.call_from_thread(self.set_job, job)

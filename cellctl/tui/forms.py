@@ -205,7 +205,7 @@ def grab_form(source: str = "0") -> FieldForm:
     ], "grab")
 
 
-def new_job_form(folder: str = "") -> FieldForm:
+def new_job_form(folder: str = "", machine: str = "") -> FieldForm:
     return FieldForm("[b]new job[/b]", [
         Field("folder", "job folder", folder, check_new_folder, "a new or empty folder"),
         Field("kind", "source", "frames", check_kind, "frames (a folder of photos), sim (a simulated scene) "
@@ -213,7 +213,8 @@ def new_job_form(folder: str = "") -> FieldForm:
         Field("source", "from", "", check_source, "the frames folder, the scene (saddle, …) or the camera"),
         Field("count", "views / grabs", "12", check_int(1, 500, "frames"), "sim: views to render; camera: frames"),
         Field("interval", "interval (s)", "1.0", check_seconds, "camera: seconds between grabs"),
-        Field("machine", "machine profile", "", check_profile, "a machine profile TOML (empty: the default)"),
+        Field("machine", "machine profile", machine, check_profile,
+              "a machine profile TOML (empty: the default); offered: the one this UI runs with"),
     ], "make the job")
 
 
