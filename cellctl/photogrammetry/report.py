@@ -168,5 +168,9 @@ def build_report(model: Model, truth: dict | None = None, frames_total: int | No
 
 
 def write_report(path: str | os.PathLike[str], report: dict) -> None:
-    """``report.json``, atomically."""
-    atomic_write_text(path, json.dumps(report, indent=1) + "\n")
+    """``report.json``, atomically; the per-observation ``residuals`` on one line (compact), last."""
+    body = {k: v for k, v in report.items() if k != "residuals"}
+    text = json.dumps(body, indent=1)
+    if "residuals" in report:
+        text = f'{text[:-2]},\n "residuals": {json.dumps(report["residuals"], separators=(",", ":"))}\n}}'
+    atomic_write_text(path, text + "\n")
