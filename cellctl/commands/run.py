@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
+import time
 from pathlib import Path
 
 from cellctl.errors import CellError
@@ -29,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+LOG_EVERY_S = 5.0   # s between progress lines when stderr is not a terminal
+
+
 def run(args: argparse.Namespace) -> int:
     from cellctl.cell import open_job
     from cellctl.cell.report import write_report
@@ -37,16 +42,26 @@ def run(args: argparse.Namespace) -> int:
     job = open_job(Path(args.job))
     tty = sys.stderr.isatty()
 
+    last_line, kinds = 0.0, set()     # not a terminal (a log file): few progress lines
+
     def progress(ev) -> None:  # type: ignore[no-untyped-def]
+        nonlocal last_line
         if args.quiet:
             return
+        frac = f"{ev.fraction * 100:3.0f} % " if ev.fraction is not None else ""
         if ev.message in ("started", "fresh, skipped") or ev.message.startswith("done in"):
             if tty:
                 print("\r\033[K", end="", file=sys.stderr)
             print(f"{ev.stage}: {ev.message}", file=sys.stderr, flush=True)
+            last_line = 0.0
         elif tty:
-            frac = f"{ev.fraction * 100:3.0f} % " if ev.fraction is not None else ""
             print(f"\r\033[K{ev.stage}: {frac}{ev.message[:100]}", end="", file=sys.stderr, flush=True)
+        else:                       # the first line of each kind of step, then one every LOG_EVERY_S
+            kind = (ev.stage, re.sub(r"\d+", "#", ev.message.split(":")[0]))
+            if kind not in kinds or time.monotonic() - last_line >= LOG_EVERY_S:
+                kinds.add(kind)
+                print(f"{ev.stage}: {frac}{ev.message[:100]}", file=sys.stderr, flush=True)
+                last_line = time.monotonic()
 
     try:
         job.run(until=args.until, from_=args.from_, force=args.force, cut=args.cut, progress=progress)

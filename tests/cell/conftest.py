@@ -129,6 +129,23 @@ def program_ends(program: Path, origin, start=None) -> list[tuple[float, float, 
     return out
 
 
+def kill_on_line(proc: subprocess.Popen, marker: str, timeout: float = 300) -> str:
+    """SIGKILL ``proc`` as soon as a line of its stderr contains ``marker``; the lines read."""
+    lines: list[str] = []
+    t0 = time.monotonic()
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        lines.append(line)
+        if marker in line:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+            return "".join(lines)
+        if time.monotonic() - t0 > timeout:
+            break
+    proc.kill()
+    raise AssertionError(f"no line with {marker!r} in: {''.join(lines)[-2000:]}")
+
+
 def kill_when_running(proc: subprocess.Popen, job: Path, stage: str, delay: float, timeout: float = 120) -> None:
     """SIGKILL ``proc`` ``delay`` s after the manifest says ``stage`` is running."""
     t0 = time.monotonic()

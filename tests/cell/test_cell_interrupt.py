@@ -14,7 +14,7 @@ import pytest
 
 from cellctl.cell import STAGES, open_job
 
-from .conftest import CELLCTL, cellctl, hashes, kill_when_running, states
+from .conftest import CELLCTL, cellctl, hashes, kill_on_line, kill_when_running, states
 
 #: a parameter change that makes the stage stale and still lets it succeed
 CHANGE = {"import": ("min_frames", "2"), "calibrate": ("min_views", "3"), "reconstruct": ("min_points", "11"),
@@ -34,15 +34,22 @@ def workers_of(job: Path) -> list[int]:
     return out
 
 
+#: where each stage is killed: as it starts, and reconstruct in its bundle adjustment (its first progress line)
+KILL_AT = {s: None for s in CHANGE if s != "reconstruct"} | {"reconstruct": "reconstruct: bundle adjustment iteration"}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("stage,delay", [(s, 0.0) for s in CHANGE if s != "reconstruct"] + [("reconstruct", 2.5)])
-def test_sigkill_during_a_stage_then_resume(job: Path, stage: str, delay: float) -> None:
+@pytest.mark.parametrize("stage,marker", KILL_AT.items())
+def test_sigkill_during_a_stage_then_resume(job: Path, stage: str, marker: str | None) -> None:
     before = hashes(job)
     name, value = CHANGE[stage]
     open_job(job).set_param(stage, name, value)
-    proc = subprocess.Popen([*CELLCTL, "run", str(job), "--until", "cam", "--quiet"],
+    proc = subprocess.Popen([*CELLCTL, "run", str(job), "--until", "cam", *([] if marker else ["--quiet"])],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    kill_when_running(proc, job, stage, delay)
+    if marker:
+        kill_on_line(proc, marker)
+    else:
+        kill_when_running(proc, job, stage, 0.0)
     for _ in range(50):                              # the stage's process dies with its parent
         if not workers_of(job):
             break
