@@ -13,68 +13,15 @@ import shutil
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from PIL import Image
 
-from cellctl.errors import CellError
-
-STAGES = ("import", "calibrate", "reconstruct", "model", "flatten", "cam", "cut")
-
-
-class ParamError(CellError, ValueError):
-    def __init__(self, stage: str, name: str, reason: str) -> None:
-        super().__init__(f"{stage}.{name}: {reason}")
-        self.stage, self.name, self.reason = stage, name, reason
-
-
-class RunCancelled(CellError):
-    pass
-
-
-@dataclass(frozen=True)
-class StageState:
-    name: str
-    state: str
-    figures: dict[str, Any] = field(default_factory=dict)
-    duration_s: float | None = None
-    error: str | None = None
-    outputs: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    name: str
-    kind: str
-    default: Any
-    minimum: float | None = None
-    maximum: float | None = None
-    choices: tuple[str, ...] = ()
-    unit: str = ""
-    help: str = ""
-
-
-@dataclass(frozen=True)
-class ProgressEvent:
-    stage: str
-    fraction: float | None
-    message: str
-    data: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class FrameInfo:
-    name: str
-    path: Path
-    sha256: str
-    excluded: bool
-    targets: int | None
-    dots: int | None
-    view_error_px: float | None
-
+# the contract's value types are the real ones; only the job's behaviour is faked
+from cellctl.cell.types import (STAGES, FrameInfo, ParamError, ParamSpec, ProgressEvent,  # noqa: F401
+                                RunCancelled, StageState)
 
 SPECS = {
     "flatten": [ParamSpec("max_iter", "int", 30, 1, 500, help="energy minimisation iterations"),
