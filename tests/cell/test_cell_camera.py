@@ -7,27 +7,21 @@ import subprocess
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 from cellctl.cell import create_job
 from cellctl.errors import CellError
 
 from .conftest import CELLCTL, cellctl
+from tests.videos import grey_ramp_video
 
 FPS, N = 10.0, 40
 
 
 @pytest.fixture
 def video(tmp_path: Path) -> Path:
-    """40 frames at 10 fps; frame i is uniformly grey level 40 + 5 i (so a grab names its frame)."""
-    path = tmp_path / "camera.avi"
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, (320, 240))
-    assert out.isOpened()
-    for i in range(N):
-        out.write(np.full((240, 320, 3), 40 + 5 * i, np.uint8))
-    out.release()
-    return path
+    """N frames at FPS; frame i is uniformly grey level 40 + 5 i (so a grab names its frame)."""
+    return grey_ramp_video(tmp_path / "camera.avi", N, FPS)
 
 
 def frame_index(path: Path) -> int:

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from simulators.grbl.testing import running_simulator
-from tests.tui.tuikit import FAST, machine_app, status_text, until
+from tests.tui.tuikit import FAST, dry_run_then_cut, machine_app, status_text, until
 
 SQUARE = "G21 G90 G10 L20 P1 X0 Y0\nG1 X-5 Y0 F3000\nG1 X-5 Y-5\nG1 X0 Y-5\nG1 X0 Y0\n"
 
@@ -88,11 +88,7 @@ async def test_hold_resume_stop_then_nothing_more_runs(tmp_path: Path) -> None:
     with running_simulator(time_scale=5.0, settings=FAST) as sim:
         app, ctl = machine_app(sim.path, program=prog)
         async with app.run_test() as pilot:
-            await until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
-            await pilot.press("d")
-            await until(pilot, lambda: "passed" in app.message)
-            await pilot.press("s", "y")
-            await until(pilot, lambda: ctl.snapshot().state == "Run")
+            await dry_run_then_cut(pilot, app, ctl)
             app.screen.query_one("#program").focus()     # focus elsewhere: space is a priority binding
             await pilot.press("space")
             await until(pilot, lambda: ctl.snapshot().state == "Hold:0", what="held")
@@ -118,11 +114,7 @@ async def test_alarm_shown_in_words_locks_until_rearm(tmp_path: Path) -> None:
     with running_simulator(time_scale=5.0, settings=FAST) as sim:
         app, ctl = machine_app(sim.path, program=prog)
         async with app.run_test() as pilot:
-            await until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
-            await pilot.press("d")
-            await until(pilot, lambda: "passed" in app.message)
-            await pilot.press("s", "y")
-            await until(pilot, lambda: ctl.snapshot().state == "Run")
+            await dry_run_then_cut(pilot, app, ctl)
             await pilot.press("ctrl+x")
             await until(pilot, lambda: ctl.snapshot().state.startswith("Alarm"), what="alarm")
             await pilot.pause(0.3)
@@ -147,11 +139,7 @@ async def test_quit_during_a_job_holds_first_then_asks(tmp_path: Path) -> None:
     with running_simulator(time_scale=5.0, settings=FAST) as sim:
         app, ctl = machine_app(sim.path, program=prog)
         async with app.run_test() as pilot:
-            await until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
-            await pilot.press("d")
-            await until(pilot, lambda: "passed" in app.message)
-            await pilot.press("s", "y")
-            await until(pilot, lambda: ctl.snapshot().state == "Run")
+            await dry_run_then_cut(pilot, app, ctl)
             await pilot.press("q")
             await until(pilot, lambda: ctl.snapshot().state == "Hold:0", what="held before asking")
             assert "Quit?" in str(app.screen.query_one("#question").render())

@@ -7,26 +7,20 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import cv2
-import numpy as np
 import pytest
 
 from cellctl.cell import create_job
 from cellctl.tui import CellApp
 from tests.tui.tuikit import until
+from tests.videos import grey_ramp_video
 
 FPS, N = 10.0, 20   # a 2 s "live" stream
 
 
 @pytest.fixture
 def video(tmp_path: Path) -> Path:
-    path = tmp_path / "camera.avi"
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, (320, 240))
-    assert out.isOpened()
-    for i in range(N):
-        out.write(np.full((240, 320, 3), 40 + 5 * i, np.uint8))
-    out.release()
-    return path
+    """N frames at FPS; frame i is uniformly grey level 40 + 5 i (so a grab names its frame)."""
+    return grey_ramp_video(tmp_path / "camera.avi", N, FPS)
 
 
 def _index(job: Path) -> list[str]:

@@ -37,3 +37,12 @@ def status_text(app: CellApp) -> str:
     from cellctl.tui.screens.base import StatusLine
 
     return str(app.screen.query_one(StatusLine).render())
+
+
+async def dry_run_then_cut(pilot: Any, app: CellApp, ctl: MachineController, passed: str = "passed") -> None:
+    """Connected and Idle -> `d` (dry run) until its message says ``passed`` -> `s`, `y` (confirm) until Run."""
+    await until(pilot, lambda: app.connected and ctl.snapshot().state == "Idle")
+    await pilot.press("d")
+    await until(pilot, lambda: passed in app.message, what="dry run")
+    await pilot.press("s", "y")
+    await until(pilot, lambda: ctl.snapshot().state == "Run", what="running")
