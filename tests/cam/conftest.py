@@ -6,6 +6,7 @@ interpreter, not the code that wrote it) and returns the cut path as points in w
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +18,16 @@ import pytest
 
 from cellctl.gcode import Interpreter, arc_points, clean_line
 from cellctl.profile import MachineProfile, load_profile
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging():
+    """``cellctl.cli.main`` points the root logger at a test's captured stderr; undo that afterwards."""
+    root = logging.getLogger()
+    saved = list(root.handlers), root.level
+    yield
+    root.handlers[:] = saved[0]
+    root.setLevel(saved[1])
 
 HERE = Path(__file__).parent
 DATA = HERE.parent / "data" / "dxf"

@@ -12,17 +12,6 @@ from cellctl.cli import main
 from cellctl.profile import load_profile
 
 
-@pytest.fixture(autouse=True)
-def _restore_logging():
-    """main() points the root logger at this test's captured stderr; undo that afterwards."""
-    import logging
-    root = logging.getLogger()
-    saved = list(root.handlers), root.level
-    yield
-    root.handlers[:] = saved[0]
-    root.setLevel(saved[1])
-
-
 def run(argv, capsys):
     code = main(["cam", *map(str, argv)])
     out, err = capsys.readouterr()

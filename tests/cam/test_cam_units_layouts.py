@@ -5,7 +5,6 @@ quiet console (ezdxf's own warnings only in the log file and with -v)."""
 from __future__ import annotations
 
 import json
-import logging
 from pathlib import Path
 
 import ezdxf
@@ -17,15 +16,6 @@ from cellctl.errors import DxfError, EnvelopeError
 from cellctl.profile import load_profile, replace
 
 TABLE = str(Path(__file__).parent / "profiles" / "table_1300x900.toml")
-
-
-@pytest.fixture(autouse=True)
-def _restore_logging():
-    root = logging.getLogger()
-    saved = list(root.handlers), root.level
-    yield
-    root.handlers[:] = saved[0]
-    root.setLevel(saved[1])
 
 
 @pytest.fixture
