@@ -1,4 +1,4 @@
-"""``cellctl job new|status|set|exclude``: the capture-to-cut job folder (see cellctl.cell)."""
+"""``cellctl job new|grab|status|set|exclude|params``: the capture-to-cut job folder (see cellctl.cell)."""
 
 from __future__ import annotations
 
@@ -34,6 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     n.add_argument("--calib-views", type=int, help="--sim: calibration board frames")
     n.add_argument("--dot-pitch", type=float, help="--sim: projected dot pitch, mm")
     n.set_defaults(func=run_new)
+    g = jsub.add_parser("grab", help="grab more frames from a live camera into a job (import and after go stale)")
+    g.add_argument("job", metavar="JOB")
+    g.add_argument("--camera", metavar="SOURCE", required=True,
+                   help="camera: index, /dev/videoN, URL or video file")
+    g.add_argument("--count", type=int, default=1, metavar="N", help="frames to grab (1)")
+    g.add_argument("--interval", type=float, default=1.0, metavar="S", help="seconds between frames (1.0)")
+    g.set_defaults(func=run_grab)
     s = jsub.add_parser("status", help="the stage graph: fresh / stale / failed / never run, with key figures")
     s.add_argument("job", metavar="JOB")
     s.set_defaults(func=run_status)
@@ -74,6 +81,18 @@ def run_new(args: argparse.Namespace) -> int:
     frames = job.frames()
     print(f"job {job.root}: {len(frames)} frames, machine {job.doc()['machine']['name']}; "
           f"run it with: cellctl run {job.root}")
+    return 0
+
+
+def run_grab(args: argparse.Namespace) -> int:
+    from cellctl.cell import open_job
+    from cellctl.errors import ConfigError
+
+    if args.count < 1 or args.interval < 0:
+        raise ConfigError(f"--count {args.count} --interval {args.interval}: give at least 1 frame, a gap >= 0 s")
+    names = open_job(Path(args.job)).add_frames(args.camera, args.count, args.interval)
+    print(f"grabbed {len(names)} frames into {Path(args.job) / 'frames'}: {', '.join(names)}; "
+          f"import and the stages after it are stale")
     return 0
 
 
