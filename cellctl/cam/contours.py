@@ -21,7 +21,7 @@ from shapely.strtree import STRtree
 
 from cellctl.cam.biarc import fit_polyline
 from cellctl.cam.chaining import Chain
-from cellctl.cam.segments import Segments, Source, arc_geometry, flatten, signed_area, signed_areas, sweep
+from cellctl.cam.segments import Segments, Source, flatten, points_per_segment, signed_area, signed_areas
 from cellctl.errors import GeometryError
 
 
@@ -242,12 +242,7 @@ def _describe(c: Contour, sources: list[Source]) -> str:
 
 
 def _points_per_segment(seg: Segments, tol: float) -> np.ndarray:
-    _, radius = arc_geometry(seg.start, seg.end, seg.bulge)
-    sw = sweep(seg.bulge)
-    r_safe = np.where(np.isfinite(radius), radius, 1.0)
-    step = 2.0 * np.arccos(np.clip(1.0 - tol / np.maximum(r_safe, tol), -1.0, 1.0))
-    n = np.where(seg.bulge != 0, np.ceil(np.abs(sw) / np.maximum(step, 1e-9)), 1).astype(np.int64)
-    return np.clip(n, 1, 100000)
+    return points_per_segment(seg, tol)
 
 
 def _covering_pairs(polys: np.ndarray, inner: np.ndarray, outer: np.ndarray, slack: float

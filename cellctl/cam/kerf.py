@@ -1,9 +1,12 @@
 """Kerf / tool-radius compensation (mm): outer contours grow, holes shrink, by half the kerf.
 
-The offset itself is shapely's buffer (GEOS) on the contour polygon — robust at
-sharp corners and on tiny features; the result is refitted to lines and arcs so
-compensated arcs still come out as G2/G3. A feature that vanishes or splits under
-the offset is reported, never silently dropped.
+The offset is built exactly from the contour's own lines and arcs (:mod:`cellctl.cam.offset`):
+lines stay lines, arcs stay arcs about their centres, an outside corner becomes an arc of radius
+kerf/2 about the corner, an inside corner a sharp trim. Every contour at once, then checked: a
+contour whose offset collapses a segment or crosses itself — a slot narrower than the kerf, a hole
+that vanishes or splits — is offset by shapely's buffer (GEOS) on its polygon instead, robust on
+such features, and refitted to lines and arcs. A feature that vanishes or splits under the offset
+is reported, never silently dropped.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ import shapely
 
 from cellctl.cam.biarc import fit_polyline
 from cellctl.cam.contours import Contour
-from cellctl.cam.segments import Segments, Source, signed_area
+from cellctl.cam.offset import offset_rings, rings_valid
+from cellctl.cam.segments import Segments, Source, signed_area, signed_areas
 
 
 @dataclass
@@ -79,10 +83,39 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
     return Offset(index, paths, regions=regions)
 
 
+def exact_offsets(contours: list[Contour], radius: float, chord: float
+                  ) -> list[tuple[Segments, shapely.Polygon] | None]:
+    """The exact offset of every contour by ``radius`` mm (outer out, holes in) as one counter-clockwise
+    path and its chord polygon (within ``chord`` mm), or None where it needs the general buffer."""
+    n = len(contours)
+    if n == 0:
+        return []
+    counts = np.array([len(c.seg) for c in contours])
+    allseg = Segments.concat([c.seg for c in contours])
+    owner = np.repeat(np.arange(n), counts)
+    # contours are counter-clockwise: outward is to the right of travel, into a hole to the left
+    dist = np.array([radius if c.role == "outer" else -radius for c in contours])
+    out, ring, done = offset_rings(allseg, owner, n, dist)
+    valid, _, polys = rings_valid(out, ring, n, chord)
+    area = signed_areas(out, ring, n) if len(out) else np.zeros(n)
+    before = np.array([c.area for c in contours])
+    grows = np.where(dist > 0, area > before, (area > 0) & (area < before))
+    good = done & valid & grows
+    pieces = np.split(np.arange(len(out)), np.cumsum(np.bincount(ring, minlength=n))[:-1])
+    return [(out.take(idx), polys[k]) if good[k] else None for k, idx in enumerate(pieces)]
+
+
 def compensate(contours: list[Contour], kerf: float, chord: float, arc_fit: float,
                sources: list[Source]) -> list[Offset]:
-    """Offsets of every contour for a cut of width ``kerf`` mm (tool radius kerf / 2)."""
-    return [offset_contour(c, i, kerf / 2.0, chord, arc_fit, sources) for i, c in enumerate(contours)]
+    """Offsets of every contour for a cut of width ``kerf`` mm (tool radius kerf / 2): exact where
+    :func:`exact_offsets` can, else by :func:`offset_contour`."""
+    radius = kerf / 2.0
+    if radius <= 0:
+        return [offset_contour(c, i, radius, chord, arc_fit, sources) for i, c in enumerate(contours)]
+    exact = exact_offsets(contours, radius, chord)
+    return [Offset(i, [ex[0]], regions=[ex[1]]) if ex is not None
+            else offset_contour(c, i, radius, chord, arc_fit, sources)
+            for i, (c, ex) in enumerate(zip(contours, exact))]
 
 
-__all__ = ["Offset", "compensate", "offset_contour"]
+__all__ = ["Offset", "compensate", "exact_offsets", "offset_contour"]

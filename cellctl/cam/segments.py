@@ -154,16 +154,23 @@ def tangent_at_end(start: Array, end: Array, bulge: float) -> Array:
     return np.array([u[0] * ca - u[1] * sa, u[0] * sa + u[1] * ca])
 
 
+def points_per_segment(seg: Segments, tol: float) -> Array:
+    """How many points :func:`flatten` makes of each segment (N,): 1 per line, chords within ``tol`` mm."""
+    _, radius = arc_geometry(seg.start, seg.end, seg.bulge)
+    sw = sweep(seg.bulge)
+    r_safe = np.where(np.isfinite(radius), radius, 1.0)
+    step = 2.0 * np.arccos(np.clip(1.0 - tol / np.maximum(r_safe, tol), -1.0, 1.0))
+    n = np.where(seg.bulge != 0, np.ceil(np.abs(sw) / np.maximum(step, 1e-9)), 1).astype(np.int64)
+    return np.clip(n, 1, 100000)
+
+
 def flatten(seg: Segments, tol: float, include_end: bool = True) -> Array:
     """Points (M, 2) mm of a head-to-tail path, arcs replaced by chords within ``tol`` mm."""
     if len(seg) == 0:
         return np.zeros((0, 2))
     centre, radius = arc_geometry(seg.start, seg.end, seg.bulge)
     sw = sweep(seg.bulge)
-    r_safe = np.where(np.isfinite(radius), radius, 1.0)
-    step = 2.0 * np.arccos(np.clip(1.0 - tol / np.maximum(r_safe, tol), -1.0, 1.0))
-    n = np.where(seg.bulge != 0, np.ceil(np.abs(sw) / np.maximum(step, 1e-9)), 1).astype(np.int64)
-    n = np.clip(n, 1, 100000)
+    n = points_per_segment(seg, tol)
     total = int(n.sum())
     owner = np.repeat(np.arange(len(seg)), n)
     first = np.cumsum(n) - n
@@ -272,5 +279,5 @@ def circle(centre: tuple[float, float], radius: float, src: int, ccw: bool = Tru
 
 
 __all__ = ["Source", "Segments", "sweep", "sample", "arc_geometry", "lengths", "point_at", "split_bulge",
-           "tangent_at_start", "tangent_at_end", "flatten", "bounds", "signed_area", "signed_areas", "distance_to_segments",
+           "tangent_at_start", "tangent_at_end", "flatten", "points_per_segment", "bounds", "signed_area", "signed_areas", "distance_to_segments",
            "circle"]
