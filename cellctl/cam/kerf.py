@@ -19,8 +19,8 @@ import shapely
 
 from cellctl.cam.biarc import fit_polyline
 from cellctl.cam.contours import Contour
-from cellctl.cam.offset import offset_rings, rings_valid
-from cellctl.cam.segments import Segments, Source, signed_area, signed_areas
+from cellctl.cam.offset import merge_collinear, offset_rings, rings_valid
+from cellctl.cam.segments import Segments, Source, flatten, signed_area, signed_areas
 
 
 @dataclass
@@ -61,7 +61,12 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
         return Offset(index, [c.seg], regions=[c.polygon])
     src = int(c.seg.src[0])
     dist = radius if c.role == "outer" else -radius
-    geom = c.polygon.buffer(dist, quad_segs=_quad_segs(radius, chord), join_style="round")
+    # the buffer's own chords, and the polygon's along arcs, well inside the refit's tolerance
+    fine = min(chord, arc_fit / 5.0)
+    poly = c.polygon
+    if np.any(c.seg.bulge != 0):
+        poly = shapely.make_valid(shapely.Polygon(flatten(c.seg, fine)))
+    geom = poly.buffer(dist, quad_segs=_quad_segs(radius, fine), join_style="round")
     rings = _rings(geom)
     where = f"{sources[src].describe()} at ({c.seg.start[0][0]:.3f}, {c.seg.start[0][1]:.3f}) mm"
     if not rings:
@@ -69,7 +74,7 @@ def offset_contour(c: Contour, index: int, radius: float, chord: float, arc_fit:
                       f"{c.role} {where} ({c.area:.3f} mm^2) vanishes under a {2 * radius:.3f} mm kerf: not cut")
     paths, regions = [], []
     for ring in rings:
-        seg = fit_polyline(ring, arc_fit, src, mid_tol=arc_fit + chord)
+        seg = fit_polyline(ring, arc_fit, src, mid_tol=arc_fit + fine)
         if len(seg) == 0:
             continue
         if signed_area(seg) < 0:
@@ -95,6 +100,7 @@ def exact_offsets(contours: list[Contour], radius: float, chord: float
     owner = np.repeat(np.arange(n), counts)
     # contours are counter-clockwise: outward is to the right of travel, into a hole to the left
     dist = np.array([radius if c.role == "outer" else -radius for c in contours])
+    allseg, owner = merge_collinear(allseg, owner)
     out, ring, done = offset_rings(allseg, owner, n, dist)
     valid, _, polys = rings_valid(out, ring, n, chord)
     area = signed_areas(out, ring, n) if len(out) else np.zeros(n)

@@ -108,14 +108,73 @@ def _signed_turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.arctan2(_cross(a, b), _dot(a, b))
 
 
-def offset_rings(seg: Segments, owner: np.ndarray, count: int, dist: np.ndarray, miter: float = 2e-4
-                 ) -> tuple[Segments, np.ndarray, np.ndarray]:
+def _trimmed(is_arc: np.ndarray, os_: np.ndarray, oe: np.ndarray, new_s: np.ndarray, new_e: np.ndarray,
+             centre: np.ndarray, new_r: np.ndarray, b: np.ndarray, reach_s: np.ndarray, reach_e: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Which trimmed segments are still whole (kept their direction, grew at most ``reach`` mm past
+    their untrimmed ends), and the bulges of the trimmed arcs."""
+    n = len(b)
+    whole = np.ones(n, dtype=bool)
+    new_b = b.copy()
+    line = ~is_arc
+    if line.any():
+        v0 = oe[line] - os_[line]
+        v1 = new_e[line] - new_s[line]
+        span = np.maximum(np.hypot(v0[:, 0], v0[:, 1]), 1e-300)
+        a0 = _dot(new_s[line] - os_[line], v0) / span   # mm along the untrimmed offset line
+        a1 = _dot(new_e[line] - os_[line], v0) / span
+        whole[line] = (_dot(v1, v0) >= 0) & (a0 >= -reach_s[line]) & (a1 <= span + reach_e[line])
+    a = np.nonzero(is_arc)[0]
+    if len(a):
+        c = centre[a]
+        sw = sweep(b[a])
+        sgn = np.sign(sw)
+        ang0 = np.arctan2(*(os_[a] - c).T[::-1])
+        angs = np.arctan2(*(new_s[a] - c).T[::-1])
+        ange = np.arctan2(*(new_e[a] - c).T[::-1])
+        lead = (sgn * (angs - ang0) + np.pi) % (2 * np.pi) - np.pi      # how far the start moved on
+        run = (sgn * (ange - angs)) % (2 * np.pi)                        # what is left of the sweep
+        run = np.where(run > 2 * np.pi - 1e-9, 0.0, run)
+        r = new_r[a]
+        whole[a] = (lead * r >= -reach_s[a]) & ((lead + run - np.abs(sw)) * r <= reach_s[a] + reach_e[a])
+        new_b[a] = np.tan(sgn * run / 4.0)
+    return whole, new_b
+
+
+def merge_collinear(seg: Segments, owner: np.ndarray, tol: float = 1e-6) -> tuple[Segments, np.ndarray]:
+    """Runs of lines that continue one another (the vertex between them within ``tol`` mm of the
+    run's chord) as one line each, inside every ring (rings contiguous in ``owner``, not merged across
+    a ring's first vertex)."""
+    n = len(seg)
+    if n < 2:
+        return seg, owner
+    line = seg.bulge == 0
+    same_ring = owner[1:] == owner[:-1]
+    both = line[1:] & line[:-1] & same_ring
+    # the vertex seg.start[k] (k >= 1) off the chord from seg.start[k - 1] to seg.end[k]
+    a, v, c = seg.start[:-1], seg.start[1:], seg.end[1:]
+    ch = c - a
+    ln = np.hypot(ch[:, 0], ch[:, 1])
+    off = np.abs(_cross(ch, v - a)) / np.maximum(ln, 1e-300)
+    ahead = _dot(v - a, ch) > 0
+    cont = np.r_[False, both & (off <= tol) & ahead & (_dot(c - v, ch) > 0)]
+    if not cont.any():
+        return seg, owner
+    head = np.nonzero(~cont)[0]                      # first segment of each run
+    tail = np.r_[head[1:], n] - 1                     # its last
+    return Segments(seg.start[head], seg.end[tail], seg.bulge[head], seg.src[head]), owner[head]
+
+
+def offset_rings(seg: Segments, owner: np.ndarray, count: int, dist: np.ndarray, miter: float = 2e-4,
+                 rounds: int = 64) -> tuple[Segments, np.ndarray, np.ndarray]:
     """Offset ``count`` closed head-to-tail rings stored back to back (``owner`` (N,) ring of each
     segment, rings contiguous and in order) by ``dist`` (count,) mm, positive to the right of travel.
 
-    An outside corner so shallow that extending its two segments to their intersection strays at
-    most ``miter`` mm from the join arc (the output resolution) is mitred instead: a densely
-    sampled curve keeps one block per drawn segment, not two.
+    A shallow outside corner between two lines, where extending them to their intersection strays
+    at most ``miter`` mm from the join arc (the output resolution), is mitred: a densely sampled
+    curve keeps one block per drawn segment; between arcs such a gap is closed at its middle. A
+    segment eaten by the trims of two inside corners is dropped and its neighbours trimmed against
+    each other instead (up to ``rounds`` times in a row).
 
     Returns the offset segments, the ring of each, and ``done`` (count,): False where the ring could
     not be offset this way (its segments are then left out of the result).
@@ -130,75 +189,64 @@ def offset_rings(seg: Segments, owner: np.ndarray, count: int, dist: np.ndarray,
     chord = _unit(e - s)
     t_s = _rot(chord, -2.0 * np.arctan(b))           # travel direction at the start
     t_e = _rot(chord, 2.0 * np.arctan(b))            # and at the end
-    right_s = np.stack([t_s[:, 1], -t_s[:, 0]], axis=1)
-    right_e = np.stack([t_e[:, 1], -t_e[:, 0]], axis=1)
     centre, radius = arc_geometry(s, e, b)
     new_r = np.where(is_arc, radius + d * np.sign(b), np.inf)
     collapse = is_arc & ~(new_r > 1e-6)
-    os_ = s + d[:, None] * right_s
-    oe = e + d[:, None] * right_e
-    # the next segment of each one, cyclic inside its ring
+    os_ = s + d[:, None] * np.stack([t_s[:, 1], -t_s[:, 0]], axis=1)
+    oe = e + d[:, None] * np.stack([t_e[:, 1], -t_e[:, 0]], axis=1)
+    # the next / previous segment of each one, cyclic inside its ring
     first = np.r_[0, np.nonzero(np.diff(owner))[0] + 1]
     last = np.r_[first[1:], n] - 1
     nxt = np.arange(1, n + 1)
     nxt[last] = first
-    theta = _signed_turn(t_e, t_s[nxt])               # turn at the vertex after each segment
+    prv = np.empty(n, dtype=np.int64)
+    prv[nxt] = np.arange(n)
+    # the vertex after each segment: smooth, a join arc (outside), or a trim (inside, or mitred)
+    theta = _signed_turn(t_e, t_s[nxt])
     gap = np.hypot(*(oe - os_[nxt]).T)
-    smooth = gap <= _SMOOTH
-    spike = np.abs(theta) > np.pi - 1e-9
-    outside = ~smooth & (d * theta > 0)
     half = np.abs(theta) / 2
-    mitred = outside & (np.abs(d) * (1.0 / np.maximum(np.cos(half), 1e-300) - 1.0) <= miter)
-    outside &= ~mitred
-    inside = ~smooth & ~outside
-    # how far a trimmed (mitred) end may run past its untrimmed one, mm
+    outside = d * theta > 0
+    lines = ~is_arc & ~is_arc[nxt]
+    mitred = outside & lines & (np.abs(d) * (1.0 / np.maximum(np.cos(half), 1e-300) - 1.0) <= miter)
+    smooth = (gap <= _SMOOTH) | (outside & ~lines & (gap <= 2 * miter))
+    join = outside & ~mitred & ~smooth
+    trim = ~smooth & ~join
+    bad = collapse | (np.abs(theta) > np.pi - 1e-9)
     reach = np.where(mitred, np.abs(d) * np.tan(np.minimum(half, 1.5)), 0.0) + _EPS
-    reach_e, reach_s = reach, np.empty(n)
+    reach_e, reach_s = reach.copy(), np.empty(n)
     reach_s[nxt] = reach
     new_s, new_e = os_.copy(), oe.copy()
     mid = 0.5 * (oe[smooth] + os_[nxt][smooth])
     new_e[smooth] = mid
     new_s[nxt[smooth]] = mid
-    bad = collapse | spike
-    if inside.any():
-        i = np.nonzero(inside)[0]
-        j = nxt[i]
-        ref = 0.5 * (oe[i] + os_[j])
-        x, ok = _intersect(is_arc[i], oe[i], t_e[i], centre[i], new_r[i],
-                           is_arc[j], os_[j], t_s[j], centre[j], new_r[j], ref)
-        new_e[i] = x
-        new_s[j] = x
-        bad[i] |= ~ok
-    # trimmed segments must keep their direction and not grow past their untrimmed ends
-    line = ~is_arc
-    keep_dir = np.ones(n, dtype=bool)
-    if line.any():
-        v0 = oe[line] - os_[line]
-        v1 = new_e[line] - new_s[line]
-        span = np.maximum(np.hypot(v0[:, 0], v0[:, 1]), 1e-300)
-        a0 = _dot(new_s[line] - os_[line], v0) / span   # mm along the untrimmed offset line
-        a1 = _dot(new_e[line] - os_[line], v0) / span
-        keep_dir[line] = (_dot(v1, v0) >= 0) & (a0 >= -reach_s[line]) & (a1 <= span + reach_e[line])
-    new_b = b.copy()
-    if is_arc.any():
-        a = np.nonzero(is_arc & ~collapse)[0]
-        c = centre[a]
-        sw = sweep(b[a])
-        sgn = np.sign(sw)
-        ang0 = np.arctan2(*(os_[a] - c).T[::-1])
-        angs = np.arctan2(*(new_s[a] - c).T[::-1])
-        ange = np.arctan2(*(new_e[a] - c).T[::-1])
-        lead = (sgn * (angs - ang0) + np.pi) % (2 * np.pi) - np.pi      # how far the start moved on
-        run = (sgn * (ange - angs)) % (2 * np.pi)                        # what is left of the sweep
-        run = np.where(run > 2 * np.pi - 1e-9, 0.0, run)
-        r = new_r[a]
-        ok = (lead * r >= -reach_s[a]) & ((lead + run - np.abs(sw)) * r <= reach_s[a] + reach_e[a])
-        keep_dir[a] = ok
-        new_b[a] = np.tan(sgn * run / 4.0)
-    bad |= ~keep_dir
+    alive = np.ones(n, dtype=bool)
+    todo = np.nonzero(trim)[0]              # vertices (by the segment before them) to intersect
+    ref = 0.5 * (oe[todo] + os_[nxt[todo]])
+    for _ in range(rounds):
+        if len(todo):
+            j = nxt[todo]
+            x, ok = _intersect(is_arc[todo], oe[todo], t_e[todo], centre[todo], new_r[todo],
+                               is_arc[j], os_[j], t_s[j], centre[j], new_r[j], ref)
+            new_e[todo] = x
+            new_s[j] = x
+            bad[todo] |= ~ok
+        whole, new_b = _trimmed(is_arc, os_, oe, new_s, new_e, centre, new_r, b, reach_s, reach_e)
+        eaten = alive & ~whole & ~collapse
+        # an eaten segment between two inside corners goes; its neighbours meet (one of a run per round)
+        inner = trim & ~mitred
+        drop = eaten & inner & inner[prv] & ~eaten[prv] & (nxt != prv) & (nxt[nxt] != prv)
+        if not drop.any():
+            break
+        k = np.nonzero(drop)[0]
+        p, q = prv[k], nxt[k]
+        ref = 0.5 * (new_s[k] + new_e[k])
+        alive[k] = False
+        nxt[p], prv[q] = q, p
+        todo = p
+    bad |= alive & ~whole & ~collapse
     done[np.unique(owner[bad])] = False
     # assemble: each segment, then its outside corner's join arc (centre = the original vertex)
-    js = np.nonzero(outside)[0]
+    js = np.nonzero(join & alive)[0]
     jb = np.tan(theta[js] / 4.0)
     start = np.concatenate([new_s, oe[js]])
     end = np.concatenate([new_e, os_[nxt[js]]])
@@ -206,11 +254,11 @@ def offset_rings(seg: Segments, owner: np.ndarray, count: int, dist: np.ndarray,
     src = np.concatenate([seg.src, seg.src[js]])
     ring = np.concatenate([owner, owner[js]])
     key = np.concatenate([2 * np.arange(n), 2 * js + 1])
+    live = np.concatenate([alive, np.ones(len(js), dtype=bool)])
     order = np.argsort(key, kind="stable")
-    keep = done[ring[order]] & (np.hypot(*(end[order] - start[order]).T) > _TINY)
+    keep = live[order] & done[ring[order]] & (np.hypot(*(end[order] - start[order]).T) > _TINY)
     order = order[keep]
-    out = Segments(start[order], end[order], bulge[order], src[order])
-    return out, ring[order], done
+    return Segments(start[order], end[order], bulge[order], src[order]), ring[order], done
 
 
 def rings_valid(seg: Segments, owner: np.ndarray, count: int, chord: float

@@ -94,30 +94,44 @@ def _runs(gcode: str, h, table, mode: str) -> list[np.ndarray]:
     return [r.points for r in h.trace(gcode, table, mode=mode)]
 
 
+def _distance(points: np.ndarray, lines: list[np.ndarray]) -> np.ndarray:
+    """Distance (mm) of each point to the nearest of the polylines (an R-tree of their segments)."""
+    segs = np.vstack([np.stack([p[:-1], p[1:]], axis=1) for p in lines])
+    tree = shapely.STRtree(shapely.linestrings(segs))
+    _, dist = tree.query_nearest(shapely.points(points), return_distance=True, all_matches=False)
+    return dist
+
+
 def _two_way(runs: list[np.ndarray], rings: list[tuple[str, shapely.LinearRing]]) -> list[tuple[float, float]]:
     """Per reference ring: (max distance of its traced cut points from it, max distance of it from them)."""
     out = []
-    lines = [shapely.LineString(p) for p in runs]
     for _, ring in rings:
-        mine = [k for k, p in enumerate(runs)
-                if np.median(shapely.distance(shapely.points(p[::20]), ring)) < 0.05]
+        coords = np.asarray(ring.coords)
+        mine = [p for p in runs if np.median(_distance(p[::20], [coords])) < 0.05]
         assert mine, "a contour was not cut"
-        pts = np.vstack([runs[k] for k in mine])
-        there = float(shapely.distance(shapely.points(pts), ring).max())
-        dense = np.asarray(ring.segmentize(0.02).coords)
-        path = shapely.MultiLineString([lines[k] for k in mine])
-        back = float(shapely.distance(shapely.points(dense), path).max())
+        there = float(_distance(np.vstack(mine), [coords]).max())
+        back = float(_distance(np.asarray(ring.segmentize(0.02).coords), mine).max())
         out.append((there, back))
     return out
 
 
+@pytest.fixture(scope="module")
+def shapes(tmp_path_factory):
+    """The drawing (mm) and its reference offset rings, made once for the module."""
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    _drawing(doc)
+    path = tmp_path_factory.mktemp("kerf") / "shapes.dxf"
+    doc.saveas(path)
+    return path, _reference(path)
+
+
 @pytest.mark.parametrize("mode", ["knife", "laser", "plasma", "router"])
-def test_cut_path_is_the_exact_kerf_offset_both_ways(tmp_path, table, h, mode):
-    path = h.make_dxf(tmp_path / "shapes.dxf", _drawing)
+def test_cut_path_is_the_exact_kerf_offset_both_ways(shapes, table, h, mode):
+    path, rings = shapes
     prof = replace(table, cutter=replace(table.cutter, mode=mode, pierce_delay=0.1,
                                          pass_depth=0.5 if mode == "router" else table.cutter.pass_depth))
     res = plan_job(str(path), prof, CamOptions(kerf=KERF, lead="none"))
-    rings = _reference(path)
     assert sorted(r for r, _ in rings).count("hole") == 3
     figures = _two_way(_runs(res.gcode, h, prof, mode), rings)
     worst = max(max(f) for f in figures)
@@ -140,8 +154,8 @@ def _arcs(gcode: str, table) -> list[tuple[np.ndarray, float, np.ndarray, np.nda
     return out
 
 
-def test_outside_corners_are_one_arc_about_the_corner_inside_corners_sharp(tmp_path, table, h):
-    path = h.make_dxf(tmp_path / "shapes.dxf", _drawing)
+def test_outside_corners_are_one_arc_about_the_corner_inside_corners_sharp(shapes, table):
+    path, _ = shapes
     res = plan_job(str(path), table, CamOptions(kerf=KERF, lead="none"))
     arcs = _arcs(res.gcode, table)
     r = KERF / 2
@@ -155,7 +169,7 @@ def test_outside_corners_are_one_arc_about_the_corner_inside_corners_sharp(tmp_p
         about = [a for a in arcs if np.hypot(*(a[0] - v)) < 1e-3]
         assert 1 <= len(about) <= 2, (v, len(about))
         assert all(abs(a[1] - r) < 2e-4 for a in about)
-        turn = sum(abs(math.atan2(np.cross(a[2] - a[0], a[3] - a[0]), np.dot(a[2] - a[0], a[3] - a[0])))
+        turn = sum(abs(math.atan2(_cross2(a[2] - a[0], a[3] - a[0]), np.dot(a[2] - a[0], a[3] - a[0])))
                    for a in about)
         assert abs(turn - want) < 2e-3, (v, turn, want)
     # the hole's own corners and the star's inner corners are sharp: no arc about them, and the path
@@ -169,6 +183,10 @@ def test_outside_corners_are_one_arc_about_the_corner_inside_corners_sharp(tmp_p
                     ((192, 120), 8 - r)]:
         about = [a for a in arcs if np.hypot(*(a[0] - c)) < 1e-3 and abs(a[1] - want) < 2e-4]
         assert about, (c, want)
+
+
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
 
 
 def _turn(poly: list[tuple[float, float]], k: int) -> float:
@@ -187,16 +205,16 @@ def _g1_ends(gcode: str) -> list[tuple[float, float]]:
     return out
 
 
-def test_leads_and_tabs_leave_the_offset_only_where_they_should(tmp_path, table, h):
-    path = h.make_dxf(tmp_path / "shapes.dxf", _drawing)
+def test_leads_and_tabs_leave_the_offset_only_where_they_should(shapes, table, h):
+    path, rings = shapes
     lead, tabs, width = 2.0, 2, 3.0
     res = plan_job(str(path), table, CamOptions(kerf=KERF, lead="arc", lead_length=lead, tabs=tabs, tab_width=width))
-    rings = _reference(path)
     runs = _runs(res.gcode, h, table, "knife")
     for role, ring in rings:
-        mine = [p for p in runs if np.median(shapely.distance(shapely.points(p[::20]), ring)) < 0.05]
+        coords = np.asarray(ring.coords)
+        mine = [p for p in runs if np.median(_distance(p[::20], [coords])) < 0.05]
         pts = np.vstack(mine)
-        d = shapely.distance(shapely.points(pts), ring)
+        d = _distance(pts, [coords])
         off = pts[d > EXACT]
         # off the offset only on the lead-in/out: within the lead's reach of the one pierce point
         pierce = mine[0][0]
@@ -204,8 +222,40 @@ def test_leads_and_tabs_leave_the_offset_only_where_they_should(tmp_path, table,
         assert np.all(np.hypot(*(off - pierce).T) <= 2 * math.sqrt(2) * lead + 1e-6), (role, entry)
         # the offset uncovered only over the tabs (outer contours): their total width, to a sample step
         dense = np.asarray(ring.segmentize(0.01).coords)
-        gaps = shapely.distance(shapely.points(dense), shapely.MultiLineString([shapely.LineString(p) for p in mine]))
+        gaps = _distance(dense, mine)
         edge = np.hypot(*np.diff(dense, axis=0).T)
         uncovered = float(edge[(gaps[:-1] > EXACT) & (gaps[1:] > EXACT)].sum())
         want = tabs * width if role == "outer" else 0.0
         assert abs(uncovered - want) <= 0.05 * tabs + 0.02, (role, uncovered, want)
+
+
+def _hard(doc) -> None:
+    """Contours the exact construction hands to the GEOS buffer: a noisy outline (many segments shorter
+    than the offset, turning both ways), a slot narrower than the kerf, a hole that splits in two."""
+    msp = doc.modelspace()
+    a = np.linspace(0, 2 * np.pi, 3000, endpoint=False)
+    r = 20 + 0.05 * np.sin(a * 517) + 0.03 * np.cos(a * 1301)
+    msp.add_lwpolyline(np.column_stack([40 + r * np.cos(a), 40 + r * np.sin(a)]).round(4).tolist(), close=True)
+    msp.add_lwpolyline([(80, 10), (120, 10), (120, 50), (100.15, 50), (100.15, 30), (99.85, 30), (99.85, 50),
+                        (80, 50)], close=True)                                       # a 0.3 mm slot
+    msp.add_lwpolyline([(130, 10), (190, 10), (190, 50), (130, 50)], close=True)
+    msp.add_lwpolyline([(140, 20), (155, 20), (155, 29.85), (165, 29.85), (165, 20), (180, 20), (180, 40),
+                        (165, 40), (165, 30.15), (155, 30.15), (155, 40), (140, 40)], close=True)  # 0.3 mm neck
+
+
+def test_contours_beyond_the_exact_construction_stay_within_the_goal(tmp_path, table, h):
+    path = h.make_dxf(tmp_path / "hard.dxf", _hard)
+    res = plan_job(str(path), table, CamOptions(kerf=KERF, lead="none"))
+    doc = ezdxf.readfile(str(path))
+    polys = [shapely.Polygon(_outline(e)) for e in doc.modelspace()]
+    rings = []
+    for k, p in enumerate(polys):
+        hole = k == 3
+        grown = p.buffer(-KERF / 2 if hole else KERF / 2, quad_segs=256)
+        rings += [("hole" if hole else "outer", g.exterior) for g in shapely.get_parts(grown)]
+    assert len(rings) == 5                       # the neck closes: the hole is cut as two
+    assert any("splits into 2 pieces" in w for w in res.warnings)
+    figures = _two_way(_runs(res.gcode, h, table, "knife"), rings)
+    worst = max(max(f) for f in figures)
+    print(f"hard contours: two-way max {worst:.5f} mm")
+    assert worst <= GOAL, figures
