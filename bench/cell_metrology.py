@@ -16,12 +16,12 @@ log). Figures against the truth (``simulators/camera/truth_geometry``):
   development of the true surface after a rigid alignment, max deviation (goal 0.05 mm), and the cut
   outline against the developed true rim;
 * cut path: every point of the executed path (feed moves of the executed-block log; arcs sampled
-  with the program's centres) against the pattern outline offset by half the kerf, both ways (goal
+  with the program's centres, chords within 0.1 um) against the pattern outline offset by half the kerf, both ways (goal
   0.01 mm).
 Writes bench/results/cell_metrology.json.
 
 Run: .venv/bin/python bench/cell_metrology.py [--scenes cylinder,cone,saddle] [--views 24] [--kerf 0.4]
-     [--cam-tolerance 0.005] [--true-camera] [--keep DIR] [--out FILE.json]
+     [--cam-tolerance 0.01] [--true-camera] [--keep DIR] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -155,7 +155,9 @@ def executed_path(log: Path, program: Path, origin: tuple[float, float, float]) 
             c = np.array(b.center)
             sweep = arc_sweep(tuple(s), tuple(e), tuple(c), "G17", r["mode"] == "G2")
             r0 = s[:2] - c[:2]
-            n = max(2, int(np.ceil(abs(sweep) * np.linalg.norm(r0) / 0.2)) + 1)
+            rad = float(np.linalg.norm(r0))
+            step = 2 * np.arccos(max(-1.0, 1 - 1e-4 / rad)) if rad > 1e-4 else np.pi  # chords within 0.1 um
+            n = max(2, int(np.ceil(abs(sweep) * rad / 0.2)) + 1, int(np.ceil(abs(sweep) / step)) + 1)
             t = np.linspace(0, sweep, n)
             pts.append(c[:2] + np.column_stack([r0[0] * np.cos(t) - r0[1] * np.sin(t),
                                                  r0[0] * np.sin(t) + r0[1] * np.cos(t)]))
@@ -246,8 +248,8 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--kerf", type=float, default=0.4)
-    ap.add_argument("--cam-tolerance", type=float, default=0.005,
-                    help="cellctl cam --tolerance (its default 0.01 stacks the offset's chords and the arc fit: ~0.015 mm)")
+    ap.add_argument("--cam-tolerance", type=float, default=0.01,
+                    help="cellctl cam --tolerance (default: cam's own default, 0.01)")
     ap.add_argument("--true-camera", action="store_true", help="the simulator's camera instead of cellctl calibrate")
     ap.add_argument("--keep", type=Path, help="keep the work folders here")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "cell_metrology.json")

@@ -144,7 +144,10 @@ def _trimmed(is_arc: np.ndarray, os_: np.ndarray, oe: np.ndarray, new_s: np.ndar
 def merge_collinear(seg: Segments, owner: np.ndarray, tol: float = 1e-6) -> tuple[Segments, np.ndarray]:
     """Runs of lines that continue one another (the vertex between them within ``tol`` mm of the
     run's chord) as one line each, inside every ring (rings contiguous in ``owner``, not merged across
-    a ring's first vertex)."""
+    a ring's first vertex); segments shorter than ``tol`` mm left out (their ends are one point)."""
+    real = np.hypot(*(seg.end - seg.start).T) > tol      # a segment of no length has no direction
+    if not real.all():
+        seg, owner = seg.take(np.nonzero(real)[0]), owner[real]
     n = len(seg)
     if n < 2:
         return seg, owner

@@ -259,3 +259,22 @@ def test_contours_beyond_the_exact_construction_stay_within_the_goal(tmp_path, t
     worst = max(max(f) for f in figures)
     print(f"hard contours: two-way max {worst:.5f} mm")
     assert worst <= GOAL, figures
+
+
+def test_offset_areas_follow_steiner_and_the_inner_rectangle():
+    """Analytic: a convex polygon grown by d has area A + L d + pi d^2 (its corners become arcs that add
+    up to one circle); a rectangle shrunk by d is (w - 2d)(h - 2d). Arcs' areas exact (signed_area)."""
+    from cellctl.cam.offset import offset_rings
+    from cellctl.cam.segments import Segments, signed_area
+
+    tri = np.array(TRIANGLE, dtype=float)
+    rect = np.array(RECT, dtype=float)
+    d = 0.35
+    for poly, dist, want in [(tri, d, None), (rect, d, None), (rect, -d, (60 - 2 * d) * (40 - 2 * d))]:
+        seg = Segments(poly, np.roll(poly, -1, axis=0), np.zeros(len(poly)), np.zeros(len(poly), dtype=np.int64))
+        out, ring, done = offset_rings(seg, np.zeros(len(poly), dtype=np.int64), 1, np.array([dist]))   # counter-clockwise: + is outward
+        assert done[0]
+        shape = shapely.Polygon(poly)
+        if want is None:
+            want = shape.area + shape.length * d + math.pi * d * d
+        assert abs(signed_area(out) - want) < 1e-9, (signed_area(out), want)
