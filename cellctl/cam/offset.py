@@ -215,7 +215,7 @@ def offset_rings(seg: Segments, owner: np.ndarray, count: int, dist: np.ndarray,
     join = outside & ~mitred & ~smooth
     trim = ~smooth & ~join
     bad = collapse | (np.abs(theta) > np.pi - 1e-9)
-    reach = np.where(mitred, np.abs(d) * np.tan(np.minimum(half, 1.5)), 0.0) + _EPS
+    reach = np.where(mitred, np.abs(d) * np.tan(np.minimum(half, 1.5)), np.where(smooth, gap / 2, 0.0)) + _EPS
     reach_e, reach_s = reach.copy(), np.empty(n)
     reach_s[nxt] = reach
     new_s, new_e = os_.copy(), oe.copy()
