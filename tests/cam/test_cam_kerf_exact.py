@@ -278,3 +278,48 @@ def test_offset_areas_follow_steiner_and_the_inner_rectangle():
         if want is None:
             want = shape.area + shape.length * d + math.pi * d * d
         assert abs(signed_area(out) - want) < 1e-9, (signed_area(out), want)
+
+
+def test_random_contours_exact_where_accepted():
+    """Seeded random star-shaped contours with lines and arcs, grown and shrunk by 0.05-1.5 mm: where the
+    exact construction accepts a contour, it is within 1 um (Hausdorff) of GEOS's buffer of the contour
+    sampled at 0.1 um chords; where GEOS splits or loses the contour, the construction has declined it."""
+    from cellctl.cam.contours import Contour
+    from cellctl.cam.kerf import exact_offsets
+    from cellctl.cam.segments import Segments, flatten, signed_area
+
+    rng = np.random.default_rng(10)
+    contours, refs = [], []
+    while len(contours) < 240:
+        n = int(rng.integers(3, 30))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+        rad = rng.uniform(2.0, 10.0, n)
+        pts = np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+        bulge = np.where(rng.random(n) < 0.4, rng.uniform(-0.4, 0.4, n), 0.0)
+        seg = Segments(pts, np.roll(pts, -1, axis=0), bulge, np.zeros(n, dtype=np.int64))
+        fine = shapely.Polygon(flatten(seg, 1e-4))
+        if not fine.is_valid or signed_area(seg) <= 0:
+            continue
+        role = "outer" if len(contours) % 2 == 0 else "hole"
+        d = float(rng.choice([0.05, 0.2, 0.5, 1.5]))
+        contours.append(Contour(seg, signed_area(seg), shapely.Polygon(flatten(seg, 0.01)), role=role))
+        refs.append((fine.buffer(d if role == "outer" else -d, quad_segs=256), d))
+    accepted = 0
+    for radius in (0.05, 0.2, 0.5, 1.5):
+        pick = [k for k, (_, d) in enumerate(refs) if d == radius]
+        got = exact_offsets([contours[k] for k in pick], radius, 0.01)
+        for k, ex in zip(pick, got):
+            ref = refs[k][0]
+            if ref.geom_type != "Polygon" or ref.is_empty:
+                assert ex is None, (k, ref.geom_type)
+                continue
+            if ex is None:
+                continue
+            accepted += 1
+            mine = flatten(ex[0], 1e-4)
+            theirs = np.asarray(ref.exterior.coords)
+            mine_d = np.asarray(shapely.LineString(mine).segmentize(0.02).coords)
+            theirs_d = np.asarray(ref.exterior.segmentize(0.02).coords)
+            gap = max(_distance(mine_d, [theirs]).max(), _distance(theirs_d, [mine]).max())
+            assert gap < 1e-3, (k, radius, contours[k].role, gap)
+    assert accepted >= 160, accepted  # the construction, not the buffer, does most contours
