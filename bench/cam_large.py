@@ -4,7 +4,7 @@ Reports the wall time and peak memory (max RSS) of the whole ``cellctl cam`` pip
 ezdxf's bare ``readfile`` of the same file, each in its own child process, same run, median of
 ``--repeat`` runs. Target: pipeline <= 2x the bare read, peak < 1 GB. Writes bench/results/cam_large.json.
 
-    .venv/bin/python bench/cam_large.py [--entities 100000] [--repeat 3]
+    .venv/bin/python bench/cam_large.py [--entities 100000] [--repeat 3] [--kerf 0.3]
 """
 
 from __future__ import annotations
@@ -95,6 +95,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--entities", type=int, default=100_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--kerf", type=float, default=0.0, help="cellctl cam --kerf, mm (0: no offset, as before)")
     ap.add_argument("--estimate", action="store_true",
                     help="also time one run with the cut-time estimate (cellctl.motion planner simulation)")
     args = ap.parse_args()
@@ -122,16 +123,16 @@ def main() -> int:
             out = subprocess.run([sys.executable, "-c", BARE, str(dxf)], capture_output=True, text=True,
                                  check=True, cwd=ROOT).stdout.split()
             bare.append((float(out[0]), int(out[1]) / 1024.0))
-            full.append(pipeline(["--no-estimate"]))
+            full.append(pipeline(["--no-estimate", "--kerf", str(args.kerf)]))
         if args.estimate:
-            timed.append(pipeline([]))
+            timed.append(pipeline(["--kerf", str(args.kerf)]))
         rep = json.loads((t / "rep.json").read_text())
         size_mb = dxf.stat().st_size / 1e6
     bare_s = statistics.median(b[0] for b in bare)
     full_s = statistics.median(f[0] for f in full)
     peak = max(f[1] for f in full)
     result = {
-        "entities": count, "dxf_mb": round(size_mb, 2), "generate_s": round(gen_s, 2),
+        "entities": count, "kerf_mm": args.kerf, "dxf_mb": round(size_mb, 2), "generate_s": round(gen_s, 2),
         "bare_readfile_s_median": round(bare_s, 3), "bare_readfile_peak_mb": round(max(b[1] for b in bare), 1),
         "pipeline_s_median": round(full_s, 3), "pipeline_peak_mb": round(peak, 1),
         "ratio_pipeline_to_read": round(full_s / bare_s, 3),

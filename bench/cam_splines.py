@@ -7,7 +7,7 @@ side on a 1300 x 900 mm table. Times ``cellctl cam --no-estimate`` end to end in
 beside a bare ``ezdxf.readfile`` of the same file (same run, medians of ``--repeat``). Target: the
 pipeline under 5 s. Writes bench/results/cam_splines.json.
 
-    .venv/bin/python bench/cam_splines.py [--splines 1186] [--repeat 3] [--keep DIR]
+    .venv/bin/python bench/cam_splines.py [--splines 1186] [--repeat 3] [--kerf 0.3] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import sys, time
 t, c = time.perf_counter(), time.process_time()
 from cellctl.cli import main
 rc = main(["cam", sys.argv[1], "-o", sys.argv[2], "--machine", sys.argv[3], "--report", sys.argv[4],
-           "--place", "lower-left", "--tolerance", "0.01", "--no-estimate"])
+           "--place", "lower-left", "--tolerance", "0.01", "--no-estimate", *sys.argv[5:]])
 print(time.perf_counter() - t, time.process_time() - c, rc)
 """
 
@@ -84,6 +84,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--splines", type=int, default=1186)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--kerf", type=float, default=0.0, help="cellctl cam --kerf, mm (0: no offset, as before)")
     ap.add_argument("--keep", metavar="DIR", help="also keep the generated drawing here")
     args = ap.parse_args()
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -102,7 +103,7 @@ def main() -> int:
                                  check=True, cwd=ROOT).stdout.split()
             bare.append((float(out[0]), float(out[1])))
             res = subprocess.run([sys.executable, "-c", FULL, str(dxf), str(t / "out.nc"), str(prof),
-                                  str(t / "rep.json")], capture_output=True, text=True, cwd=ROOT)
+                                  str(t / "rep.json"), "--kerf", str(args.kerf)], capture_output=True, text=True, cwd=ROOT)
             if res.returncode != 0 or res.stdout.split()[-1] != "0":
                 raise SystemExit(f"cellctl cam failed: {res.stderr}")
             full.append((float(res.stdout.split()[-3]), float(res.stdout.split()[-2])))
@@ -111,7 +112,7 @@ def main() -> int:
     wall_b, wall_f = statistics.median(b[0] for b in bare), statistics.median(f[0] for f in full)
     cpu_b, cpu_f = statistics.median(b[1] for b in bare), statistics.median(f[1] for f in full)
     result = {
-        "splines": count, "dxf_mb": round(size_mb, 2), "tolerance_mm": 0.01,
+        "splines": count, "kerf_mm": args.kerf, "dxf_mb": round(size_mb, 2), "tolerance_mm": 0.01,
         "bare_readfile_s_median": round(wall_b, 3), "pipeline_s_median": round(wall_f, 3), "target_s": 5.0,
         "bare_readfile_cpu_s_median": round(cpu_b, 3), "pipeline_cpu_s_median": round(cpu_f, 3),
         "ratio_pipeline_to_read": round(wall_f / wall_b, 3),
