@@ -23,7 +23,8 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
     """Make JOB/ with job.toml, machine.toml, frames/ and frames.json (and camera.json when given).
 
     ``sim``: render the synthetic scene (``grab`` views; ``sim_options`` any of views, seed,
-    resolution [w, h], calib_views, dot_pitch, dot_radius). ``camera``: grab ``grab`` frames every
+    resolution [w, h], calib_views, dot_pitch, dot_radius; the dots by default the dense grid of
+    :func:`simulators.camera.simulator.dense_dot_grid` for the resolution, as ``cellctl sim camera``). ``camera``: grab ``grab`` frames every
     ``interval_s`` s, or on ``wait_key(k)`` (the CLI's Enter key). Nothing is left behind on failure.
     """
     from cellctl.profile import load_profile
@@ -72,7 +73,7 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
 
 def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[str, Any]:
     from simulators.camera.scenes import SCENES
-    from simulators.camera.simulator import SimSettings, simulate
+    from simulators.camera.simulator import SimSettings, dense_dot_grid, simulate
 
     if scene not in SCENES:
         raise ConfigError(f"--sim {scene}: no such scene (scenes: {', '.join(sorted(SCENES))})")
@@ -81,6 +82,11 @@ def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[s
         raise ConfigError(f"sim options: unknown {', '.join(sorted(unknown))}")
     base = SimSettings()                       # the simulator's own defaults, written into job.toml
     settings = {**{k: getattr(base, k) for k in SIM_KEYS}, "views": views, **opts}
+    # the projected grid a new user gets: the dense default for the camera's resolution, as
+    # `cellctl sim camera` projects it (SimSettings' 50 mm grid leaves the surface between the dots
+    # unmeasured); a given dot_pitch keeps its own radius unless dot_radius is given too
+    pitch, radius = dense_dot_grid(tuple(settings["resolution"]), opts.get("dot_pitch"))
+    settings["dot_pitch"], settings["dot_radius"] = pitch, opts.get("dot_radius", radius)
     sim = SimSettings(scene=scene, views=int(settings["views"]), seed=int(settings["seed"]),
                       resolution=tuple(settings["resolution"]), calib_views=int(settings["calib_views"]),
                       **{k: float(settings[k]) for k in ("dot_pitch", "dot_radius", "spurious")})

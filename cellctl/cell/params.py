@@ -68,7 +68,6 @@ def _specs() -> dict[str, list[ParamSpec]]:
             ParamSpec("curve_weight", "float", f["curve_weight"], 0.0, 1000.0),
             ParamSpec("max_iter", "int", f["max_iter"], 0, 10000, help="energy minimisation iterations"),
             ParamSpec("tolerance", "float", f["tolerance"], 0.0001, 10.0, unit="mm", help="outline simplification"),
-            ParamSpec("min_height", "float", f["min_height"], -1000.0, 1000.0, unit="mm"),
             ParamSpec("stretch_limit", "float", 0.0, 0.0, 99.0, unit="%",
                       help="material stretch limit, reported where exceeded (0: none)"),
         ],

@@ -54,8 +54,9 @@ def parse_percent(text: str) -> float:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("flatten", help="flatten a surface (mesh, points.ply or MODEL/) into a DXF cutting pattern")
-    p.add_argument("input", metavar="MESH_OR_MODEL", help="triangle mesh, points.ply, or a MODEL/ folder")
+    p = sub.add_parser("flatten", help="flatten a surface (mesh, points.ply, MODEL/ or SURFACE.json) into a DXF cutting pattern")
+    p.add_argument("input", metavar="MESH_OR_MODEL", help="triangle mesh, points.ply, a MODEL/ folder, or the "
+                   "SURFACE.json of `cellctl model --surface-out` (developed as fitted)")
     p.add_argument("-o", "--output", required=True, metavar="PATTERN.dxf", help="pattern DXF to write (mm)")
     p.add_argument("--grid", metavar="NxM", help="fit a B-spline surface and develop an NxM isoparametric grid "
                    "(default for point clouds: 40x40; meshes are flattened as they are without it)")
@@ -131,14 +132,23 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
     from cellctl.flatten.meshio import load_geometry
-    from cellctl.flatten.metrics import DEFINITIONS
-    from cellctl.flatten.pipeline import (MESH_OPTIONS, cuts_report, flatten_mesh, flatten_surface, flatten_with_darts,
-                                          stretch_report, summary)
+    from cellctl.flatten.pipeline import MESH_OPTIONS, flatten_mesh, flatten_surface
     from cellctl.flatten.solve import SolveOptions
     from cellctl.flatten.surface import MIN_POINT_VIEWS, MIN_POINTS, drop_few_view_points, drop_plate_points
 
-    loaded = load_geometry(args.input)
     opts = SolveOptions(max_iter=args.max_iter)
+    from cellctl.flatten.fitted import is_surface_file, load_surface
+
+    if is_surface_file(args.input):              # the surface model of `cellctl model --surface-out`
+        if getattr(args, "outline", None):
+            raise ConfigError(f"--outline: {args.input} is a fitted surface model; give the outline to `cellctl model`")
+        from cellctl.flatten.pipeline import develop_surface
+
+        fl = develop_surface(load_surface(args.input), parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID,
+                             args.angle_weight, opts, log_strain=args.distance_term == "log",
+                             curve_weight=args.curve_weight)
+        return _finish(args, fl, str(args.input), 0, 0)
+    loaded = load_geometry(args.input)
     name = str(loaded.path)
     points, dropped = loaded.vertices, 0
     few_views = 0
@@ -163,6 +173,15 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         opts = dataclasses.replace(MESH_OPTIONS, max_iter=args.max_iter)
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
                           log_strain=(args.distance_term or "log") == "log")
+    return _finish(args, fl, name, dropped, few_views)
+
+
+def _finish(args: argparse.Namespace, fl: "Flattening", name: str, dropped: int,
+            few_views: int) -> tuple["Flattening", dict[str, Any]]:
+    """The report dict of a flattening, and the darts for the stretch limit."""
+    from cellctl.flatten.metrics import DEFINITIONS
+    from cellctl.flatten.pipeline import cuts_report, flatten_with_darts, stretch_report, summary
+
     report = {
         "input": name,
         "kind": fl.kind,

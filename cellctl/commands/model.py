@@ -1,5 +1,6 @@
 """``cellctl model``: points.ply (or MODEL/) -> Delaunay surface mesh (smoothed), optionally a B-spline
-isoparametric grid mesh (fitted to the measured points, not the smoothed ones); written as PLY/OBJ/STL.
+isoparametric grid mesh and the surface model itself (SURFACE.json, which ``cellctl flatten`` develops),
+fitted to the measured points, not the smoothed ones; meshes written as PLY/OBJ/STL.
 Points on the base plate (z below ``--min-height`` mm in the base-plate frame), and reconstructed points
 seen in fewer than ``--min-views`` views (slivers of dots cut by the rim), are left out."""
 
@@ -26,12 +27,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="reconstructed points: leave out those seen in fewer than N views (default 5; 0 keeps all)")
     p.add_argument("--grid", metavar="NxM", help="also sample a fitted B-spline surface on an NxM grid")
     p.add_argument("--grid-out", metavar="GRID.obj", help="where to write the grid mesh (with --grid)")
+    p.add_argument("--surface-out", metavar="SURFACE.json",
+                   help="write the fitted surface model (B-spline and outline): `cellctl flatten SURFACE.json` develops it")
+    p.add_argument("--outline", metavar="OUTLINE.json",
+                   help="the part's outline in base-plate x, y (mm; as `cellctl flatten --outline`): the "
+                        "fitted surface is continued to it and it is the cut outline")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from cellctl.commands.flatten import parse_grid
-    from cellctl.flatten.bspline import drop_outliers, fit_bspline
+    from cellctl.flatten.fitted import model_surface
     from cellctl.flatten.meshio import load_geometry, write_mesh
     from cellctl.flatten.surface import (MIN_POINT_VIEWS, MIN_POINTS, delaunay_mesh, drop_few_view_points,
                                          drop_plate_points, smooth_mesh)
@@ -39,6 +45,11 @@ def run(args: argparse.Namespace) -> int:
 
     if bool(args.grid) != bool(args.grid_out):
         raise ConfigError("--grid and --grid-out go together")
+    if args.surface_out and not str(args.surface_out).lower().endswith(".json"):
+        raise ConfigError(f"--surface-out {args.surface_out}: expected a .json file")
+    from cellctl.commands.flatten import read_outline
+
+    outline = read_outline(args.outline) if args.outline else None
     loaded = load_geometry(args.input)
     if not loaded.is_points:
         raise ConfigError(f"{loaded.path}: already a mesh; `cellctl model` builds one from points")
@@ -57,14 +68,25 @@ def run(args: argparse.Namespace) -> int:
     info = {"points": int(len(loaded.vertices)), "few_view_points_dropped": few_views,
             "plate_points_dropped": dropped, "vertices": int(len(v)),
             "faces": int(len(f))}
-    grid_mesh = None
+    grid_mesh, model = None, None
+    if args.grid or args.surface_out or outline is not None:
+        model = model_surface(points, outline, str(loaded.path))     # as `cellctl flatten` fits it
+        surf = model.surface
+        info.update(fit_rms_mm=surf.rms, fit_max_residual_mm=surf.max_residual, n_coef=list(surf.coef.shape),
+                    outliers_dropped=model.info["outliers_dropped"],
+                    **{k: model.info[k] for k in ("outline_beyond_data_max_mm", "outline_beyond_data_mean_mm")
+                       if k in model.info})
     if args.grid:
-        surf = fit_bspline(drop_outliers(points)[0])      # as `cellctl flatten` fits it
         grid, _, _ = surf.sample_grid(*parse_grid(args.grid))
         grid_mesh = (grid.vertices, grid.faces())
-        info.update(grid=list(grid.shape), fit_rms_mm=surf.rms, fit_max_residual_mm=surf.max_residual)
+        info["grid"] = list(grid.shape)
     write_mesh(args.output, v, f)
     if grid_mesh is not None:
         write_mesh(args.grid_out, *grid_mesh)
+    if args.surface_out and model is not None:
+        from cellctl.flatten.fitted import surface_json
+        from cellctl.fsio import atomic_write_text
+
+        atomic_write_text(args.surface_out, surface_json(model))
     print(json.dumps(info))
     return 0

@@ -54,11 +54,29 @@ def _row_kron(bu: sp.csr_matrix, bv: sp.csr_matrix, kv: int) -> sp.csr_matrix:
 
 
 def _second_diff(n: int, order: int = 2) -> sp.csr_matrix:
-    """Difference operator of ``order`` (2 or 3) on ``n`` coefficients."""
+    """Difference operator of ``order`` (1, 2 or 3) on ``n`` coefficients."""
     if order == 3:
         return sp.diags([-np.ones(n - 3), 3 * np.ones(n - 3), -3 * np.ones(n - 3), np.ones(n - 3)], [0, 1, 2, 3],
                         shape=(n - 3, n)).tocsr()
+    if order == 1:
+        return sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n)).tocsr()
     return sp.diags([np.ones(n - 2), -2 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)).tocsr()
+
+
+def _penalty(ku: int, kv: int, order: int) -> sp.csr_matrix:
+    """Roughness penalty on the (ku, kv) coefficients. ``order`` 2: second differences along u and
+    along v (bending). ``order`` 3: every third difference, the mixed ones too, with the binomial
+    weights of the third-derivative norm (u^3, 3 u^2 v, 3 u v^2, v^3), so that where no data holds
+    the surface it continues as a quadratic (its curvature carried on; the pure u/v terms alone
+    would let a corner beyond the data follow any biquadratic)."""
+    iu, iv = sp.identity(ku), sp.identity(kv)
+    if order != 3:
+        du, dv = sp.kron(_second_diff(ku, order), iv), sp.kron(iu, _second_diff(kv, order))
+        return (du.T @ du + dv.T @ dv).tocsr()
+    terms = [(sp.kron(_second_diff(ku, 3), iv), 1.0), (sp.kron(iu, _second_diff(kv, 3)), 1.0),
+             (sp.kron(_second_diff(ku, 2), _second_diff(kv, 1)), 3.0),
+             (sp.kron(_second_diff(ku, 1), _second_diff(kv, 2)), 3.0)]
+    return sum((w * (d.T @ d) for d, w in terms), sp.csr_matrix((ku * kv, ku * kv))).tocsr()
 
 
 @dataclass(frozen=True)
@@ -107,17 +125,21 @@ class BSplineSurface:
 COEF_CANDIDATES = (4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
 
 
+def _system(tu: np.ndarray, tv: np.ndarray, u: np.ndarray, v: np.ndarray, ku: int, kv: int, smoothing: float,
+            order: int = 2) -> tuple[sp.csr_matrix, sp.csc_matrix]:
+    """Design matrix at the data and the penalised normal matrix of the fit."""
+    a = _row_kron(_design(tu, u), _design(tv, v), kv)
+    pen = _penalty(ku, kv, order) * (smoothing * len(u) / (ku * kv))
+    return a, (a.T @ a + pen).tocsc()
+
+
 def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int, kv: int,
          smoothing: float, extent: np.ndarray | None = None, order: int = 2) -> BSplineSurface:
     uu = u if extent is None else np.concatenate([u, extent[:, 0]])
     vv = v if extent is None else np.concatenate([v, extent[:, 1]])
     tu = _knots(float(uu.min()), float(uu.max()), ku)
     tv = _knots(float(vv.min()), float(vv.max()), kv)
-    a = _row_kron(_design(tu, u), _design(tv, v), kv)
-    du = sp.kron(_second_diff(ku, order), sp.identity(kv))
-    dv = sp.kron(sp.identity(ku), _second_diff(kv, order))
-    pen = (du.T @ du + dv.T @ dv) * (smoothing * len(h) / (ku * kv))
-    lhs = (a.T @ a + pen).tocsc()
+    a, lhs = _system(tu, tv, u, v, ku, kv, smoothing, order)
     try:
         c = spla.splu(lhs).solve(a.T @ h)
     except RuntimeError as err:
@@ -174,18 +196,34 @@ OUTLIER_SIGMAS = 5.0
 OUTLIER_FLOOR_MM = 0.02
 
 
+def loo_residuals(surf: BSplineSurface, points: np.ndarray, fitted: np.ndarray, smoothing: float = 1e-5) -> np.ndarray:
+    """|Leave-one-out residuals| (n,) mm of ``points`` (n, 3) against ``surf``: for the points the
+    surface was fitted to (``fitted`` mask) ``r / (1 - h_ii)`` with the fit's leverages ``h_ii`` (the
+    residual the point would have were it left out - at the edge of the data, where the surface
+    follows a single point, far larger than its plain residual), for the others the plain residual."""
+    uvh = surf.frame.to_plane(np.asarray(points, dtype=float))
+    res = surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2]
+    ku, kv = surf.coef.shape
+    a, lhs = _system(surf.tu, surf.tv, uvh[fitted, 0], uvh[fitted, 1], ku, kv, smoothing)
+    x = spla.splu(lhs).solve(a.T.toarray())                    # (K, n_fitted)
+    lev = np.asarray(a.multiply(x.T).sum(1)).ravel()
+    out = np.abs(res)
+    out[fitted] = np.abs(res[fitted]) / np.maximum(1.0 - lev, 1e-3)
+    return out
+
+
 def drop_outliers(points: np.ndarray, rounds: int = 2, max_fraction: float = 0.05) -> tuple[np.ndarray, int]:
     """Measured points (n, 3) mm without those off a fitted surface by more than
     :data:`OUTLIER_SIGMAS` robust standard deviations (1.4826 x the median absolute residual) and by
-    more than :data:`OUTLIER_FLOOR_MM`, fitted
-    again after each round (at most ``rounds``; never more than ``max_fraction`` of the points).
+    more than :data:`OUTLIER_FLOOR_MM`, in leave-one-out residuals (:func:`loo_residuals`: a wrong
+    point at the data's edge, which the surface would follow, counts as wrong), fitted again after
+    each round (at most ``rounds``; never more than ``max_fraction`` of the points).
     Returns (kept points, number dropped)."""
     p = np.asarray(points, dtype=float)
     keep = np.ones(len(p), bool)
     for _ in range(rounds):
         surf = fit_bspline(p[keep])
-        uvh = surf.frame.to_plane(p)
-        res = np.abs(surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2])
+        res = loo_residuals(surf, p, keep)
         out = res > max(OUTLIER_SIGMAS * 1.4826 * float(np.median(res[keep])), OUTLIER_FLOOR_MM)
         if not out.any() or out.sum() > max_fraction * len(p) or np.array_equal(~out, keep):
             break

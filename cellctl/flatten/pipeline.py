@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cellctl import progress
-from cellctl.flatten.bspline import drop_outliers, fit_bspline, fit_to_outline
+from cellctl.flatten.bspline import fit_bspline
 from cellctl.flatten.darts import propose_darts, seam_marks, split_to_limit
 from cellctl.flatten.develop import develop_grid
 from cellctl.flatten.energy import Energy, signed_areas
@@ -26,7 +26,6 @@ from cellctl.flatten.freeboundary import free_boundary_start
 from cellctl.flatten.grid import IsoGrid
 from cellctl.flatten.metrics import distortion_row
 from cellctl.flatten.solve import SolveOptions, SolveResult, grid_nested_dissection, minimise
-from cellctl.flatten.surface import delaunay_mesh
 from cellctl.flatten.topology import boundary_loops, check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
@@ -217,46 +216,45 @@ def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[i
                     curve_weight: float = DEFAULT_CURVE_WEIGHT, outline_xy: np.ndarray | None = None) -> Flattening:
     """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.
 
-    The B-spline is fitted to the points (or mesh vertices) themselves - its least squares is the
-    smoothing; the outline is the data's boundary (points: the Delaunay outline of the outer points)
-    mapped into the developed grid. ``outline_xy`` (k, 2) mm: the part's outline in base-plate x, y
-    (given by the operator); the surface is then continued from the outer points to it and it is the
-    cut outline.
+    Points: the surface model of :func:`cellctl.flatten.fitted.model_surface` (the one ``cellctl
+    model`` writes); a mesh: the B-spline fitted to its vertices, its boundary the outline.
+    ``outline_xy`` (k, 2) mm (points only): the part's outline in base-plate x, y (given by the
+    operator); the surface is then continued from the outer points to it and it is the cut outline.
     """
-    p = np.asarray(points, dtype=float)
-    outliers = 0
-    if faces is None:
-        p, outliers = drop_outliers(p)      # measured points off the surface (dots cut by the rim)
-        v, f, _ = delaunay_mesh(p)
-    else:
-        v, f = p, np.asarray(faces, dtype=np.int64)
-    boundary = check_disk(v, f, name)
-    reach: dict = {}
-    if outline_xy is None:
-        surf = fit_bspline(v)
-        uv_outline = surf.frame.to_plane(v[boundary])[:, :2]
-    else:
-        surf, uv_outline = fit_to_outline(v, outline_xy)
-        # how far the given outline lies beyond the measured points (there the surface is continued)
-        import shapely
+    from cellctl.flatten.fitted import ModelSurface, model_surface
 
-        data = shapely.Polygon(surf.frame.to_plane(v[boundary])[:, :2]).buffer(0)
-        gap = np.where(shapely.contains_xy(data, uv_outline[:, 0], uv_outline[:, 1]), 0.0,
-                       shapely.distance(shapely.points(uv_outline), data))
-        reach = {"outline_beyond_data_max_mm": float(gap.max()), "outline_beyond_data_mean_mm": float(gap.mean())}
+    p = np.asarray(points, dtype=float)
+    if faces is None:
+        model = model_surface(p, outline_xy, name)
+    else:
+        f = np.asarray(faces, dtype=np.int64)
+        boundary = check_disk(p, f, name)
+        surf = fit_bspline(p)
+        uv = surf.frame.to_plane(p[boundary])[:, :2]
+        model = ModelSurface(surf, uv, uv, {"rms_mm": surf.rms, "max_residual_mm": surf.max_residual,
+                                            "n_coef": list(surf.coef.shape), "data_vertices": int(len(p)),
+                                            "data_faces": int(len(f)), "outliers_dropped": 0})
+    return develop_surface(model, shape, angle_weight, options, log_strain=log_strain, curve_weight=curve_weight)
+
+
+def develop_surface(model, shape: tuple[int, int], angle_weight: float | None = None,  # type: ignore[no-untyped-def]
+                    options: SolveOptions = SolveOptions(), log_strain: bool = False,
+                    curve_weight: float = DEFAULT_CURVE_WEIGHT) -> Flattening:
+    """A surface model (:class:`cellctl.flatten.fitted.ModelSurface`) sampled on an N x M grid and
+    developed (:func:`flatten_grid`); its outline mapped through the developed grid is the pattern's."""
+    surf = model.surface
     grid, u, w = surf.sample_grid(*shape)
     fl = flatten_grid(grid, angle_weight, options, log_strain=log_strain, curve_weight=curve_weight)
     # the grid layout and fl.flat share one frame, so map the true boundary with fl.flat directly;
     # between the outer points the outline runs straight in the parameter plane, sampled at half a
     # grid cell so that its developed (curved) image is followed, not cut short by chords
-    uv = _densify(uv_outline, 0.5 * min(u[1] - u[0], w[1] - w[0]))
+    uv = _densify(model.outline_uv, 0.5 * min(u[1] - u[0], w[1] - w[0]))
     fl.outline = _map_uv(uv, u, w, fl.flat.reshape(shape[0], shape[1], 2))
     fl.surface = surf
     fl.outline_3d = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
-    fl.fit = {"rms_mm": surf.rms, "max_residual_mm": surf.max_residual, "n_coef": list(surf.coef.shape),
-              "data_vertices": int(len(v)), "data_faces": int(len(f)), "outliers_dropped": outliers, **reach}
-    fl.notes.append(("pattern outline = the data's boundary" if outline_xy is None else
-                     "pattern outline = the given part outline") + " mapped through the developed grid; "
+    fl.fit = dict(model.info)
+    fl.notes.append(("pattern outline = the given part outline" if model.outline_given else
+                     "pattern outline = the data's boundary") + " mapped through the developed grid; "
                     "distortion figures are over the whole grid rectangle")
     return fl
 

@@ -129,6 +129,35 @@ def program_ends(program: Path, origin, start=None) -> list[tuple[float, float, 
     return out
 
 
+def program_path(program: Path, origin, start=None, step: float = 0.05):  # type: ignore[no-untyped-def]
+    """Machine XY (n, 2) mm of every feed move of the program, arcs sampled every ``step`` mm of
+    their length from their centres (an arc reaches past its end points), lines by their ends."""
+    import math
+
+    import numpy as np
+
+    from cellctl.gcode import Interpreter, clean_line
+
+    it = Interpreter(position=tuple(start or origin), wcs={"G54": tuple(origin)})
+    pts = []
+    for n, raw in enumerate(program.read_text().splitlines(), 1):
+        line = clean_line(raw)
+        for b in it.execute(line, n) if line else []:
+            if b.kind == "line":
+                pts += [b.start[:2], b.end[:2]]
+            elif b.kind == "arc":
+                assert b.plane == "G17", "the pattern is cut in the XY plane"
+                (sx, sy), (ex, ey), (cx, cy) = b.start[:2], b.end[:2], b.center[:2]
+                a0, a1 = math.atan2(sy - cy, sx - cx), math.atan2(ey - cy, ex - cx)
+                sweep = (a1 - a0) % (2 * math.pi) if b.mode == "G3" else -((a0 - a1) % (2 * math.pi))
+                if abs(sweep) < 1e-9:
+                    sweep = 2 * math.pi if b.mode == "G3" else -2 * math.pi     # a full circle
+                r = math.hypot(sx - cx, sy - cy)
+                t = a0 + np.linspace(0.0, sweep, max(2, int(abs(sweep) * r / step) + 2))
+                pts += list(np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)]))
+    return np.asarray(pts, float)
+
+
 def kill_on_line(proc: subprocess.Popen, marker: str, timeout: float = 300) -> str:
     """SIGKILL ``proc`` as soon as a line of its stderr contains ``marker``; the lines read."""
     lines: list[str] = []

@@ -16,7 +16,7 @@ from cellctl.cell import open_job
 from cellctl.profile import load_profile
 
 from .reportcheck import check_report
-from .conftest import CELLCTL, TABLE, cellctl, executed_moves, grbl_sim, program_ends, states
+from .conftest import CELLCTL, TABLE, cellctl, executed_moves, grbl_sim, program_ends, program_path, states
 
 ORIGIN = load_profile(TABLE).work_origin
 
@@ -59,13 +59,18 @@ def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path,
         assert len(executed_moves(log)) == len(moves2)
         cellctl("run", job, "--cut", "--force", "cut", "--quiet")       # the operator asks for another sheet
         assert len(executed_moves(log)) == len(moves2) + len(want2)
-    # placed on the sheet: every move inside it, the margin kept
+    # placed on the sheet: the whole cut path (arcs sampled: they reach past their end points)
+    # keeps the 10 mm margin, and the kerf-offset outline touches the corner inside the lead's 2 mm
     cam = json.loads((job / "cam" / "cam.json").read_text())["placement"]
     x0, y0, x1, y1 = cam["sheet"]
-    xy = np.asarray(want2)[:, :2] - np.asarray(ORIGIN[:2])
-    assert xy[:, 0].min() >= x0 + 10 - 1e-6 - 0.5 - 2.0 and xy[:, 1].min() >= y0 + 10 - 1e-6 - 0.5 - 2.0
-    assert xy[:, 0].max() <= x1 and xy[:, 1].max() <= y1
-    assert xy[:, 0].min() <= x0 + 10 + 0.5 + 2.0 + 1e-6        # moved to the sheet's corner, not left where it was
+    j = open_job(job)
+    margin, lead = j.params("cam")["margin"], j.params("cam")["lead_length"]
+    assert (margin, lead) == (10.0, 2.0)
+    xy = program_path(job / "cam" / "pattern.nc", ORIGIN, start=moves[-1]) - np.asarray(ORIGIN[:2])
+    tol = 0.003                                                  # the program's 3-decimal coordinates
+    assert xy.min(0)[0] >= x0 + margin - tol and xy.min(0)[1] >= y0 + margin - tol
+    assert xy.max(0)[0] <= x1 - margin + tol and xy.max(0)[1] <= y1 - margin + tol
+    assert np.all(xy.min(0) <= np.array([x0, y0]) + margin + lead + tol)   # moved to the corner, not left where it was
     sections = check_report(job, executed=True)                  # `cellctl run` wrote the report
     text = sections["executed"]["text"]
     assert "executed-block log" in text

@@ -158,8 +158,76 @@ def test_from_reruns_downstream_and_force_just_the_stage(job: Path) -> None:
     assert started == ["flatten", "cam"]
     started.clear()
     j.run(until="cam", force=["model"], progress=lambda ev: started.append(ev.stage) if ev.message == "started" else None)
-    assert started == ["model"]                    # flatten reads the points, which did not change
+    assert started == ["model"]                    # flatten reads the model's surface, which came out the same
     assert all(s.state == "fresh" for s in j.status()[:-1])
+
+
+def surface_nodes(surface_json: Path, n_u: int, n_v: int) -> np.ndarray:
+    """The grid nodes (n_u * n_v, 3) mm of the model stage's surface.json, evaluated here with
+    scipy's BSpline from the file's knots and coefficients (not with cellctl's code)."""
+    from scipy.interpolate import BSpline
+
+    doc = json.loads(surface_json.read_text())
+    b, fr = doc["bspline"], doc["frame"]
+    tu, tv, coef = np.asarray(b["tu"]), np.asarray(b["tv"]), np.asarray(b["coef"])
+    u0, u1, v0, v1 = b["extent"] or (tu[0], tu[-1], tv[0], tv[-1])
+    u, v = np.linspace(u0, u1, n_u), np.linspace(v0, v1, n_v)
+    h = BSpline(tv, BSpline(tu, coef, 3)(u).T, 3)(v).T                   # (n_u, n_v)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    uvh = np.stack([uu, vv, h], -1).reshape(-1, 3)
+    return uvh @ np.asarray(fr["axes"]) + np.asarray(fr["origin"])
+
+
+def pattern_strain_pct(job: Path, surface_json: Path) -> float:
+    """Largest edge-length change (%) from the 3D grid of ``surface_json`` to the flatten stage's flat mesh."""
+    import trimesh
+
+    n_u, n_v = map(int, open_job(job).params("flatten")["grid"].split("x"))
+    flat = trimesh.load(job / "flatten" / "flat.obj", process=False)
+    v3, v2, f = surface_nodes(surface_json, n_u, n_v), np.asarray(flat.vertices), np.asarray(flat.faces)
+    e = np.unique(np.sort(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    e = e[e.max(1) < len(v3)]          # darts add copies of the nodes along their cuts after the grid's own
+    assert len(e) > 0.9 * 3 * n_u * n_v
+    l3 = np.linalg.norm(v3[e[:, 0]] - v3[e[:, 1]], axis=1)
+    l2 = np.linalg.norm(v2[e[:, 0], :2] - v2[e[:, 1], :2], axis=1)
+    return float((np.abs(l2 - l3) / l3).max() * 100)
+
+
+def outline_heights(surface_json: Path) -> np.ndarray:
+    """z (mm, base-plate frame) of the surface model's outline points, evaluated with scipy."""
+    from scipy.interpolate import BSpline
+
+    doc = json.loads(surface_json.read_text())
+    b, fr = doc["bspline"], doc["frame"]
+    uv = np.asarray(doc["outline_uv"])
+    cu = BSpline(np.asarray(b["tu"]), np.asarray(b["coef"]), 3)(uv[:, 0])          # (k, Kv)
+    h = np.array([BSpline(np.asarray(b["tv"]), c, 3)(v) for c, v in zip(cu, uv[:, 1])])
+    return (np.column_stack([uv, h]) @ np.asarray(fr["axes"]) + np.asarray(fr["origin"]))[:, 2]
+
+
+@pytest.mark.slow
+def test_a_model_parameter_reaches_the_pattern(job: Path, tmp_path: Path) -> None:
+    """flatten develops the model stage's surface: a model parameter makes flatten stale, and the
+    pattern that comes out is the development of the new surface (re-measured edge lengths)."""
+    j = open_job(job)
+    old_surface, old_pattern = tmp_path / "surface.json", (job / "flatten" / "pattern.dxf").read_bytes()
+    old_surface.write_bytes((job / "model" / "surface.json").read_bytes())
+    report = json.loads((job / "flatten" / "flatten.json").read_text())
+    assert pattern_strain_pct(job, old_surface) <= report["final"]["dist_max"] + 1e-6
+    # the saddle is 50..130 mm high: points below 80 mm leave the model, the surface ends there
+    j.set_param("model", "min_height", "80")
+    st = states(job)
+    assert (st["model"], st["flatten"], st["cam"]) == ("stale", "stale", "stale")
+    j.run(until="flatten")
+    new_surface = job / "model" / "surface.json"
+    assert new_surface.read_bytes() != old_surface.read_bytes()
+    assert (job / "flatten" / "pattern.dxf").read_bytes() != old_pattern
+    new_report = json.loads((job / "flatten" / "flatten.json").read_text())
+    assert pattern_strain_pct(job, new_surface) <= new_report["final"]["dist_max"] + 1e-6
+    assert pattern_strain_pct(job, old_surface) > 5.0             # not the old surface's development
+    # the new surface ends where the points do, at z = 80 mm; the old one reached down to the rim
+    assert outline_heights(old_surface).min() < 60.0
+    assert outline_heights(new_surface).min() >= 79.5
 
 
 def test_placement_turns_a_long_pattern_to_fit(tmp_path: Path) -> None:

@@ -1,7 +1,7 @@
 """cam: place the pattern on the sheet and plan the G-code for the job's machine.
 
-The pattern is moved so its lower-left corner sits ``margin`` + half the kerf + the lead length in
-from the sheet's front-left corner (turned 90 degrees when only that fits and ``rotate`` allows);
+The pattern's cut (layer CUT) is moved so its lower-left corner sits ``margin`` + half the kerf + the
+lead length in from the sheet's front-left corner (turned 90 degrees when only that fits and ``rotate`` allows);
 a pattern larger than the sheet, or a sheet that leaves the machine's travel, is refused with
 the sizes. The planned program's every move is then checked against the sheet.
 """
@@ -26,9 +26,15 @@ def sheet_rect(p: dict, profile) -> tuple[float, float, float, float]:  # type: 
     return (x0, y0, x0 + w, y0 + h)
 
 
+#: largest distance (mm) of the chords that stand for an arc in :func:`program_moves`
+ARC_CHORD_MM = 0.002
+
+
 def program_moves(text: str) -> list[np.ndarray]:
-    """Polylines (work XYZ, mm) of the program's feed moves, one per run of consecutive cuts."""
+    """Polylines (work XYZ, mm) of the program's feed moves, one per run of consecutive cuts; arcs
+    as chords within :data:`ARC_CHORD_MM` of the circle (an arc reaches past its end points)."""
     from cellctl.gcode import Interpreter, clean_line
+    from cellctl.gcode.arcs import arc_points
 
     interp = Interpreter(position=(0.0, 0.0, 0.0))
     runs: list[list] = []
@@ -41,7 +47,7 @@ def program_moves(text: str) -> list[np.ndarray]:
             if b.kind in ("line", "arc"):
                 if not cur:
                     cur.append(b.start)
-                cur.append(b.end)
+                cur.extend(arc_points(b, ARC_CHORD_MM, strict=True) if b.kind == "arc" else [b.end])
             elif b.kind == "rapid" and cur:
                 runs.append(cur)
                 cur = []
@@ -73,7 +79,9 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     p, job = ctx.params, ctx.job
     prof = load_profile(job.root / "machine.toml")
     src = job.artefact("flatten", "pattern")
-    ext = bbox.extents(ezdxf.readfile(src).modelspace())
+    msp = ezdxf.readfile(src).modelspace()
+    # placed by what is cut (layer CUT): the registration marks straddle the outline and are not cut
+    ext = bbox.extents(msp.query('*[layer=="CUT"]') or msp)
     if not ext.has_data:
         raise GeometryError(f"{src}: the pattern is empty")
     (bx0, by0, _), (bx1, by1, _) = ext.extmin, ext.extmax

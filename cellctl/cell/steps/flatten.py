@@ -1,4 +1,5 @@
-"""flatten: develop the measured surface into the cutting pattern (``cellctl flatten``): pattern.dxf,
+"""flatten: develop the model stage's fitted surface (model/surface.json) into the cutting pattern
+(``cellctl flatten SURFACE.json``): pattern.dxf,
 the Table-2 report (one row per iteration, streamed as progress), the distortion map, the flat mesh."""
 
 from __future__ import annotations
@@ -13,10 +14,10 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     extra = ["--stretch-limit", f"{p['stretch_limit']}%"] if p["stretch_limit"] > 0 else []
     if p["angle_weight"] > 0:                     # 0: the solver's automatic weight
         extra += ["--angle-weight", p["angle_weight"]]
-    call("flatten", ctx.job.artefact("reconstruct", "points").parent, "-o", ctx.output("pattern"),
+    call("flatten", ctx.job.artefact("model", "surface"), "-o", ctx.output("pattern"),
          "--report", ctx.output("report"), "--map", ctx.output("map"), "--flat-mesh", ctx.output("flat_mesh"),
          "--grid", p["grid"], "--curve-weight", p["curve_weight"],
-         "--max-iter", p["max_iter"], "--tolerance", p["tolerance"], "--min-height", p["min_height"], *extra)
+         "--max-iter", p["max_iter"], "--tolerance", p["tolerance"], *extra)
     rep = json.loads(ctx.output("report").read_text())
     fin = rep["final"]
     fig = {"iterations": len(rep["iterations"]) - 1, "size_mm": [round(v, 2) for v in rep["size_mm"]],

@@ -1,5 +1,6 @@
-"""model: the measured points to a Delaunay surface mesh (smoothed) and a B-spline isoparametric
-grid (``cellctl model``), plus a picture of the point cloud and the mesh for the report."""
+"""model: the measured points to a Delaunay surface mesh (smoothed), the fitted B-spline surface
+model (surface.json, which flatten develops) and its isoparametric grid (``cellctl model``), plus a
+picture of the point cloud and the mesh for the report."""
 
 from __future__ import annotations
 
@@ -20,9 +21,10 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
         call("model", ctx.job.artefact("reconstruct", "points"), "-o", ctx.output("mesh"),
              "--smooth", p["smooth"], "--smooth-iterations", p["smooth_iterations"],
              "--max-edge-factor", p["max_edge_factor"], "--min-height", p["min_height"],
-             "--grid", p["grid"], "--grid-out", ctx.output("grid"))
+             "--grid", p["grid"], "--grid-out", ctx.output("grid"), "--surface-out", ctx.output("surface"))
     info = json.loads(buf.getvalue().strip().splitlines()[-1])
     ctx.output("report").write_text(json.dumps(info, indent=1) + "\n")
     ctx.progress(0.8, "drawing the model")
     model_picture(ctx.job.artefact("reconstruct", "points"), ctx.output("mesh"), ctx.output("picture"))
-    return {k: info[k] for k in ("points", "vertices", "faces", "fit_rms_mm", "fit_max_residual_mm") if k in info}
+    return {k: info[k] for k in ("points", "vertices", "faces", "fit_rms_mm", "fit_max_residual_mm", "n_coef",
+                                 "outliers_dropped") if k in info}
