@@ -2,14 +2,16 @@
 
 Per scene: ``cellctl sim camera`` (default capture: 24 views, the default dense dot grid) ->
 ``cellctl calibrate`` on the capture's ChArUco frames (or the true camera with --true-camera) ->
-``cellctl reconstruct`` -> ``cellctl model`` (Delaunay mesh + the B-spline grid) -> ``cellctl flatten``
-(twice: the pattern of the measured region alone, and with the part's outline given by the operator,
-``--outline``) -> ``cellctl cam --kerf K`` -> ``cellctl stream`` to the GRBL simulator (its executed-block
+``cellctl reconstruct`` -> ``cellctl model`` (Delaunay mesh, the B-spline grid, the surface model
+SURFACE.json; twice: of the measured region alone, and continued to the part's outline given by the
+operator, ``--outline``) -> ``cellctl flatten SURFACE.json`` (each) -> ``cellctl cam --kerf K`` -> ``cellctl stream`` to the GRBL simulator (its executed-block
 log). Figures against the truth (``simulators/camera/truth_geometry``):
 
 * surface: distance of the model surface (the fitted B-spline, sampled every 1 mm inside the measured
   region = the outline of the reconstructed dots) to the true surface, max and RMS (goal 0.05 mm);
   also the reconstructed dots' own distance and the 40x40 grid's facets (``cellctl model --grid``);
+* surface continued to the outline: the same distance over the whole part, and in the band between
+  the outer dots and the outline alone (extrapolated);
 * reach: how far the pattern's outline stays inside the part's true outline (distance in x, y from the
   rim to the outline, max / mean, and the area covered), without and with the operator's outline;
 * development (cylinder, cone): the flattened grid nodes inside the outline against the exact
@@ -47,7 +49,7 @@ from cellctl.fsio import atomic_write_text  # noqa: E402
 from cellctl.flatten.bspline import sample_inside  # noqa: E402
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
 from cellctl.flatten.pipeline import flatten_surface  # noqa: E402
-from cellctl.flatten.surface import MIN_POINT_VIEWS, drop_few_view_points, drop_plate_points  # noqa: E402
+from cellctl.flatten.surface import drop_few_view_points, drop_plate_points  # noqa: E402
 from simulators.camera.scenes import make_scene  # noqa: E402
 from simulators.camera.truth_geometry import develop, outline, rigid_align, surface_distance  # noqa: E402
 
@@ -87,6 +89,18 @@ def surface_figures(scene, fl, points: np.ndarray, grid_obj: Path) -> dict:
             "model_samples": int(len(d)), "dots_max_mm": float(np.abs(dp).max()),
             "dots_rms_mm": float(np.sqrt(np.mean(dp ** 2))), "dots": int(len(points)),
             "grid_40x40_facets_max_mm": float(np.abs(dg).max()), "bspline_coef": list(fl.surface.coef.shape)}
+
+
+def outline_surface_figures(scene, fl, fl_measured) -> dict:
+    """The surface continued to the part's outline: distance to the true surface over the whole
+    outline (1 mm samples) and in the band beyond the measured region alone."""
+    samples = sample_inside(fl.surface, fl.surface.frame.to_plane(fl.outline_3d)[:, :2], 1.0)
+    d = surface_distance(scene, samples)
+    region = shapely.Polygon(fl_measured.outline_3d[:, :2]).buffer(0)
+    band = ~shapely.contains_xy(region, samples[:, 0], samples[:, 1])
+    return {"max_mm": float(np.abs(d).max()), "rms_mm": float(np.sqrt(np.mean(d ** 2))),
+            "band_max_mm": float(np.abs(d[band]).max()) if band.any() else 0.0,
+            "inside_max_mm": float(np.abs(d[~band]).max()), "bspline_coef": list(fl.surface.coef.shape)}
 
 
 def reach_figures(scene, fl) -> dict:
@@ -212,17 +226,21 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
     cellctl("reconstruct", str(frames), "--camera", str(cam), "-o", str(model), "--jobs", str(args.jobs))
     times["reconstruct_s"] = time.perf_counter() - t0
     recon = json.loads((model / "report.json").read_text())
-    cellctl("model", str(model), "-o", str(work / "surface.ply"), "--grid", f"{GRID[0]}x{GRID[1]}",
-            "--grid-out", str(work / "grid.obj"))
     rim = outline(scene, 400)
     atomic_write_text(work / "outline.json", json.dumps({"outline": rim.round(4).tolist()}))
-    cellctl("flatten", str(model), "-o", str(work / "pattern_measured.dxf"), "--report", str(work / "flatten_measured.json"))
-    cellctl("flatten", str(model), "-o", str(work / "pattern.dxf"), "--report", str(work / "flatten.json"),
-            "--outline", str(work / "outline.json"))
+    # as the job does: `cellctl model` writes the surface model, `cellctl flatten` develops it
+    cellctl("model", str(model), "-o", str(work / "surface.ply"), "--grid", f"{GRID[0]}x{GRID[1]}",
+            "--grid-out", str(work / "grid.obj"), "--surface-out", str(work / "surface_measured.json"))
+    cellctl("model", str(model), "-o", str(work / "surface.ply"), "--outline", str(work / "outline.json"),
+            "--surface-out", str(work / "surface_outline.json"))
+    cellctl("flatten", str(work / "surface_measured.json"), "-o", str(work / "pattern_measured.dxf"),
+            "--report", str(work / "flatten_measured.json"))
+    cellctl("flatten", str(work / "surface_outline.json"), "-o", str(work / "pattern.dxf"),
+            "--report", str(work / "flatten.json"))
     # the same flattenings in memory, for the figures (the CLI's path: plate dots dropped, points ->
     # B-spline -> 40x40 grid)
     loaded = load_geometry(str(model))
-    pts, _ = drop_few_view_points(str(loaded.path), loaded.vertices, MIN_POINT_VIEWS)
+    pts, _ = drop_few_view_points(str(loaded.path), loaded.vertices)
     pts, _ = drop_plate_points(pts, 0.5)
     fl_measured = flatten_surface(pts, None, GRID)
     fl = flatten_surface(pts, None, GRID, outline_xy=rim)
@@ -230,6 +248,7 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
            "reconstruction": {"points": recon["truth"]["matched"], "error_mean_mm": recon["truth"]["error_mm"]["mean_3d"],
                               "error_max_mm": recon["truth"]["error_mm"]["max_3d"]},
            "surface": surface_figures(scene, fl_measured, pts, work / "grid.obj"),
+           "surface_with_outline": outline_surface_figures(scene, fl, fl_measured),
            "reach_measured": reach_figures(scene, fl_measured), "reach_with_outline": reach_figures(scene, fl),
            "times": times}
     if scene.developable:
@@ -265,6 +284,9 @@ def main() -> int:
         print(f"{name}: dots {s['dots']} (max {s['dots_max_mm']:.4f} mm off the true surface); model surface max "
               f"{s['model_max_mm']:.4f} rms {s['model_rms_mm']:.4f} mm (B-spline {s['bspline_coef']}; 40x40 grid facets "
               f"{s['grid_40x40_facets_max_mm']:.3f} mm)", flush=True)
+        so = row["surface_with_outline"]
+        print(f"  surface continued to the outline: max {so['max_mm']:.4f} rms {so['rms_mm']:.4f} mm (beyond the dots "
+              f"{so['band_max_mm']:.4f}, inside {so['inside_max_mm']:.4f}; B-spline {so['bspline_coef']})", flush=True)
         print(f"  reach: measured only - rim gap max {rm['rim_gap_max_mm']:.2f} mean {rm['rim_gap_mean_mm']:.2f} mm, "
               f"{rm['area_covered_pct']:.2f} % of the part; with the outline - gap max {ro['rim_gap_max_mm']:.3f} mm, "
               f"{ro['area_covered_pct']:.2f} %", flush=True)

@@ -83,7 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="point clouds: drop points below this z (base-plate frame, mm) as plate dots (0.5)")
     p.add_argument("--keep-plate", action="store_true", help="point clouds: keep the points on the plate")
     p.add_argument("--min-views", type=int, default=None, metavar="N",
-                   help="reconstructed points: leave out those seen in fewer than N views (default 5; 0 keeps all)")
+                   help="reconstructed points: leave out those seen in fewer than N views (default: half the views of the best-seen point, at least 5; 0 keeps all)")
     p.add_argument("--outline", metavar="OUTLINE.json",
                    help="point clouds: the part's outline in base-plate x, y (mm; JSON [[x, y], ...] or "
                         "{\"outline\": [...]}, or CSV x,y lines); the surface is continued to it and it is the cut outline")
@@ -134,7 +134,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.pipeline import MESH_OPTIONS, flatten_mesh, flatten_surface
     from cellctl.flatten.solve import SolveOptions
-    from cellctl.flatten.surface import MIN_POINT_VIEWS, MIN_POINTS, drop_few_view_points, drop_plate_points
+    from cellctl.flatten.surface import MIN_POINTS, drop_few_view_points, drop_plate_points
 
     opts = SolveOptions(max_iter=args.max_iter)
     from cellctl.flatten.fitted import is_surface_file, load_surface
@@ -153,8 +153,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     points, dropped = loaded.vertices, 0
     few_views = 0
     if loaded.is_points:
-        points, few_views = drop_few_view_points(str(loaded.path), points, MIN_POINT_VIEWS if args.min_views is None
-                                                 else args.min_views)
+        points, few_views = drop_few_view_points(str(loaded.path), points, args.min_views)
     if loaded.is_points and not args.keep_plate:
         points, dropped = drop_plate_points(points, args.min_height)
         if dropped and len(points) < MIN_POINTS:

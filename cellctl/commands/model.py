@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="drop points below this z (base-plate frame, mm) as plate dots (0.5)")
     p.add_argument("--keep-plate", action="store_true", help="keep the points on the plate")
     p.add_argument("--min-views", type=int, default=None, metavar="N",
-                   help="reconstructed points: leave out those seen in fewer than N views (default 5; 0 keeps all)")
+                   help="reconstructed points: leave out those seen in fewer than N views (default: half the views of the best-seen point, at least 5; 0 keeps all)")
     p.add_argument("--grid", metavar="NxM", help="also sample a fitted B-spline surface on an NxM grid")
     p.add_argument("--grid-out", metavar="GRID.obj", help="where to write the grid mesh (with --grid)")
     p.add_argument("--surface-out", metavar="SURFACE.json",
@@ -39,8 +39,8 @@ def run(args: argparse.Namespace) -> int:
     from cellctl.commands.flatten import parse_grid
     from cellctl.flatten.fitted import model_surface
     from cellctl.flatten.meshio import load_geometry, write_mesh
-    from cellctl.flatten.surface import (MIN_POINT_VIEWS, MIN_POINTS, delaunay_mesh, drop_few_view_points,
-                                         drop_plate_points, smooth_mesh)
+    from cellctl.flatten.surface import (MIN_POINTS, delaunay_mesh, drop_few_view_points, drop_plate_points,
+                                         smooth_mesh)
     from cellctl.flatten.topology import check_disk
 
     if bool(args.grid) != bool(args.grid_out):
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     if not loaded.is_points:
         raise ConfigError(f"{loaded.path}: already a mesh; `cellctl model` builds one from points")
     points, few_views = drop_few_view_points(str(loaded.path), loaded.vertices,
-                                             MIN_POINT_VIEWS if args.min_views is None else args.min_views)
+                                             args.min_views)
     dropped = 0
     if not args.keep_plate:
         points, dropped = drop_plate_points(points, args.min_height)

@@ -196,34 +196,18 @@ OUTLIER_SIGMAS = 5.0
 OUTLIER_FLOOR_MM = 0.02
 
 
-def loo_residuals(surf: BSplineSurface, points: np.ndarray, fitted: np.ndarray, smoothing: float = 1e-5) -> np.ndarray:
-    """|Leave-one-out residuals| (n,) mm of ``points`` (n, 3) against ``surf``: for the points the
-    surface was fitted to (``fitted`` mask) ``r / (1 - h_ii)`` with the fit's leverages ``h_ii`` (the
-    residual the point would have were it left out - at the edge of the data, where the surface
-    follows a single point, far larger than its plain residual), for the others the plain residual."""
-    uvh = surf.frame.to_plane(np.asarray(points, dtype=float))
-    res = surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2]
-    ku, kv = surf.coef.shape
-    a, lhs = _system(surf.tu, surf.tv, uvh[fitted, 0], uvh[fitted, 1], ku, kv, smoothing)
-    x = spla.splu(lhs).solve(a.T.toarray())                    # (K, n_fitted)
-    lev = np.asarray(a.multiply(x.T).sum(1)).ravel()
-    out = np.abs(res)
-    out[fitted] = np.abs(res[fitted]) / np.maximum(1.0 - lev, 1e-3)
-    return out
-
-
 def drop_outliers(points: np.ndarray, rounds: int = 2, max_fraction: float = 0.05) -> tuple[np.ndarray, int]:
     """Measured points (n, 3) mm without those off a fitted surface by more than
     :data:`OUTLIER_SIGMAS` robust standard deviations (1.4826 x the median absolute residual) and by
-    more than :data:`OUTLIER_FLOOR_MM`, in leave-one-out residuals (:func:`loo_residuals`: a wrong
-    point at the data's edge, which the surface would follow, counts as wrong), fitted again after
-    each round (at most ``rounds``; never more than ``max_fraction`` of the points).
+    more than :data:`OUTLIER_FLOOR_MM`, fitted
+    again after each round (at most ``rounds``; never more than ``max_fraction`` of the points).
     Returns (kept points, number dropped)."""
     p = np.asarray(points, dtype=float)
     keep = np.ones(len(p), bool)
     for _ in range(rounds):
         surf = fit_bspline(p[keep])
-        res = loo_residuals(surf, p, keep)
+        uvh = surf.frame.to_plane(p)
+        res = np.abs(surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2])
         out = res > max(OUTLIER_SIGMAS * 1.4826 * float(np.median(res[keep])), OUTLIER_FLOOR_MM)
         if not out.any() or out.sum() > max_fraction * len(p) or np.array_equal(~out, keep):
             break
@@ -257,18 +241,55 @@ def lift_outline(surf: BSplineSurface, xy: np.ndarray, iterations: int = 8) -> n
     return uv
 
 
+#: control-point counts and penalty weights tried for the surface continued to an outline
+EXTEND_COEF = (8, 10, 12, 16, 20, 25, 30)
+EXTEND_SMOOTHING = (1e-6, 1e-5)
+
+
 def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
                    n_coef: tuple[int, int] | None = None) -> tuple[BSplineSurface, np.ndarray]:
     """A surface fitted to ``points`` (n, 3) mm that reaches the part's outline ``outline_xy`` (k, 2) mm
     (base-plate x, y): fitted once (control points by cross-validation), the outline lifted onto it,
-    fitted again with knots over the data and the outline and a third-difference penalty, so that
-    between the outer points and the outline (a few mm on a dense grid) the surface continues with
-    its curvature; the outline lifted again. Returns (surface, outline parameter points (k, 2) mm)."""
+    fitted again with knots over the data and the outline and a penalty on every third derivative,
+    so that between the outer points and the outline the surface continues with its curvature; the
+    outline lifted again. Control-point count and penalty weight (unless ``n_coef`` is given) are
+    chosen by how well they extrapolate: fitted without the outer band of points as wide as the
+    outline lies beyond the data (``g``, its 90th percentile), the continued surface is scored on
+    that band (largest residual); fewer control points carry the curvature further, more follow
+    the data closer. Returns (surface, outline parameter points (k, 2) mm)."""
+    import shapely
+
     first = fit_bspline(points, n_coef=n_coef)
     uv = lift_outline(first, outline_xy)
     uvh = first.frame.to_plane(np.asarray(points, dtype=float))
-    ku, kv = n_coef or first.coef.shape
-    surf = _fit(first.frame, uvh[:, 0], uvh[:, 1], uvh[:, 2], ku, kv, 1e-5, extent=uv, order=3)
+    u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
+    if n_coef is not None:
+        choices = [(n_coef, 1e-5)]
+    else:
+        k0 = first.coef.shape[0]
+        choices = [((k, k), sm) for k in sorted({*EXTEND_COEF, k0}) if k <= k0 for sm in EXTEND_SMOOTHING]
+    best = choices[0] if n_coef is not None else (first.coef.shape, 1e-5)   # when the band cannot be scored
+    if len(choices) > 1:
+        ring = shapely.LinearRing(uv)
+        to_outline = shapely.distance(shapely.points(u, v), ring)
+        hull = shapely.MultiPoint(np.column_stack([u, v])).convex_hull
+        gap = np.where(shapely.contains_xy(hull, uv[:, 0], uv[:, 1]), 0.0,
+                       shapely.distance(shapely.points(uv), hull))
+        g = max(float(np.percentile(gap, 90)), 1.0)
+        band = to_outline < 2.0 * g
+        inner = ~band
+        if band.sum() >= 16 and inner.sum() >= 64:
+            scores = []
+            for (ku, kv), sm in choices:
+                try:
+                    s = _fit(first.frame, u[inner], v[inner], h[inner], ku, kv, sm, extent=uv, order=3)
+                except GeometryError:
+                    scores.append(np.inf)
+                    continue
+                scores.append(float(np.abs(s.height(u[band], v[band]) - h[band]).max()))
+            best = choices[int(np.argmin(scores))]
+    (ku, kv), sm = best
+    surf = _fit(first.frame, u, v, h, ku, kv, sm, extent=uv, order=3)
     return surf, lift_outline(surf, outline_xy)
 
 

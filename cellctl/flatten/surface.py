@@ -170,15 +170,28 @@ def smooth_mesh(vertices: np.ndarray, faces: np.ndarray, method: str = "taubin",
 #: grid the only such points are slivers of dots cut by the part's rim, seen at grazing angles,
 #: which measure a point up to 0.3 mm off the surface (and dots few views agree on)
 MIN_POINT_VIEWS = 5
+#: ... and by default a dot seen in fewer than this fraction of the views of the best-seen dot (about
+#: the capture's view count): the dots along the rim that only a few oblique views see come out up to
+#: 0.07-0.11 mm inside the surface (24 views of the synthetic cylinder), those seen in half the views
+#: within 0.03 mm, so the model's surface keeps within 0.05 mm of the part
+FEW_VIEW_FRACTION = 0.5
 
 
-def drop_few_view_points(path: str, points: np.ndarray, min_views: int) -> tuple[np.ndarray, int]:
+def few_view_limit(n_views: np.ndarray) -> int:
+    """The default fewest views (see :data:`FEW_VIEW_FRACTION`) for a cloud whose points were seen in
+    ``n_views`` views each."""
+    top = int(np.max(n_views)) if len(n_views) else 0
+    return max(MIN_POINT_VIEWS, int(np.ceil(FEW_VIEW_FRACTION * top)))
+
+
+def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = None) -> tuple[np.ndarray, int]:
     """``points`` (n, 3) mm read from ``path`` without those its ``n_views`` property (a reconstruction's
-    points.ply) counts below ``min_views``; unchanged when the file has no such property."""
+    points.ply) counts below ``min_views`` (None: :func:`few_view_limit`; 0 keeps all); unchanged when
+    the file has no such property."""
     from pathlib import Path
 
     p = Path(path)
-    if min_views <= 0 or p.suffix.lower() != ".ply":
+    if (min_views is not None and min_views <= 0) or p.suffix.lower() != ".ply":
         return points, 0
     try:
         with open(p, encoding="utf-8") as fh:
@@ -194,5 +207,5 @@ def drop_few_view_points(path: str, points: np.ndarray, min_views: int) -> tuple
     views = cols["n_views"]
     if len(views) != len(points):
         return points, 0
-    keep = views >= min_views
+    keep = views >= (few_view_limit(views) if min_views is None else min_views)
     return np.asarray(points)[keep], int((~keep).sum())

@@ -19,7 +19,7 @@ import shapely
 from cellctl.cli import main
 from cellctl.flatten.bspline import fit_to_outline, sample_inside
 from cellctl.flatten.pipeline import flatten_surface
-from cellctl.flatten.surface import MIN_POINT_VIEWS, drop_few_view_points, drop_plate_points
+from cellctl.flatten.surface import drop_few_view_points, drop_plate_points
 from cellctl.photogrammetry.camera_model import CameraModel, save_camera
 from cellctl.photogrammetry.report import read_ply_points
 from simulators.camera.scenes import make_scene
@@ -46,7 +46,7 @@ def cylinder_points(tmp_path_factory) -> np.ndarray:
     assert report["truth"]["matched"] >= 0.9 * len([k for k in truth["dot_on"] if k == "surface"])
     assert report["truth"]["error_mm"]["max_3d"] < 0.1
     ply = root / "model" / "points.ply"
-    pts, _ = drop_few_view_points(str(ply), read_ply_points(ply)[0], MIN_POINT_VIEWS)   # as cellctl flatten does
+    pts, _ = drop_few_view_points(str(ply), read_ply_points(ply)[0])   # as cellctl flatten does
     return drop_plate_points(pts, 0.5)[0]
 
 
