@@ -19,13 +19,15 @@ SIM_KEYS = ("views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radi
 def create_job(path: Path, *, frames: Path | None = None, camera: str | None = None, sim: str | None = None,
                machine: Path | None = None, camera_cal: Path | None = None, grab: int = 24,
                interval_s: float | None = None, sim_options: dict[str, Any] | None = None,
-               wait_key: Callable[[int], bool] | None = None) -> CellJob:
+               wait_key: Callable[[int], bool] | None = None, outline: Path | None = None) -> CellJob:
     """Make JOB/ with job.toml, machine.toml, frames/ and frames.json (and camera.json when given).
 
     ``sim``: render the synthetic scene (``grab`` views; ``sim_options`` any of views, seed,
     resolution [w, h], calib_views, dot_pitch, dot_radius; the dots by default the dense grid of
     :func:`simulators.camera.simulator.dense_dot_grid` for the resolution, as ``cellctl sim camera``). ``camera``: grab ``grab`` frames every
-    ``interval_s`` s, or on ``wait_key(k)`` (the CLI's Enter key). Nothing is left behind on failure.
+    ``interval_s`` s, or on ``wait_key(k)`` (the CLI's Enter key). ``outline``: the part's outline
+    (JSON or CSV, as ``cellctl model --outline``), copied to JOB/outline.json as JSON. Nothing is
+    left behind on failure.
     """
     from cellctl.profile import load_profile
 
@@ -36,6 +38,11 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
     profile = load_profile(machine)  # refuse a bad profile before anything is written
     if camera_cal is not None and not Path(camera_cal).is_file():
         raise ConfigError(f"{camera_cal}: camera calibration not found")
+    part = None
+    if outline is not None:
+        from cellctl.commands.flatten import read_outline
+
+        part = read_outline(str(outline)).tolist()       # refused in one line before anything is written
     existed = root.exists()
     try:
         root.mkdir(parents=True, exist_ok=True)
@@ -57,6 +64,10 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
             shutil.copyfile(camera_cal, root / J.CAMERA_JSON)
             source["camera_cal"] = str(Path(camera_cal).resolve())
         import json
+
+        if part is not None:
+            atomic_write_text(root / J.OUTLINE_JSON, json.dumps({"units": "mm, base-plate x y", "outline": part}) + "\n")
+            source["outline"] = str(Path(outline).resolve())  # type: ignore[arg-type]
 
         atomic_write_text(root / J.FRAMES_JSON, json.dumps(J.index_frames(root), indent=1) + "\n")
         J.write_job_toml(root, J.default_document(profile, source))

@@ -5,7 +5,7 @@ stage runs after the stages it ``needs``; its hash covers only the artefacts it 
 rerun upstream stage whose artefact came out byte-identical leaves it fresh).
 ``inputs`` names the job-level inputs whose content goes into the stage's hash: ``frames``
 (the frame index and the exclusions), ``camera_cal`` (a supplied camera.json), ``machine``
-(the copied machine profile). The steps themselves are in :mod:`cellctl.cell.steps`.
+(the copied machine profile), ``outline`` (the part's outline JOB/outline.json, when given). The steps themselves are in :mod:`cellctl.cell.steps`.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ GRAPH: dict[str, Stage] = {s.name: s for s in (
           {"points": "reconstruct/points.ply", "report": "reconstruct/report.json",
            "detections": "reconstruct/detections.json", "poses": "reconstruct/poses.json"},
           reads=("import/frames.json", "calibrate/camera.json")),
-    Stage("model", ("reconstruct",), (),
+    Stage("model", ("reconstruct",), ("outline",),
           {"mesh": "model/mesh.ply", "grid": "model/grid.obj", "surface": "model/surface.json",
            "report": "model/model.json", "picture": "model/model.png"}, reads=("reconstruct/points.ply",)),
     # flatten develops the model's fitted surface, so the model's parameters reach the pattern

@@ -159,6 +159,9 @@ class CellJob:
             parts["camera_cal"] = M.sha256_file(cal) if cal.is_file() else None
         if "machine" in g.inputs:
             parts["machine"] = M.sha256_file(self.root / J.MACHINE_TOML)
+        if "outline" in g.inputs:
+            line = self.root / J.OUTLINE_JSON
+            parts["outline"] = M.sha256_file(line) if line.is_file() else None
         return M.sha256_json(parts)
 
     @staticmethod

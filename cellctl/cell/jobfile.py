@@ -1,7 +1,8 @@
 """The job folder: JOB/job.toml (source, machine, material, every stage's parameters with the
 defaults written out), JOB/machine.toml (the profile, copied), JOB/camera.json (a supplied
 calibration, copied), JOB/frames/ (the imported frames, byte copies so EXIF stays) and
-JOB/frames.json (their sha256, size and EXIF focal length)."""
+JOB/frames.json (their sha256, size and EXIF focal length), JOB/outline.json (the part's outline in
+base-plate x, y mm, when given: the model's surface is continued to it and it is the cut outline)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from cellctl.errors import CaptureError, CellError, ConfigError
 from cellctl.fsio import atomic_write_text
 
 JOB_TOML, MACHINE_TOML, CAMERA_JSON, FRAMES, FRAMES_JSON = "job.toml", "machine.toml", "camera.json", "frames", "frames.json"
+OUTLINE_JSON = "outline.json"   # the part's outline (base-plate x, y mm), when the operator gives one
 SIDECARS = ("plate.json", "truth.json", "board.json")   # capture descriptions kept beside the frames
 
 COMMENTS = {

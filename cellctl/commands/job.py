@@ -27,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--sim", metavar="SCENE", help="render a synthetic scene (cellctl sim camera)")
     n.add_argument("--machine", metavar="PROFILE.toml", help="machine profile, copied in (default: built-in)")
     n.add_argument("--camera-cal", metavar="camera.json", help="use this calibration instead of calibrating")
+    n.add_argument("--outline", metavar="OUTLINE.json", help="the part's outline in base-plate x, y (mm; JSON or CSV, "
+                   "as `cellctl model --outline`): the surface is continued to it and it is the cut outline")
     n.add_argument("--grab", type=int, default=24, metavar="N", help="frames to grab / views to render (24)")
     n.add_argument("--interval", type=float, metavar="S", help="--camera: grab every S seconds (default: on Enter)")
     n.add_argument("--seed", type=int, help="--sim: random seed")
@@ -70,7 +72,8 @@ def run_new(args: argparse.Namespace) -> int:
                      sim=args.sim, machine=Path(args.machine) if args.machine else None,
                      camera_cal=Path(args.camera_cal) if args.camera_cal else None, grab=args.grab,
                      interval_s=args.interval, sim_options=sim_opts or None,
-                     wait_key=key if args.camera and args.interval is None else None)
+                     wait_key=key if args.camera and args.interval is None else None,
+                     outline=Path(args.outline) if args.outline else None)
     frames = job.frames()
     print(f"job {job.root}: {len(frames)} frames, machine {job.doc()['machine']['name']}; "
           f"run it with: cellctl run {job.root}")

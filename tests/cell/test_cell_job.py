@@ -193,8 +193,8 @@ def pattern_strain_pct(job: Path, surface_json: Path) -> float:
     return float((np.abs(l2 - l3) / l3).max() * 100)
 
 
-def outline_heights(surface_json: Path) -> np.ndarray:
-    """z (mm, base-plate frame) of the surface model's outline points, evaluated with scipy."""
+def outline_points(surface_json: Path) -> np.ndarray:
+    """The surface model's outline points (k, 3) mm (base-plate frame), evaluated with scipy."""
     from scipy.interpolate import BSpline
 
     doc = json.loads(surface_json.read_text())
@@ -202,7 +202,7 @@ def outline_heights(surface_json: Path) -> np.ndarray:
     uv = np.asarray(doc["outline_uv"])
     cu = BSpline(np.asarray(b["tu"]), np.asarray(b["coef"]), 3)(uv[:, 0])          # (k, Kv)
     h = np.array([BSpline(np.asarray(b["tv"]), c, 3)(v) for c, v in zip(cu, uv[:, 1])])
-    return (np.column_stack([uv, h]) @ np.asarray(fr["axes"]) + np.asarray(fr["origin"]))[:, 2]
+    return np.column_stack([uv, h]) @ np.asarray(fr["axes"]) + np.asarray(fr["origin"])
 
 
 @pytest.mark.slow
@@ -226,8 +226,47 @@ def test_a_model_parameter_reaches_the_pattern(job: Path, tmp_path: Path) -> Non
     assert pattern_strain_pct(job, new_surface) <= new_report["final"]["dist_max"] + 1e-6
     assert pattern_strain_pct(job, old_surface) > 5.0             # not the old surface's development
     # the new surface ends where the points do, at z = 80 mm; the old one reached down to the rim
-    assert outline_heights(old_surface).min() < 60.0
-    assert outline_heights(new_surface).min() >= 79.5
+    assert outline_points(old_surface)[:, 2].min() < 60.0
+    assert outline_points(new_surface)[:, 2].min() >= 79.5
+
+
+@pytest.mark.slow
+def test_the_parts_outline_is_the_cut_outline(job: Path) -> None:
+    """JOB/outline.json (``cellctl job new --outline``): the model's surface is continued to the
+    part's outline, which becomes the pattern's."""
+    from simulators.camera.scenes import make_scene
+    from simulators.camera.truth_geometry import outline
+
+    j = open_job(job)
+    before = json.loads((job / "flatten" / "flatten.json").read_text())
+    rim = outline(make_scene("saddle"), 200)
+    (job / "outline.json").write_text(json.dumps({"outline": rim.tolist()}))
+    st = states(job)
+    assert (st["reconstruct"], st["model"], st["flatten"]) == ("fresh", "stale", "stale")
+    j.run(until="flatten")
+    fig = {s.name: s.figures for s in j.status()}
+    assert fig["model"]["outline"].startswith("given") and fig["flatten"]["outline"] == "given"
+    assert fig["flatten"]["outline_beyond_dots_max_mm"] > 1.0           # the dots stop short of the rim
+    on_part = outline_points(job / "model" / "surface.json")
+    assert np.abs(on_part[:, :2] - rim).max() < 1e-3                   # the outline lies over the rim
+    after = json.loads((job / "flatten" / "flatten.json").read_text())
+    assert all(a > b for a, b in zip(after["size_mm"], before["size_mm"]))
+    (job / "outline.json").unlink()
+    assert states(job)["model"] == "stale"
+
+
+def test_a_bad_outline_is_refused_before_the_job_is_made(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    src.mkdir()
+    Image.fromarray(np.zeros((40, 60), np.uint8)).save(src / "a.png")
+    (tmp_path / "line.json").write_text("[[0, 0], [1, 1]]")
+    with pytest.raises(ConfigError, match="outline"):
+        create_job(tmp_path / "job", frames=src, outline=tmp_path / "line.json")
+    assert not (tmp_path / "job").exists()
+    square = [[-10, -10], [10, -10], [10, 10], [-10, 10]]
+    (tmp_path / "square.csv").write_text("\n".join(f"{x},{y}" for x, y in square) + "\n")
+    job = create_job(tmp_path / "job", frames=src, outline=tmp_path / "square.csv")
+    assert json.loads((job.root / "outline.json").read_text())["outline"] == square
 
 
 def test_placement_turns_a_long_pattern_to_fit(tmp_path: Path) -> None:

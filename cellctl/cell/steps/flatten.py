@@ -23,6 +23,10 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     fig = {"iterations": len(rep["iterations"]) - 1, "size_mm": [round(v, 2) for v in rep["size_mm"]],
            "distance_mean_pct": fin["dist_mean"], "distance_max_pct": fin["dist_max"],
            "angle_mean_pct": fin["angle_mean"], "area_change_pct": rep.get("area_change_pct")}
+    fit = rep.get("surface_fit") or {}
+    fig["outline"] = "given" if fit.get("outline_given") else "measured dots"
+    if "outline_beyond_data_max_mm" in fit:           # how far the cut outline reaches beyond the dots
+        fig["outline_beyond_dots_max_mm"] = round(fit["outline_beyond_data_max_mm"], 2)
     if "stretch" in rep:
         fig["stretch_exceeded"] = bool(rep["stretch"]["exceeded"])
     return fig
