@@ -239,6 +239,9 @@ def test_the_parts_outline_is_the_cut_outline(job: Path) -> None:
 
     j = open_job(job)
     before = json.loads((job / "flatten" / "flatten.json").read_text())
+    measured = {s.name: s.figures for s in j.status()}["flatten"]
+    assert measured["outline"] == "measured dots"
+    assert measured["true_rim_gap_max_mm"] > 3.0 and measured["part_covered_pct"] < 99.0
     rim = outline(make_scene("saddle"), 200)
     (job / "outline.json").write_text(json.dumps({"outline": rim.tolist()}))
     st = states(job)
@@ -247,6 +250,9 @@ def test_the_parts_outline_is_the_cut_outline(job: Path) -> None:
     fig = {s.name: s.figures for s in j.status()}
     assert fig["model"]["outline"].startswith("given") and fig["flatten"]["outline"] == "given"
     assert fig["flatten"]["outline_beyond_dots_max_mm"] > 1.0           # the dots stop short of the rim
+    # reach against the simulated part's true rim: short of it from the dots alone, on it with the outline
+    assert before["size_mm"] and fig["flatten"]["true_rim_gap_max_mm"] < 0.01
+    assert fig["flatten"]["part_covered_pct"] > 99.99
     on_part = outline_points(job / "model" / "surface.json")
     assert np.abs(on_part[:, :2] - rim).max() < 1e-3                   # the outline lies over the rim
     after = json.loads((job / "flatten" / "flatten.json").read_text())
