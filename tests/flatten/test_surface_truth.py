@@ -176,3 +176,35 @@ def test_model_leaves_out_points_few_views_saw(tmp_path, capsys) -> None:
     assert info["few_view_points_dropped"] == 8 and info["fit_max_residual_mm"] < 0.01
     assert main(["model", str(tmp_path), "-o", str(tmp_path / "s2.ply"), "--min-views", "0"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["few_view_points_dropped"] == 0
+
+
+def test_the_surface_model_file_is_what_flatten_develops(tmp_path, capsys) -> None:
+    """`cellctl model --surface-out` writes the fitted surface; `cellctl flatten SURFACE.json` develops
+    exactly it (its pattern equals the in-memory development of the points), and a JSON that is not a
+    surface model is refused in one line with nothing written."""
+    from tests.flatten.conftest import write_points_ply
+
+    from cellctl.flatten.fitted import load_surface, model_surface
+
+    scene = make_scene("cylinder")
+    u, v = np.meshgrid(np.linspace(0.02, 0.98, 30), np.linspace(0.03, 0.97, 26))
+    x, y = scene.xy(u.ravel(), v.ravel())
+    ply = write_points_ply(tmp_path / "points.ply", scene.point(x, y))
+    assert main(["model", str(ply), "-o", str(tmp_path / "mesh.ply"), "--surface-out", str(tmp_path / "s.json")]) == 0
+    model = load_surface(tmp_path / "s.json")
+    pts = read_ply_points(ply)[0]
+    fresh = model_surface(pts)                                     # the same fit, to the points' precision
+    q = np.random.default_rng(0).uniform(-100, 100, (50, 2))
+    assert np.abs(model.surface.height(q[:, 0], q[:, 1]) - fresh.surface.height(q[:, 0], q[:, 1])).max() < 1e-5
+    gap = np.linalg.norm(model.outline_uv[:, None] - fresh.outline_uv[None], axis=2)   # the same loop
+    assert len(model.outline_uv) == len(fresh.outline_uv) and gap.min(1).max() < 1e-5
+    assert main(["flatten", str(tmp_path / "s.json"), "-o", str(tmp_path / "p.dxf"), "--report", str(tmp_path / "r.json")]) == 0
+    size = json.loads((tmp_path / "r.json").read_text())["size_mm"]
+    assert size == pytest.approx(np.ptp(flatten_surface(pts, None, (40, 40)).outline, axis=0).tolist(), abs=0.01)
+    d = surface_distance(scene, sample_inside(model.surface, model.measured_uv, 2.0))
+    assert np.abs(d).max() < 0.01                                 # noise-free points: the file holds the true surface
+    (tmp_path / "bad.json").write_text(json.dumps({"outline": [[0, 0], [1, 0], [0, 1]]}))
+    capsys.readouterr()
+    assert main(["flatten", str(tmp_path / "bad.json"), "-o", str(tmp_path / "q.dxf")]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a readable surface model" in err[0] and not (tmp_path / "q.dxf").exists()
