@@ -5,7 +5,7 @@ stage runs after the stages it ``needs``; its hash covers only the artefacts it 
 rerun upstream stage whose artefact came out byte-identical leaves it fresh).
 ``inputs`` names the job-level inputs whose content goes into the stage's hash: ``frames``
 (the frame index and the exclusions), ``camera_cal`` (a supplied camera.json), ``machine``
-(the copied machine profile). The steps themselves are in :mod:`cellctl.cell.steps`.
+(the copied machine profile), ``outline`` (the part's outline JOB/outline.json, when given). The steps themselves are in :mod:`cellctl.cell.steps`.
 """
 
 from __future__ import annotations
@@ -32,12 +32,13 @@ GRAPH: dict[str, Stage] = {s.name: s for s in (
           {"points": "reconstruct/points.ply", "report": "reconstruct/report.json",
            "detections": "reconstruct/detections.json", "poses": "reconstruct/poses.json"},
           reads=("import/frames.json", "calibrate/camera.json")),
-    Stage("model", ("reconstruct",), (),
-          {"mesh": "model/mesh.ply", "grid": "model/grid.obj", "report": "model/model.json",
-           "picture": "model/model.png"}, reads=("reconstruct/points.ply",)),
-    Stage("flatten", ("reconstruct", "model"), (),
+    Stage("model", ("reconstruct",), ("outline",),
+          {"mesh": "model/mesh.ply", "grid": "model/grid.obj", "surface": "model/surface.json",
+           "report": "model/model.json", "picture": "model/model.png"}, reads=("reconstruct/points.ply",)),
+    # flatten develops the model's fitted surface, so the model's parameters reach the pattern
+    Stage("flatten", ("model",), (),
           {"pattern": "flatten/pattern.dxf", "report": "flatten/flatten.json", "map": "flatten/distortion.png",
-           "flat_mesh": "flatten/flat.obj"}, reads=("reconstruct/points.ply",)),
+           "flat_mesh": "flatten/flat.obj"}, reads=("model/surface.json",)),
     Stage("cam", ("flatten",), ("machine",),
           {"placed": "cam/placed.dxf", "program": "cam/pattern.nc", "preview": "cam/pattern.svg",
            "picture": "cam/pattern.png", "report": "cam/cam.json"}, reads=("flatten/pattern.dxf",)),

@@ -54,11 +54,29 @@ def _row_kron(bu: sp.csr_matrix, bv: sp.csr_matrix, kv: int) -> sp.csr_matrix:
 
 
 def _second_diff(n: int, order: int = 2) -> sp.csr_matrix:
-    """Difference operator of ``order`` (2 or 3) on ``n`` coefficients."""
+    """Difference operator of ``order`` (1, 2 or 3) on ``n`` coefficients."""
     if order == 3:
         return sp.diags([-np.ones(n - 3), 3 * np.ones(n - 3), -3 * np.ones(n - 3), np.ones(n - 3)], [0, 1, 2, 3],
                         shape=(n - 3, n)).tocsr()
+    if order == 1:
+        return sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1], shape=(n - 1, n)).tocsr()
     return sp.diags([np.ones(n - 2), -2 * np.ones(n - 2), np.ones(n - 2)], [0, 1, 2], shape=(n - 2, n)).tocsr()
+
+
+def _penalty(ku: int, kv: int, order: int) -> sp.csr_matrix:
+    """Roughness penalty on the (ku, kv) coefficients. ``order`` 2: second differences along u and
+    along v (bending). ``order`` 3: every third difference, the mixed ones too, with the binomial
+    weights of the third-derivative norm (u^3, 3 u^2 v, 3 u v^2, v^3), so that where no data holds
+    the surface it continues as a quadratic (its curvature carried on; the pure u/v terms alone
+    would let a corner beyond the data follow any biquadratic)."""
+    iu, iv = sp.identity(ku), sp.identity(kv)
+    if order != 3:
+        du, dv = sp.kron(_second_diff(ku, order), iv), sp.kron(iu, _second_diff(kv, order))
+        return (du.T @ du + dv.T @ dv).tocsr()
+    terms = [(sp.kron(_second_diff(ku, 3), iv), 1.0), (sp.kron(iu, _second_diff(kv, 3)), 1.0),
+             (sp.kron(_second_diff(ku, 2), _second_diff(kv, 1)), 3.0),
+             (sp.kron(_second_diff(ku, 1), _second_diff(kv, 2)), 3.0)]
+    return sum((w * (d.T @ d) for d, w in terms), sp.csr_matrix((ku * kv, ku * kv))).tocsr()
 
 
 @dataclass(frozen=True)
@@ -107,17 +125,21 @@ class BSplineSurface:
 COEF_CANDIDATES = (4, 5, 6, 8, 10, 12, 16, 20, 25, 30)
 
 
+def _system(tu: np.ndarray, tv: np.ndarray, u: np.ndarray, v: np.ndarray, ku: int, kv: int, smoothing: float,
+            order: int = 2) -> tuple[sp.csr_matrix, sp.csc_matrix]:
+    """Design matrix at the data and the penalised normal matrix of the fit."""
+    a = _row_kron(_design(tu, u), _design(tv, v), kv)
+    pen = _penalty(ku, kv, order) * (smoothing * len(u) / (ku * kv))
+    return a, (a.T @ a + pen).tocsc()
+
+
 def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int, kv: int,
          smoothing: float, extent: np.ndarray | None = None, order: int = 2) -> BSplineSurface:
     uu = u if extent is None else np.concatenate([u, extent[:, 0]])
     vv = v if extent is None else np.concatenate([v, extent[:, 1]])
     tu = _knots(float(uu.min()), float(uu.max()), ku)
     tv = _knots(float(vv.min()), float(vv.max()), kv)
-    a = _row_kron(_design(tu, u), _design(tv, v), kv)
-    du = sp.kron(_second_diff(ku, order), sp.identity(kv))
-    dv = sp.kron(sp.identity(ku), _second_diff(kv, order))
-    pen = (du.T @ du + dv.T @ dv) * (smoothing * len(h) / (ku * kv))
-    lhs = (a.T @ a + pen).tocsc()
+    a, lhs = _system(tu, tv, u, v, ku, kv, smoothing, order)
     try:
         c = spla.splu(lhs).solve(a.T @ h)
     except RuntimeError as err:
@@ -219,18 +241,55 @@ def lift_outline(surf: BSplineSurface, xy: np.ndarray, iterations: int = 8) -> n
     return uv
 
 
+#: control-point counts and penalty weights tried for the surface continued to an outline
+EXTEND_COEF = (8, 10, 12, 16, 20, 25, 30)
+EXTEND_SMOOTHING = (1e-6, 1e-5)
+
+
 def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
                    n_coef: tuple[int, int] | None = None) -> tuple[BSplineSurface, np.ndarray]:
     """A surface fitted to ``points`` (n, 3) mm that reaches the part's outline ``outline_xy`` (k, 2) mm
     (base-plate x, y): fitted once (control points by cross-validation), the outline lifted onto it,
-    fitted again with knots over the data and the outline and a third-difference penalty, so that
-    between the outer points and the outline (a few mm on a dense grid) the surface continues with
-    its curvature; the outline lifted again. Returns (surface, outline parameter points (k, 2) mm)."""
+    fitted again with knots over the data and the outline and a penalty on every third derivative,
+    so that between the outer points and the outline the surface continues with its curvature; the
+    outline lifted again. Control-point count and penalty weight (unless ``n_coef`` is given) are
+    chosen by how well they extrapolate: fitted without the outer band of points as wide as the
+    outline lies beyond the data (``g``, its 90th percentile), the continued surface is scored on
+    that band (largest residual); fewer control points carry the curvature further, more follow
+    the data closer. Returns (surface, outline parameter points (k, 2) mm)."""
+    import shapely
+
     first = fit_bspline(points, n_coef=n_coef)
     uv = lift_outline(first, outline_xy)
     uvh = first.frame.to_plane(np.asarray(points, dtype=float))
-    ku, kv = n_coef or first.coef.shape
-    surf = _fit(first.frame, uvh[:, 0], uvh[:, 1], uvh[:, 2], ku, kv, 1e-5, extent=uv, order=3)
+    u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
+    if n_coef is not None:
+        choices = [(n_coef, 1e-5)]
+    else:
+        k0 = first.coef.shape[0]
+        choices = [((k, k), sm) for k in sorted({*EXTEND_COEF, k0}) if k <= k0 for sm in EXTEND_SMOOTHING]
+    best = choices[0] if n_coef is not None else (first.coef.shape, 1e-5)   # when the band cannot be scored
+    if len(choices) > 1:
+        ring = shapely.LinearRing(uv)
+        to_outline = shapely.distance(shapely.points(u, v), ring)
+        hull = shapely.MultiPoint(np.column_stack([u, v])).convex_hull
+        gap = np.where(shapely.contains_xy(hull, uv[:, 0], uv[:, 1]), 0.0,
+                       shapely.distance(shapely.points(uv), hull))
+        g = max(float(np.percentile(gap, 90)), 1.0)
+        band = to_outline < 2.0 * g
+        inner = ~band
+        if band.sum() >= 16 and inner.sum() >= 64:
+            scores = []
+            for (ku, kv), sm in choices:
+                try:
+                    s = _fit(first.frame, u[inner], v[inner], h[inner], ku, kv, sm, extent=uv, order=3)
+                except GeometryError:
+                    scores.append(np.inf)
+                    continue
+                scores.append(float(np.abs(s.height(u[band], v[band]) - h[band]).max()))
+            best = choices[int(np.argmin(scores))]
+    (ku, kv), sm = best
+    surf = _fit(first.frame, u, v, h, ku, kv, sm, extent=uv, order=3)
     return surf, lift_outline(surf, outline_xy)
 
 

@@ -158,8 +158,121 @@ def test_from_reruns_downstream_and_force_just_the_stage(job: Path) -> None:
     assert started == ["flatten", "cam"]
     started.clear()
     j.run(until="cam", force=["model"], progress=lambda ev: started.append(ev.stage) if ev.message == "started" else None)
-    assert started == ["model"]                    # flatten reads the points, which did not change
+    assert started == ["model"]                    # flatten reads the model's surface, which came out the same
     assert all(s.state == "fresh" for s in j.status()[:-1])
+
+
+def surface_nodes(surface_json: Path, n_u: int, n_v: int) -> np.ndarray:
+    """The grid nodes (n_u * n_v, 3) mm of the model stage's surface.json, evaluated here with
+    scipy's BSpline from the file's knots and coefficients (not with cellctl's code)."""
+    from scipy.interpolate import BSpline
+
+    doc = json.loads(surface_json.read_text())
+    b, fr = doc["bspline"], doc["frame"]
+    tu, tv, coef = np.asarray(b["tu"]), np.asarray(b["tv"]), np.asarray(b["coef"])
+    u0, u1, v0, v1 = b["extent"] or (tu[0], tu[-1], tv[0], tv[-1])
+    u, v = np.linspace(u0, u1, n_u), np.linspace(v0, v1, n_v)
+    h = BSpline(tv, BSpline(tu, coef, 3)(u).T, 3)(v).T                   # (n_u, n_v)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    uvh = np.stack([uu, vv, h], -1).reshape(-1, 3)
+    return uvh @ np.asarray(fr["axes"]) + np.asarray(fr["origin"])
+
+
+def pattern_strain_pct(job: Path, surface_json: Path) -> float:
+    """Largest edge-length change (%) from the 3D grid of ``surface_json`` to the flatten stage's flat mesh."""
+    import trimesh
+
+    n_u, n_v = map(int, open_job(job).params("flatten")["grid"].split("x"))
+    flat = trimesh.load(job / "flatten" / "flat.obj", process=False)
+    v3, v2, f = surface_nodes(surface_json, n_u, n_v), np.asarray(flat.vertices), np.asarray(flat.faces)
+    e = np.unique(np.sort(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    e = e[e.max(1) < len(v3)]          # darts add copies of the nodes along their cuts after the grid's own
+    assert len(e) > 0.9 * 3 * n_u * n_v
+    l3 = np.linalg.norm(v3[e[:, 0]] - v3[e[:, 1]], axis=1)
+    l2 = np.linalg.norm(v2[e[:, 0], :2] - v2[e[:, 1], :2], axis=1)
+    return float((np.abs(l2 - l3) / l3).max() * 100)
+
+
+def outline_points(surface_json: Path) -> np.ndarray:
+    """The surface model's outline points (k, 3) mm (base-plate frame), evaluated with scipy."""
+    from scipy.interpolate import BSpline
+
+    doc = json.loads(surface_json.read_text())
+    b, fr = doc["bspline"], doc["frame"]
+    uv = np.asarray(doc["outline_uv"])
+    cu = BSpline(np.asarray(b["tu"]), np.asarray(b["coef"]), 3)(uv[:, 0])          # (k, Kv)
+    h = np.array([BSpline(np.asarray(b["tv"]), c, 3)(v) for c, v in zip(cu, uv[:, 1])])
+    return np.column_stack([uv, h]) @ np.asarray(fr["axes"]) + np.asarray(fr["origin"])
+
+
+@pytest.mark.slow
+def test_a_model_parameter_reaches_the_pattern(job: Path, tmp_path: Path) -> None:
+    """flatten develops the model stage's surface: a model parameter makes flatten stale, and the
+    pattern that comes out is the development of the new surface (re-measured edge lengths)."""
+    j = open_job(job)
+    old_surface, old_pattern = tmp_path / "surface.json", (job / "flatten" / "pattern.dxf").read_bytes()
+    old_surface.write_bytes((job / "model" / "surface.json").read_bytes())
+    report = json.loads((job / "flatten" / "flatten.json").read_text())
+    assert pattern_strain_pct(job, old_surface) <= report["final"]["dist_max"] + 1e-6
+    # the saddle is 50..130 mm high: points below 80 mm leave the model, the surface ends there
+    j.set_param("model", "min_height", "80")
+    st = states(job)
+    assert (st["model"], st["flatten"], st["cam"]) == ("stale", "stale", "stale")
+    j.run(until="flatten")
+    new_surface = job / "model" / "surface.json"
+    assert new_surface.read_bytes() != old_surface.read_bytes()
+    assert (job / "flatten" / "pattern.dxf").read_bytes() != old_pattern
+    new_report = json.loads((job / "flatten" / "flatten.json").read_text())
+    assert pattern_strain_pct(job, new_surface) <= new_report["final"]["dist_max"] + 1e-6
+    assert pattern_strain_pct(job, old_surface) > 5.0             # not the old surface's development
+    # the new surface ends where the points do, at z = 80 mm; the old one reached down to the rim
+    assert outline_points(old_surface)[:, 2].min() < 60.0
+    assert outline_points(new_surface)[:, 2].min() >= 79.5
+
+
+@pytest.mark.slow
+def test_the_parts_outline_is_the_cut_outline(job: Path) -> None:
+    """JOB/outline.json (``cellctl job new --outline``): the model's surface is continued to the
+    part's outline, which becomes the pattern's."""
+    from simulators.camera.scenes import make_scene
+    from simulators.camera.truth_geometry import outline
+
+    j = open_job(job)
+    before = json.loads((job / "flatten" / "flatten.json").read_text())
+    measured = {s.name: s.figures for s in j.status()}["flatten"]
+    assert measured["outline"] == "measured dots"
+    assert measured["true_rim_gap_max_mm"] > 3.0 and measured["part_covered_pct"] < 99.0
+    rim = outline(make_scene("saddle"), 200)
+    (job / "outline.json").write_text(json.dumps({"outline": rim.tolist()}))
+    st = states(job)
+    assert (st["reconstruct"], st["model"], st["flatten"]) == ("fresh", "stale", "stale")
+    j.run(until="flatten")
+    fig = {s.name: s.figures for s in j.status()}
+    assert fig["model"]["outline"].startswith("given") and fig["flatten"]["outline"] == "given"
+    assert fig["flatten"]["outline_beyond_dots_max_mm"] > 1.0           # the dots stop short of the rim
+    # reach against the simulated part's true rim: short of it from the dots alone, on it with the outline
+    assert before["size_mm"] and fig["flatten"]["true_rim_gap_max_mm"] < 0.01
+    assert fig["flatten"]["part_covered_pct"] > 99.99
+    on_part = outline_points(job / "model" / "surface.json")
+    assert np.abs(on_part[:, :2] - rim).max() < 1e-3                   # the outline lies over the rim
+    after = json.loads((job / "flatten" / "flatten.json").read_text())
+    assert all(a > b for a, b in zip(after["size_mm"], before["size_mm"]))
+    (job / "outline.json").unlink()
+    assert states(job)["model"] == "stale"
+
+
+def test_a_bad_outline_is_refused_before_the_job_is_made(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    src.mkdir()
+    Image.fromarray(np.zeros((40, 60), np.uint8)).save(src / "a.png")
+    (tmp_path / "line.json").write_text("[[0, 0], [1, 1]]")
+    with pytest.raises(ConfigError, match="outline"):
+        create_job(tmp_path / "job", frames=src, outline=tmp_path / "line.json")
+    assert not (tmp_path / "job").exists()
+    square = [[-10, -10], [10, -10], [10, 10], [-10, 10]]
+    (tmp_path / "square.csv").write_text("\n".join(f"{x},{y}" for x, y in square) + "\n")
+    job = create_job(tmp_path / "job", frames=src, outline=tmp_path / "square.csv")
+    assert json.loads((job.root / "outline.json").read_text())["outline"] == square
 
 
 def test_placement_turns_a_long_pattern_to_fit(tmp_path: Path) -> None:
