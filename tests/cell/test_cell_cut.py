@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cellctl.cam.tolerances import Tolerances
 from cellctl.cell import open_job
 from cellctl.profile import load_profile
 
@@ -70,7 +71,10 @@ def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path,
     tol = 0.003                                                  # the program's 3-decimal coordinates
     assert xy.min(0)[0] >= x0 + margin - tol and xy.min(0)[1] >= y0 + margin - tol
     assert xy.max(0)[0] <= x1 - margin + tol and xy.max(0)[1] <= y1 - margin + tol
-    assert np.all(xy.min(0) <= np.array([x0, y0]) + margin + lead + tol)   # moved to the corner, not left where it was
+    # moved to the corner, not left where it was: the extreme of the kerf-offset outline is the pattern's
+    # own within CAM's curve tolerance (a dense outline polyline is cut as biarcs within it)
+    fit = Tolerances().chord
+    assert np.all(xy.min(0) <= np.array([x0, y0]) + margin + lead + fit + tol)
     sections = check_report(job, executed=True)                  # `cellctl run` wrote the report
     text = sections["executed"]["text"]
     assert "executed-block log" in text
