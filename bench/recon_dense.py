@@ -7,8 +7,9 @@ camera: detection of coded targets and dots in ``--jobs`` worker processes (defa
 from the coded targets, epipolar matching of the uncoded dots across the network, bundle adjustment,
 precision. Prints per count: dots, matched / missing / unmatched against truth, mean and max 3D
 error (mm), render and reconstruction times (wall, and CPU of this process plus its workers), with
-the machine's load average (the box is shared: wall times are inflated by the other work). Writes
-bench/results/recon_dense.json.
+the machine's load average (the box is shared: wall times are inflated by the other work) and an
+idle-machine estimate of the reconstruction's wall time (detection CPU / min(jobs, cores) + the rest
+of the CPU, which runs in one process). Ends with a table. Writes bench/results/recon_dense.json.
 
 Run: .venv/bin/python bench/recon_dense.py [--scene cylinder] [--counts 250,1000,2000] [--views 24] [--jobs 2]
 """
@@ -73,6 +74,8 @@ def run_one(scene: str, count: int, views: int, jobs: int, seed: int, work: Path
     t_det, c_det = time.perf_counter() - t0, cpu_s() - c0
     model = reconstruct(dets, cam, plate, ReconSettings())
     wall, cpu = time.perf_counter() - t0, cpu_s() - c0
+    # on an idle machine: the detection's CPU shared by the workers, the rest (matching, adjustment) in one process
+    idle = c_det / max(1, min(jobs, os.cpu_count() or 1)) + (cpu - c_det)
     report = build_report(model, truth, n_files)
     tr = report["truth"]
     # points with no true dot within 3 mm: are they dots cut by the part's rim (no single 3D centre) or
@@ -99,6 +102,7 @@ def run_one(scene: str, count: int, views: int, jobs: int, seed: int, work: Path
             "error_mean_mm": tr["error_mm"]["mean_3d"], "error_max_mm": tr["error_mm"]["max_3d"],
             "rms_px": report["rms_px"], "render": render,
             "reconstruct": {"wall_s": wall, "cpu_s": cpu, "detect_wall_s": t_det, "detect_cpu_s": c_det,
+                            "idle_wall_estimate_s": idle,
                             "match_s": st["match_s"], "adjust_s": st["adjust_s"], "jobs": jobs},
             "loadavg_before": list(load0), "loadavg_after": list(os.getloadavg())}
 
@@ -126,6 +130,13 @@ def main() -> int:
                   f"{r['cpu_s']:.1f} s CPU; reconstruct {rc['wall_s']:.1f} s wall / {rc['cpu_s']:.1f} s CPU "
                   f"(detect {rc['detect_wall_s']:.1f} s, match {rc['match_s']:.1f} s, adjust {rc['adjust_s']:.1f} s); "
                   f"load {row['loadavg_before'][0]:.1f}->{row['loadavg_after'][0]:.1f}", flush=True)
+    print(f"{'dots':>5} {'matched':>7} {'mean mm':>8} {'max mm':>7} {'recon wall s':>12} {'recon CPU s':>11} "
+          f"{'idle est s':>10} {'render wall s':>13} {'render CPU s':>12} {'load 1 min':>10}")
+    for row in rows:
+        r, rc = row["render"], row["reconstruct"]
+        print(f"{row['dots']:5d} {row['matched']:7d} {row['error_mean_mm']:8.4f} {row['error_max_mm']:7.4f} "
+              f"{rc['wall_s']:12.1f} {rc['cpu_s']:11.1f} {rc['idle_wall_estimate_s']:10.1f} {r['wall_s']:13.1f} "
+              f"{r['cpu_s']:12.1f} {row['loadavg_before'][0]:4.1f}-{row['loadavg_after'][0]:4.1f}")
     doc = {"scene": args.scene, "views": args.views, "resolution": [3072, 2048], "camera": "truth", "rows": rows,
            "targets": {"error_mean_mm": 0.02, "error_max_mm": 0.1, "reconstruct_s": 60, "render_s": 60}}
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -111,9 +111,9 @@ def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray
         for _ in range(6):
             lines = []
             for a, t, n, c in (ea, eb):
-                s = (p - a) @ t
-                e = np.polyval(c, s)
-                de = np.polyval(np.polyder(c), s)
+                s = float((p - a) @ t)
+                e = (c[0] * s + c[1]) * s + c[2]        # the edge curve and its slope (Horner, as np.polyval)
+                de = 2.0 * c[0] * s + c[1]
                 lines.append((a + s * t + e * n, t + de * n))
             (p1, d1), (p2, d2) = lines
             m = np.array([d1, -d2]).T
