@@ -96,44 +96,59 @@ def _partners(views: list[ViewDots], i: int, target: np.ndarray, s: MatchSetting
     return [j for _, j in sorted(scored)[: s.partners]]
 
 
-def _stacked(views: list[ViewDots]) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (V, 3, 3) and translations (V, 3) of the views."""
-    return np.array([v.rmat for v in views]), np.array([v.tvec for v in views])
+@dataclass
+class _Network:
+    """The views' rotations (V, 3, 3) and translations (V, 3), and one k-d tree over all their dots:
+    view k's dots shifted by k * ``SHIFT`` px in u, so one query finds each projection's nearest dot in
+    its own view (another view's dots are always farther than any tolerance)."""
+
+    rmats: np.ndarray
+    tvecs: np.ndarray
+    start: np.ndarray          # (V + 1,) first index of each view's dots in the tree
+    tree: cKDTree
+    shift: float
+
+    @classmethod
+    def build(cls, views: list[ViewDots], width: int) -> "_Network":
+        shift = 4.0 * (width + 1000.0)
+        start = np.concatenate([[0], np.cumsum([len(v.uv) for v in views])]).astype(np.intp)
+        pts = [v.uv.reshape(-1, 2) + [k * shift, 0.0] for k, v in enumerate(views)]
+        allp = np.concatenate(pts) if len(pts) else np.zeros((0, 2))
+        return cls(np.array([v.rmat for v in views]), np.array([v.tvec for v in views]), start,
+                   cKDTree(allp if len(allp) else np.zeros((0, 2))), shift)
 
 
-def _support(cam: CameraModel, views: list[ViewDots], stack: tuple[np.ndarray, np.ndarray], free: list[np.ndarray],
-             x: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,)); ``stack``
-    from :func:`_stacked`."""
-    hits = np.full((len(x), len(views)), -1, dtype=np.intp)
+def _support(cam: CameraModel, net: _Network, free: np.ndarray, x: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """For hypotheses x (M, 3): (hits (M, V) dot index or -1, sum of squared distances (M,)); ``free``
+    (all views' dots, flat as in ``net``) says which dots may still be taken."""
+    nv = len(net.rmats)
+    hits = np.full((len(x), nv), -1, dtype=np.intp)
     ssd = np.zeros(len(x))
-    rm, tv = stack
-    uv_all, front_all = _project(cam, rm, tv, x)
+    uv_all, front_all = _project(cam, net.rmats, net.tvecs, x)
     w, h = cam.image_size
     ok_all = front_all & (uv_all[..., 0] > -tol) & (uv_all[..., 0] < w + tol) & (uv_all[..., 1] > -tol) \
         & (uv_all[..., 1] < h + tol)
-    for k in np.flatnonzero(ok_all.any(axis=1)).tolist():
-        v = views[k]
-        if len(v.uv) == 0:
-            continue
-        uv = uv_all[k]
-        sel = np.flatnonzero(ok_all[k])
-        d, idx = v.tree.query(uv[sel], distance_upper_bound=tol)
-        got = np.isfinite(d)
-        sel, d, idx = sel[got], d[got], idx[got]
-        fr = free[k][idx]
-        sel, d, idx = sel[fr], d[fr], idx[fr]
-        hits[sel, k] = idx
-        ssd[sel] += d ** 2
+    ok_all &= (net.start[1:] > net.start[:-1])[:, None]           # views with dots
+    k, m = np.nonzero(ok_all)
+    if not len(k) or net.tree.n == 0:
+        return hits, ssd
+    q = uv_all[k, m] + np.stack([k * net.shift, np.zeros(len(k))], axis=1)
+    d, idx = net.tree.query(q, distance_upper_bound=tol)
+    got = np.isfinite(d)
+    k, m, d, idx = k[got], m[got], d[got], idx[got]
+    fr = free[idx]
+    k, m, d, idx = k[fr], m[fr], d[fr], idx[fr]
+    hits[m, k] = idx - net.start[k]
+    np.add.at(ssd, m, d ** 2)
     return hits, ssd
 
 
-def _triangulate_hits(views: list[ViewDots], stack: tuple[np.ndarray, np.ndarray], hits: np.ndarray) -> np.ndarray:
-    """Linear triangulation of each row of ``hits`` (M, V) over its views."""
+def _triangulate_hits(xn_all: np.ndarray, net: _Network, hits: np.ndarray) -> np.ndarray:
+    """Linear triangulation of each row of ``hits`` (M, V) over its views (``xn_all``: all views' normalised dots, flat)."""
     m, nv = hits.shape
     pt, vw = np.nonzero(hits >= 0)
-    xn = np.array([views[v].xn[hits[p, v]] for p, v in zip(pt.tolist(), vw.tolist())]).reshape(-1, 2)
-    return triangulate_linear(stack[0], stack[1], xn, vw, pt, m)
+    xn = xn_all[net.start[vw] + hits[pt, vw]].reshape(-1, 2)
+    return triangulate_linear(net.rmats, net.tvecs, xn, vw, pt, m)
 
 
 def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | None = None,
@@ -146,8 +161,10 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
     s = settings
     if target is None:
         target = _convergence_point(views)
-    free = [np.ones(len(v.uv), bool) for v in views]
-    stack = _stacked(views)
+    net = _Network.build(views, cam.image_size[0])
+    flat_free = np.ones(int(net.start[-1]), bool)
+    free = [flat_free[net.start[k]:net.start[k + 1]] for k in range(len(views))]   # views into flat_free
+    xn_all = np.concatenate([v.xn.reshape(-1, 2) for v in views]) if views else np.zeros((0, 2))
     obs_v: list[int] = []
     obs_d: list[int] = []
     obs_p: list[int] = []
@@ -174,9 +191,9 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
             pair_hits = np.full((len(a), len(views)), -1, dtype=np.intp)
             pair_hits[:, i] = ui[a]
             pair_hits[:, j] = uj[b]
-            x = _triangulate_hits(views, stack, pair_hits)
+            x = _triangulate_hits(xn_all, net, pair_hits)
             good = np.all(np.isfinite(x), axis=1)
-            hits, ssd = _support(cam, views, stack, free, np.where(good[:, None], x, 0.0), s.tol_px)
+            hits, ssd = _support(cam, net, flat_free, np.where(good[:, None], x, 0.0), s.tol_px)
             hits[~good] = -1
             count = (hits >= 0).sum(axis=1)
             # the hypothesis must explain its own pair
@@ -190,10 +207,10 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                 if not all(free[v][row[v]] for v in vs):
                     continue
                 # re-triangulate on all views and gather once more with the better point
-                x1 = _triangulate_hits(views, stack, row[None, :])
+                x1 = _triangulate_hits(xn_all, net, row[None, :])
                 if not np.all(np.isfinite(x1)):
                     continue
-                row2, _ = _support(cam, views, stack, free, x1, s.tol_px)
+                row2, _ = _support(cam, net, flat_free, x1, s.tol_px)
                 row2 = row2[0]
                 if (row2 >= 0).sum() < s.min_views or row2[i] != row[i]:
                     continue
@@ -203,7 +220,7 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                     obs_v.append(v)
                     obs_d.append(int(row2[v]))
                     obs_p.append(p)
-                pts.append(_triangulate_hits(views, stack, row2[None, :])[0])
+                pts.append(_triangulate_hits(xn_all, net, row2[None, :])[0])
     points = np.array(pts).reshape(-1, 3)
     return Tracks(np.array(obs_v, dtype=np.intp), np.array(obs_d, dtype=np.intp), np.array(obs_p, dtype=np.intp),
                   points, len(points))
