@@ -116,11 +116,11 @@ def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray
                 de = 2.0 * c[0] * s + c[1]
                 lines.append((a + s * t + e * n, t + de * n))
             (p1, d1), (p2, d2) = lines
-            m = np.array([d1, -d2]).T
-            if abs(np.linalg.det(m)) < 1e-9:
+            det = d2[0] * d1[1] - d1[0] * d2[1]         # of [d1, -d2]: p1 + u d1 = p2 + v d2 (Cramer)
+            if abs(det) < 1e-9:
                 return None
-            u = np.linalg.solve(m, p2 - p1)
-            p = p1 + u[0] * d1
+            r = p2 - p1
+            p = p1 + ((d2[0] * r[1] - r[0] * d2[1]) / det) * d1
         out[k] = p
     if np.abs(out - q).max() > 3.0:
         return None
