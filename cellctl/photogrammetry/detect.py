@@ -5,6 +5,8 @@ All image coordinates are px with OpenCV's convention (the centre of the top-lef
 a white top-hat, filtered by size, shape and contrast, and located by the intensity-weighted
 centroid of the background-subtracted image (the local background is a least-squares plane
 fitted to a ring around the blob), which is unbiased for a symmetric spot on a linear background.
+Spots that are not centrally symmetric (cut by a printed line or a nearer surface) are rejected.
+All blobs of a frame are measured together (:mod:`cellctl.photogrammetry.dot_measure`).
 """
 
 from __future__ import annotations

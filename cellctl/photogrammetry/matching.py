@@ -14,7 +14,7 @@ centroids (N, 2) px and their normalised undistorted coordinates (N, 2).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -44,10 +44,6 @@ class ViewDots:
     tvec: np.ndarray          # (3,) mm
     uv: np.ndarray            # (N, 2) px
     xn: np.ndarray            # (N, 2) normalised undistorted
-    tree: cKDTree = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.tree = cKDTree(self.uv if len(self.uv) else np.zeros((0, 2)))
 
     @property
     def centre(self) -> np.ndarray:
