@@ -1,7 +1,7 @@
 """Capture benchmark: synthetic-camera render time for 24 views at 3072x2048, and detection time
 and accuracy per frame (markers + dots) against the simulator's truth.
 
-Run: .venv/bin/python bench/capture_render.py [--views 24] [--scene saddle] [--resolution 3072x2048]
+Run: .venv/bin/python bench/capture_render.py [--views 24] [--scene saddle] [--resolution 3072x2048] [--jobs 2]
 Prints the figures and writes bench/results/capture_render.json.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import sys
 import tempfile
 import time
@@ -31,14 +32,17 @@ def main() -> int:
     ap.add_argument("--scene", default="saddle")
     ap.add_argument("--resolution", default="3072x2048")
     ap.add_argument("--spurious", type=float, default=0.0)
+    ap.add_argument("--jobs", type=int, default=2, help="render worker processes")
     args = ap.parse_args()
     res = tuple(int(v) for v in args.resolution.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         t0, c0 = time.perf_counter(), time.process_time()
         truth = simulate(out, SimSettings(scene=args.scene, views=args.views, resolution=res, calib_views=0,
-                                          spurious=args.spurious))
-        render_s, render_cpu = time.perf_counter() - t0, time.process_time() - c0
+                                          spurious=args.spurious, jobs=args.jobs))
+        render_s = time.perf_counter() - t0
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        render_cpu = time.process_time() - c0 + kids.ru_utime + kids.ru_stime   # with the render workers
         plate = load_plate(out / "plate.json")
         t_read, t_mk, t_dot, errs, corner_errs = [], [], [], [], []
         missed = extra = wrong_ids = 0
@@ -68,7 +72,7 @@ def main() -> int:
     result = {
         "scene": args.scene, "views": args.views, "resolution": list(res), "spurious": args.spurious,
         "render_total_s": round(render_s, 2), "render_per_view_s": round(render_s / args.views, 3),
-        "render_cpu_s": round(render_cpu, 2), "load_average_1min": round(__import__("os").getloadavg()[0], 2),
+        "render_cpu_s": round(render_cpu, 2), "render_jobs": args.jobs, "load_average_1min": round(__import__("os").getloadavg()[0], 2),
         "read_median_s": round(float(np.median(t_read)), 4),
         "detect_markers_median_s": round(float(np.median(t_mk)), 4),
         "detect_dots_median_s": round(float(np.median(t_dot)), 4),

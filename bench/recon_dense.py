@@ -2,7 +2,7 @@
 
 For each target dot count (default 250, 1000, 2000) the dot pitch is chosen so the scene's projected
 grid holds about that many dots (radius pitch / 4.6, at most 2.5 mm), 24 views at 3072x2048 are
-rendered by the synthetic camera, and the stages of ``cellctl reconstruct`` run on them with the true
+rendered by the synthetic camera (in ``--jobs`` processes), and the stages of ``cellctl reconstruct`` run on them with the true
 camera: detection of coded targets and dots in ``--jobs`` worker processes (default 2), PnP poses
 from the coded targets, epipolar matching of the uncoded dots across the network, bundle adjustment,
 precision. Prints per count: dots, matched / missing / unmatched against truth, mean and max 3D
@@ -65,7 +65,7 @@ def run_one(scene: str, count: int, views: int, jobs: int, seed: int, work: Path
     load0 = os.getloadavg()
     c0, t0 = cpu_s(), time.perf_counter()
     truth = simulate(frames, SimSettings(scene=scene, views=views, seed=seed, dot_pitch=pitch, dot_radius=radius,
-                                         calib_views=0))
+                                         calib_views=0, jobs=jobs))
     render = {"wall_s": time.perf_counter() - t0, "cpu_s": cpu_s() - c0}
     cam = CameraModel(np.array(truth["K"]), np.array(truth["dist"]), tuple(truth["image_size"]))
     plate = load_plate(frames / "plate.json")

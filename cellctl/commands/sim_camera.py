@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from cellctl.errors import ConfigError
@@ -33,6 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calib-views", type=int, default=12, help="calibration board frames (0: none; default 12)")
     p.add_argument("--calib-pattern", default="charuco", choices=("charuco", "chessboard", "circles", "acircles"))
     p.add_argument("--format", dest="fmt", default="png", choices=("png", "jpg"))
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="views rendered in parallel worker processes (default 2; the frames do not depend on it)")
     p.add_argument("-o", "--output", required=True, help="folder to write frames, truth.json, plate.json into")
     p.add_argument("--overwrite", action="store_true", help="replace a capture already in the output folder")
     p.set_defaults(func=run)
@@ -55,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.views < 1 or args.views > 500:
         raise ConfigError(f"--views {args.views}: give 1..500")
+    if args.jobs < 1:
+        raise ConfigError("--jobs must be at least 1")
     if not 0.0 <= args.spurious <= 1.0:
         raise ConfigError(f"--spurious {args.spurious}: give a fraction 0..1")
     from simulators.camera.simulator import dense_dot_grid
@@ -66,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     _clear_previous(Path(args.output), args.overwrite)
     settings = SimSettings(scene=args.scene, views=args.views, seed=args.seed, spurious=args.spurious,
                            resolution=args.resolution, dot_pitch=args.dot_pitch, dot_radius=args.dot_radius,
-                           calib_views=args.calib_views, calib_pattern=args.calib_pattern, fmt=args.fmt)
+                           calib_views=args.calib_views, calib_pattern=args.calib_pattern, fmt=args.fmt,
+                           jobs=args.jobs)
     truth = simulate(args.output, settings)
     print(f"{args.views} views of {args.scene} ({len(truth['dots'])} dots) and {args.calib_views} calibration "
           f"frames -> {args.output} in {truth['render_time_s']:.1f} s")

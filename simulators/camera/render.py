@@ -179,12 +179,39 @@ def _refine_on_surface(surface: Surface, c: np.ndarray, d: np.ndarray, s: np.nda
     return s
 
 
-def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Generator,
+@dataclass
+class Draws:
+    """The random part of one frame: spurious blobs (an additive layer (h, w) float32 grey levels or
+    None, and their records) and unit pixel noise (h, w) float32."""
+
+    layer: np.ndarray | None
+    blobs: list[dict]
+    noise: np.ndarray
+
+
+def random_draws(rng: np.random.Generator, size: tuple[int, int], spurious: int = 0,
+                 avoid_uv: np.ndarray | None = None, blob_radius_px: float = 8.0) -> Draws:
+    """Everything :func:`render_view` takes from ``rng`` for a (w, h) px frame, in its order (so frames can
+    be rendered elsewhere, in parallel, from draws made in sequence)."""
+    w, h = size
+    layer, blobs = None, []
+    if spurious > 0:
+        layer = np.zeros((h, w), np.float32)
+        blobs = draw_spurious(layer, spurious, rng, avoid_uv, blob_radius_px)
+    return Draws(layer, blobs, rng.standard_normal((h, w), dtype=np.float32))
+
+
+def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Generator | None,
                 lighting: Lighting = Lighting(), optics: Optics = Optics(), spurious: int = 0,
-                avoid_uv: np.ndarray | None = None, blob_radius_px: float = 8.0) -> Rendered:
-    """Render the cell seen from ``pose``; ``spurious`` blobs placed away from ``avoid_uv`` (N, 2) px."""
+                avoid_uv: np.ndarray | None = None, blob_radius_px: float = 8.0, draws: Draws | None = None) -> Rendered:
+    """Render the cell seen from ``pose``; ``spurious`` blobs placed away from ``avoid_uv`` (N, 2) px
+    (the random draws from ``rng``, or ``draws`` made beforehand by :func:`random_draws`)."""
     cam = rays.camera
     w, h = cam.image_size
+    if draws is None:
+        if rng is None:
+            raise ValueError("render_view needs rng or draws")
+        draws = random_draws(rng, (w, h), spurious, avoid_uv, blob_radius_px)
     centre = pose.centre
     d = world_rays(rays, pose)
     px, py, s = plane_hits(centre, d)
@@ -232,12 +259,13 @@ def render_view(scene: SceneModel, rays: RayMap, pose: Pose, rng: np.random.Gene
     if in_fp.any():
         shade[in_fp] += lighting.projector * np.maximum(nrm[in_fp, 2], 0) * scene.dots.intensity(hit[in_fp, 0], hit[in_fp, 1])
     img[rows, cols] = (255.0 * OBJECT_ALBEDO) * shade
-    blobs = draw_spurious(img, spurious, rng, avoid_uv, blob_radius_px) if spurious > 0 else []
+    if draws.layer is not None:
+        img += draws.layer
     if optics.vignetting:
         img *= 1 - np.float32(optics.vignetting) * rays.radius2()
     if optics.blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), optics.blur_sigma)
     sigma = np.sqrt(optics.read_noise**2 + optics.shot_gain * np.maximum(img, 0))
-    img = img + sigma * rng.standard_normal((h, w), dtype=np.float32)
+    img = img + sigma * draws.noise
     image = np.clip(np.round(img), 0, 255).astype(np.uint8)
-    return Rendered(image, pts, what, blobs)
+    return Rendered(image, pts, what, draws.blobs)

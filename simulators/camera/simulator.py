@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import logging
+import multiprocessing
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +24,7 @@ from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.plate import BasePlate, default_plate, save_plate
 from simulators.camera.poses import board_poses, convergent_poses, default_camera
 from simulators.camera.raster import Pose, RayMap, plane_hits, world_rays
-from simulators.camera.render import Lighting, Optics, build_scene, render_view
+from simulators.camera.render import Draws, Lighting, Optics, SceneModel, build_scene, random_draws, render_view
 from simulators.camera.textures import board_texture
 from simulators.camera.visibility import view_truth
 
@@ -32,7 +34,8 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class SimSettings:
     """scene name; views; seed; spurious: spurious blobs per frame as a fraction of the dots projecting into it; resolution (w, h) px;
-    dot_pitch mm; dot_radius mm; calib_views (0: none); calib_pattern; fmt "png" | "jpg"."""
+    dot_pitch mm; dot_radius mm; calib_views (0: none); calib_pattern; fmt "png" | "jpg"; jobs: views rendered
+    in that many worker processes (the frames are the same whatever the number)."""
 
     scene: str = "saddle"
     views: int = 24
@@ -44,6 +47,7 @@ class SimSettings:
     calib_views: int = 12
     calib_pattern: str = "charuco"
     fmt: str = "png"
+    jobs: int = 1
 
 
 #: the operator's default projection at the reference resolution: a dense grid (pitch mm, dot radius mm)
@@ -144,6 +148,22 @@ def simulate_calibration(out_dir: Path, camera: CameraModel, rays: RayMap, n: in
     return {"board": spec.to_json(), "frames": names, "poses": [_pose_json(p) for p in poses]}
 
 
+#: what forked render workers share with the parent (set before the pool starts, read-only after)
+_SHARED: dict = {}
+
+
+def _render_frame(out: Path, name: str, fmt: str, pose: Pose, draws: Draws, scene: SceneModel | None = None,
+                  rays: RayMap | None = None) -> dict:
+    """Render, write and describe one view (in a worker: scene and rays from :data:`_SHARED`)."""
+    scene = scene if scene is not None else _SHARED["scene"]
+    rays = rays if rays is not None else _SHARED["rays"]
+    rendered = render_view(scene, rays, pose, None, Lighting(), Optics(), draws=draws)
+    atomic_write_bytes(out / name, encode(rendered.image, fmt))
+    vt = view_truth(scene, rays.camera, pose, rendered)
+    log.info("rendered %s: %d dots, %d markers", name, len(vt["dots"]["ids"]), len(vt["markers"]))
+    return {"frame": name, **_pose_json(pose), **vt}
+
+
 def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: BasePlate | None = None) -> dict:
     """Render a capture session into ``out_dir``; returns the truth document (also written as truth.json)."""
     t0 = time.perf_counter()
@@ -153,24 +173,36 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
     plate = plate or default_plate()
     camera = default_camera(settings.resolution)
     rays = RayMap.build(camera)
-    optics, lighting = Optics(), Lighting()
+    optics = Optics()
     scene = build_scene(settings.scene, plate, settings.dot_pitch, settings.dot_radius)
     poses = convergent_poses(settings.views, rng)
-    views = []
-    for i, pose in enumerate(poses):
-        depth = np.linalg.norm(pose.centre - np.array([0.0, 0.0, 60.0]))
-        r_px = camera.fx * settings.dot_radius / depth
-        uv_all = camera.project(scene.dot_points, pose.rvec, pose.t)
-        w, h = camera.image_size
-        in_frame = (uv_all[:, 0] >= 0) & (uv_all[:, 0] < w) & (uv_all[:, 1] >= 0) & (uv_all[:, 1] < h)
-        n_blobs = int(round(settings.spurious * int(in_frame.sum())))  # F x the dots in this frame
-        rendered = render_view(scene, rays, pose, rng, lighting, optics, spurious=n_blobs,
-                               avoid_uv=uv_all, blob_radius_px=r_px)
-        name = f"view_{i:03d}.{settings.fmt}"
-        atomic_write_bytes(out / name, encode(rendered.image, settings.fmt))
-        vt = view_truth(scene, camera, pose, rendered)
-        views.append({"frame": name, **_pose_json(pose), **vt})
-        log.info("rendered %s: %d dots, %d markers", name, len(vt["dots"]["ids"]), len(vt["markers"]))
+    pool = None
+    if settings.jobs > 1 and settings.views > 1 and "fork" in multiprocessing.get_all_start_methods():
+        _SHARED.update(scene=scene, rays=rays)   # inherited by the forked workers, not pickled
+        pool = ProcessPoolExecutor(max_workers=settings.jobs, mp_context=multiprocessing.get_context("fork"))
+    views: list = []
+    try:
+        for i, pose in enumerate(poses):
+            depth = np.linalg.norm(pose.centre - np.array([0.0, 0.0, 60.0]))
+            r_px = camera.fx * settings.dot_radius / depth
+            uv_all = camera.project(scene.dot_points, pose.rvec, pose.t)
+            w, h = camera.image_size
+            in_frame = (uv_all[:, 0] >= 0) & (uv_all[:, 0] < w) & (uv_all[:, 1] >= 0) & (uv_all[:, 1] < h)
+            n_blobs = int(round(settings.spurious * int(in_frame.sum())))  # F x the dots in this frame
+            # the random draws are made here, in view order, so every frame is the same however it is rendered
+            draws = random_draws(rng, camera.image_size, n_blobs, uv_all, r_px)
+            name = f"view_{i:03d}.{settings.fmt}"
+            if pool is None:
+                views.append(_render_frame(out, name, settings.fmt, pose, draws, scene, rays))
+                continue
+            while sum(not f.done() for f in views) >= 2 * settings.jobs:   # bounded memory: a few frames in flight
+                next(f for f in views if not f.done()).result()
+            views.append(pool.submit(_render_frame, out, name, settings.fmt, pose, draws))
+        views = [v.result() if isinstance(v, Future) else v for v in views]
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+            _SHARED.clear()
     save_plate(plate, out / "plate.json")
     truth: dict = {
         "units": {"length": "mm", "image": "px", "angle": "rad"},

@@ -172,3 +172,18 @@ def test_network_is_convergent_at_about_a_metre() -> None:
     cam = default_camera((1536, 1024))
     uv = np.array([cam.project(target[None], p.rvec, p.t)[0] for p in poses])
     assert np.all(np.abs(uv - [768, 512]) < [200, 150])
+
+
+def test_frames_rendered_in_worker_processes_are_the_sequential_frames(tmp_path) -> None:
+    """The noise and the spurious blobs are drawn in view order in the parent, so ``jobs`` changes nothing."""
+    from simulators.camera.simulator import SimSettings, simulate
+
+    kw = dict(scene="sculpture", views=3, seed=4, resolution=(640, 480), calib_views=0, spurious=0.3)
+    one = simulate(tmp_path / "one", SimSettings(jobs=1, **kw))
+    two = simulate(tmp_path / "two", SimSettings(jobs=2, **kw))
+    for a, b in zip(one["views"], two["views"]):
+        assert a == b
+        fa = cv2.imread(str(tmp_path / "one" / a["frame"]), cv2.IMREAD_GRAYSCALE)
+        fb = cv2.imread(str(tmp_path / "two" / b["frame"]), cv2.IMREAD_GRAYSCALE)
+        assert fa is not None and np.array_equal(fa, fb)
+    assert sum(len(v["spurious"]) for v in one["views"]) > 0
