@@ -200,7 +200,7 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                     break
                 row = hits[h]
                 vs = np.flatnonzero(row >= 0)
-                if not all(free[v][row[v]] for v in vs):
+                if not flat_free[net.start[vs] + row[vs]].all():
                     continue
                 # re-triangulate on all views and gather once more with the better point
                 x1 = _triangulate_hits(xn_all, net, row[None, :])
@@ -216,7 +216,8 @@ def match_dots(views: list[ViewDots], cam: CameraModel, target: np.ndarray | Non
                     obs_v.append(v)
                     obs_d.append(int(row2[v]))
                     obs_p.append(p)
-                pts.append(_triangulate_hits(xn_all, net, row2[None, :])[0])
+                # the same dots as the first gathering: the same point (most tracks)
+                pts.append(x1[0] if np.array_equal(row2, row) else _triangulate_hits(xn_all, net, row2[None, :])[0])
     points = np.array(pts).reshape(-1, 3)
     return Tracks(np.array(obs_v, dtype=np.intp), np.array(obs_d, dtype=np.intp), np.array(obs_p, dtype=np.intp),
                   points, len(points))

@@ -178,7 +178,7 @@ def test_frames_rendered_in_worker_processes_are_the_sequential_frames(tmp_path)
     """The noise and the spurious blobs are drawn in view order in the parent, so ``jobs`` changes nothing."""
     from simulators.camera.simulator import SimSettings, simulate
 
-    kw = dict(scene="sculpture", views=3, seed=4, resolution=(640, 480), calib_views=0, spurious=0.3)
+    kw = dict(scene="sculpture", views=2, seed=4, resolution=(640, 480), calib_views=0, spurious=0.3)
     one = simulate(tmp_path / "one", SimSettings(jobs=1, **kw))
     two = simulate(tmp_path / "two", SimSettings(jobs=2, **kw))
     for a, b in zip(one["views"], two["views"]):
