@@ -66,8 +66,8 @@ class Blob:
     skew: float = 0.0
 
 
-#: most blobs measured in one stack (bounds the memory of a batch: ~40 kB a blob)
-CHUNK = 512
+#: most window pixels measured in one stack (bounds a batch's memory: ~100 bytes a pixel; 512 dots' windows)
+CHUNK_PIXELS = 512 * 32 * 32
 
 
 def _ellipse(d: int) -> np.ndarray:
@@ -194,8 +194,9 @@ def measure_blobs(img: np.ndarray, rough_bg: np.ndarray, labels: np.ndarray, ids
     bucket = 16 * np.ceil(size / 16).astype(int)
     for s in np.unique(bucket):
         sel = np.nonzero(bucket == s)[0]
-        for k in range(0, len(sel), CHUNK):
-            part = sel[k:k + CHUNK]
+        chunk = max(1, CHUNK_PIXELS // int(s) ** 2)
+        for k in range(0, len(sel), chunk):
+            part = sel[k:k + chunk]
             for j, blob in zip(part, _measure_cells(img, rough_bg, labels, ids[part], windows[part], int(s), noise, params)):
                 out[j] = blob
     return out
