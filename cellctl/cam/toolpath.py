@@ -86,6 +86,12 @@ def rotate_to(seg: Segments, cand: int) -> Segments:
     return Segments(start, end, bulge, src)
 
 
+def lead_reach(kind: str, size: float) -> float:
+    """Farthest a lead of ``kind`` ("arc", "line", "none") and ``size`` mm strays from its contour point, mm:
+    a quarter-circle arc lead of radius ``size`` starts ``size`` * sqrt(2) away (its chord), a line lead ``size``."""
+    return {"arc": size * float(np.sqrt(2.0)), "line": size}.get(kind, 0.0)
+
+
 def _lead_geometry(p: np.ndarray, t: np.ndarray, kind: str, size: float) -> tuple[Segments, Segments]:
     n = np.array([-t[1], t[0]])  # left of travel: the waste side
     if kind == "arc":

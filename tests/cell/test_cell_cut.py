@@ -61,7 +61,7 @@ def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path,
         cellctl("run", job, "--cut", "--force", "cut", "--quiet")       # the operator asks for another sheet
         assert len(executed_moves(log)) == len(moves2) + len(want2)
     # placed on the sheet: the whole cut path (arcs sampled: they reach past their end points)
-    # keeps the 10 mm margin, and the kerf-offset outline touches the corner inside the lead's 2 mm
+    # keeps the 10 mm margin, and the kerf-offset outline is moved to the corner
     cam = json.loads((job / "cam" / "cam.json").read_text())["placement"]
     x0, y0, x1, y1 = cam["sheet"]
     j = open_job(job)
@@ -71,10 +71,11 @@ def test_dry_run_then_cut_once_and_a_changed_program_is_dry_run_again(job: Path,
     tol = 0.003                                                  # the program's 3-decimal coordinates
     assert xy.min(0)[0] >= x0 + margin - tol and xy.min(0)[1] >= y0 + margin - tol
     assert xy.max(0)[0] <= x1 - margin + tol and xy.max(0)[1] <= y1 - margin + tol
-    # moved to the corner, not left where it was: the extreme of the kerf-offset outline is the pattern's
-    # own within CAM's curve tolerance (a dense outline polyline is cut as biarcs within it)
+    # moved to the corner, not left where it was: the kerf-offset outline sits the lead's reach in from the
+    # margin (a quarter-circle lead of radius 2 mm starts its chord, 2 * sqrt(2) mm, from the contour),
+    # to CAM's curve tolerance (a dense outline polyline is cut as biarcs within it)
     fit = Tolerances().chord
-    assert np.all(xy.min(0) <= np.array([x0, y0]) + margin + lead + fit + tol)
+    assert np.all(xy.min(0) <= np.array([x0, y0]) + margin + lead * np.sqrt(2) + fit + tol)
     sections = check_report(job, executed=True)                  # `cellctl run` wrote the report
     text = sections["executed"]["text"]
     assert "executed-block log" in text

@@ -1,7 +1,7 @@
 """cam: place the pattern on the sheet and plan the G-code for the job's machine.
 
 The pattern's cut (layer CUT) is moved so its lower-left corner sits ``margin`` + half the kerf + the
-lead length in from the sheet's front-left corner (turned 90 degrees when only that fits and ``rotate`` allows);
+lead's reach (an arc lead's chord, sqrt(2) times its radius) in from the sheet's front-left corner (turned 90 degrees when only that fits and ``rotate`` allows);
 a pattern larger than the sheet, or a sheet that leaves the machine's travel, is refused with
 the sizes. The planned program's every move is then checked against the sheet.
 """
@@ -72,6 +72,7 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     from ezdxf import bbox
 
     from cellctl.cam.job import CamOptions, plan_job
+    from cellctl.cam.toolpath import lead_reach
     from cellctl.cam.preview import render_png, render_svg
     from cellctl.cam.estimate import estimate_seconds
     from cellctl.profile import load_profile
@@ -86,7 +87,7 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
         raise GeometryError(f"{src}: the pattern is empty")
     (bx0, by0, _), (bx1, by1, _) = ext.extmin, ext.extmax
     bw, bh = bx1 - bx0, by1 - by0
-    clear = p["margin"] + p["kerf"] / 2 + (p["lead_length"] if p["lead"] != "none" else 0.0)
+    clear = p["margin"] + p["kerf"] / 2 + lead_reach(p["lead"], p["lead_length"])
     x0, y0, x1, y1 = sheet_rect(p, prof)
     sw, sh = x1 - x0, y1 - y0
     env = prof.work_envelope()
