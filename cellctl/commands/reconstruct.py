@@ -22,7 +22,7 @@ import numpy as np
 from cellctl.errors import CaptureError, ConfigError
 from cellctl.fsio import atomic_write_text
 from cellctl.photogrammetry.camera_model import CameraModel, load_camera
-from cellctl.photogrammetry.detect import detect_dots, detect_markers, markers_mask
+from cellctl.photogrammetry.detect import DotParams, detect_markers, find_blobs, markers_mask
 from cellctl.photogrammetry.matching import MatchSettings
 from cellctl.photogrammetry.plate import BasePlate, default_plate, load_plate
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES
@@ -61,12 +61,15 @@ def _refine(text: str) -> tuple[str, ...]:
     return names
 
 
-def detect_frame(name: str, gray: np.ndarray, plate: BasePlate) -> ViewDetections:
-    """Coded targets and dots of one frame (px)."""
-    markers = detect_markers(gray, plate)
-    dots = detect_dots(gray, markers_mask(gray.shape, markers))
+def detect_frame(name: str, gray: np.ndarray, plate: BasePlate, cam: CameraModel | None = None,
+                 params: DotParams = DotParams()) -> ViewDetections:
+    """Coded targets and dots of one frame (px), with the dots' half-maximum areas (px^2); with
+    ``cam``, target edges are fitted free of the lens."""
+    markers = detect_markers(gray, plate, camera=cam)
+    blobs = [b for b in find_blobs(gray, markers_mask(gray.shape, markers), params) if b.accepted]
+    dots = np.array([(b.x, b.y) for b in blobs], float).reshape(-1, 2)
     log.info("%s: %d coded targets, %d dots", name, len(markers), len(dots))
-    return ViewDetections(name, markers, dots)
+    return ViewDetections(name, markers, dots, np.array([b.area for b in blobs], float))
 
 
 def detect_all(folder: Path, cam: CameraModel, plate: BasePlate,
@@ -87,11 +90,11 @@ def detect_all(folder: Path, cam: CameraModel, plate: BasePlate,
                 log.warning("not using %s", excluded[frame.name])
                 continue
             if pool is None:
-                pending.append(detect_frame(frame.name, frame.gray, plate))
+                pending.append(detect_frame(frame.name, frame.gray, plate, cam))
             else:
                 while sum(not f.done() for f in pending if isinstance(f, Future)) >= 2 * jobs:
                     wait([f for f in pending if isinstance(f, Future) and not f.done()], return_when=FIRST_COMPLETED)
-                pending.append(pool.submit(detect_frame, frame.name, frame.gray, plate))
+                pending.append(pool.submit(detect_frame, frame.name, frame.gray, plate, cam))
         dets = [f.result() if isinstance(f, Future) else f for f in pending]
     finally:
         if pool is not None:

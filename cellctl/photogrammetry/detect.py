@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from cellctl.errors import CaptureError
+from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.marker_edges import refine_quad
 from cellctl.photogrammetry.plate import BasePlate
 
@@ -54,12 +55,14 @@ def _marker_bits(dictionary: str) -> int:
     return int(dictionary.split("_")[1].split("X")[0]) + 2
 
 
-def detect_markers(gray: np.ndarray, plate: BasePlate, refine: bool = True) -> dict[int, np.ndarray]:
+def detect_markers(gray: np.ndarray, plate: BasePlate, refine: bool = True,
+                   camera: CameraModel | None = None) -> dict[int, np.ndarray]:
     """Coded targets of ``plate`` found in ``gray``: id -> (4, 2) corners px (ArUco order).
 
     Corners are refined from the markers' outer edges (:mod:`cellctl.photogrammetry.marker_edges`)
     unless ``refine`` is False; a marker whose edges cannot be measured (partly covered, tiny) is
-    then dropped rather than given biased corners.  Ids not on the plate and ids seen more than once (ambiguous) are dropped.
+    then dropped rather than given biased corners; with the ``camera`` known, the edges are fitted in
+    the undistorted image (straight there).  Ids not on the plate and ids seen more than once (ambiguous) are dropped.
     """
     img = as_gray(gray)
     if img.dtype != np.uint8:
@@ -84,8 +87,8 @@ def detect_markers(gray: np.ndarray, plate: BasePlate, refine: bool = True) -> d
         bits = _marker_bits(plate.dictionary)
         refined = {}
         for m, q in found.items():
-            once = refine_quad(fimg, q, bits)
-            twice = refine_quad(fimg, once, bits) if once is not None else None
+            once = refine_quad(fimg, q, bits, camera)
+            twice = refine_quad(fimg, once, bits, camera) if once is not None else None
             if twice is None:
                 log.debug("marker %d dropped: its edges cannot be measured (occluded, too small)", m)
                 continue

@@ -23,13 +23,19 @@ import cv2
 import numpy as np
 
 
-def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3) -> np.ndarray:
+def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3,
+                   plate_mm: float | None = 0.5) -> np.ndarray:
     """Per point the local height field's derivatives (n, 5): z_x, z_y, z_xx, z_xy, z_yy (mm^-1 for the last three).
 
-    Among the neighbours within ``reach`` times the median nearest-dot spacing, the plane through
-    the point and two neighbours that most others lie on picks the point's
-    own surface (within ``tol`` pitches; across an edge the others are on another one); a quadric z(x, y) is then fitted
-    to those neighbours (the plane when fewer than 6).  Flat where fewer than 2 neighbours agree.
+    A point within ``plate_mm`` of z = 0 lies on the base plate (the datum plane of the base frame):
+    flat, whatever its neighbours (None: no such rule).  For the others, among the neighbours
+    off the plate within ``reach`` times the median nearest-dot spacing, the plane through the
+    point and two neighbours that most others lie on picks the point's own surface (within ``tol``
+    pitches; across an edge the others are on another one); a quadric z(x, y) is then fitted to
+    those neighbours when there are 6 or more.  A point with fewer (near a rim, where the
+    neighbours are all on one side) takes the quadric of its nearest such neighbour on the same
+    surface, carried over to it; failing that, one of equal curvature in x and y with 3 to 5
+    neighbours, the plane with 2.  Flat where fewer than 2 neighbours agree.
     """
     p = np.asarray(points, float)
     n = len(p)
@@ -40,8 +46,11 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3) -> 
     np.fill_diagonal(d, np.inf)
     pitch = float(np.median(d.min(axis=1)))
     tol_mm = tol * pitch
-    for i in range(n):
-        nb = np.flatnonzero(d[i] < reach * pitch)
+    plate = np.abs(p[:, 2]) <= plate_mm if plate_mm is not None else np.zeros(n, bool)
+    full = np.zeros(n, bool)
+    same: dict[int, np.ndarray] = {}
+    for i in np.flatnonzero(~plate):
+        nb = np.flatnonzero((d[i] < reach * pitch) & ~plate)
         if len(nb) < 2:
             continue
         rel = p[nb] - p[i]
@@ -54,22 +63,35 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3) -> 
         support = (np.abs(rel @ nrm.T) < tol_mm).sum(axis=0)
         best = nrm[int(np.argmax(support))]
         inl = np.abs(rel @ best) < tol_mm
+        same[int(i)] = nb[inl]
         dx, dy, dz = rel[inl, 0], rel[inl, 1], rel[inl, 2]
         if inl.sum() >= 6:
             a = np.c_[dx, dy, 0.5 * dx * dx, dx * dy, 0.5 * dy * dy]
+            full[i] = True
+        elif inl.sum() >= 3:
+            a = np.c_[dx, dy, 0.5 * (dx * dx + dy * dy)]
         else:
             a = np.c_[dx, dy]
         coef, *_ = np.linalg.lstsq(a, dz, rcond=None)
+        if len(coef) == 3:
+            coef = np.r_[coef, 0.0, coef[2]]
         out[i, :len(coef)] = coef
+    for i, nb in same.items():   # near a rim: the neighbour's quadric, evaluated here
+        cand = nb[full[nb]]
+        if full[i] or not len(cand):
+            continue
+        j = cand[np.argmin(d[i, cand])]
+        dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
+        zx, zy, zxx, zxy, zyy = out[j]
+        out[i] = [zx + zxx * dx + zxy * dy, zy + zxy * dx + zyy * dy, zxx, zxy, zyy]
     return out
 
 
-def centroid_offsets(points: np.ndarray, surf: np.ndarray, radius_mm: float, rvecs: np.ndarray, tvecs: np.ndarray,
-                     K: np.ndarray, dist: np.ndarray, obs_view: np.ndarray, obs_point: np.ndarray,
-                     n_rho: int = 6, n_theta: int = 24) -> np.ndarray:
-    """Image centroid minus image of the centre (N, 2) px for each observation (view, point)."""
-    obs_view, obs_point = np.asarray(obs_view, np.intp), np.asarray(obs_point, np.intp)
-    out = np.zeros((len(obs_view), 2))
+def _disc_images(points: np.ndarray, surf: np.ndarray, radius_mm: float, rvecs: np.ndarray, tvecs: np.ndarray,
+                 K: np.ndarray, dist: np.ndarray, obs_view: np.ndarray, obs_point: np.ndarray, n_rho: int,
+                 n_theta: int):
+    """Per view: the observations ``sel``, the disc's polar grid in the image (n, n_rho, n_theta, 2) px,
+    each cell's image area px^2 and n_z, and the image of the centre (n, 2) px."""
     rho = radius_mm * (np.arange(n_rho) + 0.5) / n_rho
     th = 2 * np.pi * np.arange(n_theta) / n_theta
     dx = (rho[:, None] * np.cos(th)[None, :]).ravel()
@@ -85,12 +107,42 @@ def centroid_offsets(points: np.ndarray, surf: np.ndarray, radius_mm: float, rve
         xyz = np.stack([c[:, 0, None] + dx, c[:, 1, None] + dy, z], axis=2).reshape(-1, 3)
         allp = np.vstack([xyz, c])
         uv = cv2.projectPoints(allp, np.asarray(rvecs[v], float), np.asarray(tvecs[v], float), K, dist)[0].reshape(-1, 2)
-        centre = uv[len(xyz):]
         grid = uv[:len(xyz)].reshape(len(sel), n_rho, n_theta, 2)
         d_rho = np.gradient(grid, axis=1)
         d_th = (np.roll(grid, -1, axis=2) - np.roll(grid, 1, axis=2)) / 2
         area = np.abs(d_rho[..., 0] * d_th[..., 1] - d_rho[..., 1] * d_th[..., 0])
-        w = area * nz.reshape(len(sel), n_rho, n_theta)
-        cen = np.einsum("nrt,nrtk->nk", w, grid) / w.sum(axis=(1, 2))[:, None]
-        out[sel] = cen - centre
+        yield sel, grid, area, nz.reshape(len(sel), n_rho, n_theta), uv[len(xyz):]
+
+
+def centroid_offsets(points: np.ndarray, surf: np.ndarray, radius_mm: float, rvecs: np.ndarray, tvecs: np.ndarray,
+                     K: np.ndarray, dist: np.ndarray, obs_view: np.ndarray, obs_point: np.ndarray,
+                     n_rho: int = 6, n_theta: int = 24) -> np.ndarray:
+    """Image centroid minus image of the centre (N, 2) px for each observation (view, point)."""
+    obs_view, obs_point = np.asarray(obs_view, np.intp), np.asarray(obs_point, np.intp)
+    out = np.zeros((len(obs_view), 2))
+    for sel, grid, area, nz, centre in _disc_images(points, surf, radius_mm, rvecs, tvecs, K, dist, obs_view,
+                                                    obs_point, n_rho, n_theta):
+        w = area * nz
+        out[sel] = np.einsum("nrt,nrtk->nk", w, grid) / w.sum(axis=(1, 2))[:, None] - centre
     return out
+
+
+def image_areas(points: np.ndarray, surf: np.ndarray, radius_mm: float, rvecs: np.ndarray, tvecs: np.ndarray,
+                K: np.ndarray, dist: np.ndarray, obs_view: np.ndarray, obs_point: np.ndarray,
+                n_rho: int = 6, n_theta: int = 24) -> np.ndarray:
+    """Image area (N,) px^2 of each observed dot, a disc of ``radius_mm`` on its local surface."""
+    obs_view, obs_point = np.asarray(obs_view, np.intp), np.asarray(obs_point, np.intp)
+    out = np.zeros(len(obs_view))
+    for sel, _, area, _, _ in _disc_images(points, surf, radius_mm, rvecs, tvecs, K, dist, obs_view, obs_point,
+                                           n_rho, n_theta):
+        out[sel] = area.sum(axis=(1, 2))
+    return out
+
+
+def dot_radius(areas_px: np.ndarray, unit_areas_px: np.ndarray) -> float | None:
+    """The projected dots' radius mm from their measured image areas (N,) px^2 (half-maximum regions)
+    and the image areas (N,) px^2 a 1 mm disc would have there: the median of ``sqrt(area / unit)``
+    (robust to dots cut or merged); None without usable observations."""
+    a, u = np.asarray(areas_px, float), np.asarray(unit_areas_px, float)
+    ok = np.isfinite(a) & (a > 0) & (u > 0)
+    return float(np.median(np.sqrt(a[ok] / u[ok]))) if ok.sum() >= 5 else None

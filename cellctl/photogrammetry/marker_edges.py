@@ -6,12 +6,25 @@ four outer edges is located to sub-pixel precision along many normals (centroid 
 derivative across the edge), a quadratic curve is fitted to each edge (lens distortion bends
 straight edges slightly), and each corner is the intersection of its two edge curves.  Image
 coordinates px.
+
+When the camera is known, the edge points are first undistorted (into the pinhole image of the
+same K), where a marker's edges are exactly straight: a line is fitted to each and the corners
+are mapped back through the lens.  Without it, a line fitted to a short edge that the lens
+bends (a quadratic is not measurable there) is displaced towards the bow's outside; for barrel
+distortion that moves every marker's corners — and its centre — outwards, in proportion to the
+distance from the image centre (a few hundredths of a pixel at 1536x1024: an apparent
+magnification of the plate that biases the camera poses by ~0.03 mm).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    from cellctl.photogrammetry.camera_model import CameraModel
 
 #: edges longer than this (px) are fitted with a quadratic, shorter ones with a line
 QUADRATIC_EDGE_PX = 150.0
@@ -71,9 +84,24 @@ def _fit_edge(points: np.ndarray, a: np.ndarray, tangent: np.ndarray, normal: np
     return coef
 
 
-def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray | None:
+def _pinhole(uv: np.ndarray, camera: "CameraModel") -> np.ndarray:
+    """Undistorted pixel positions (N, 2): the pinhole image (same K) of image points ``uv`` px."""
+    xn = camera.undistort(uv)
+    return np.column_stack([camera.fx * xn[:, 0] + camera.cx, camera.fy * xn[:, 1] + camera.cy])
+
+
+def _lens(uv: np.ndarray, camera: "CameraModel") -> np.ndarray:
+    """Image positions (N, 2) px of pinhole-image points ``uv`` (inverse of :func:`_pinhole`)."""
+    xn = np.column_stack([(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy, np.ones(len(uv))])
+    out, _ = cv2.projectPoints(xn, np.zeros(3), np.zeros(3), camera.K, camera.dist)
+    return out.reshape(-1, 2)
+
+
+def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6,
+                camera: "CameraModel | None" = None) -> np.ndarray | None:
     """Refined corners (4, 2) px of a marker ``quad`` (ArUco order) whose outer edges are dark-inside,
-    bright-outside; ``bits`` across the marker including its border (4x4 dictionary: 6).
+    bright-outside; ``bits`` across the marker including its border (4x4 dictionary: 6); with
+    ``camera``, edges are fitted as straight lines in the undistorted image.
 
     Returns None when an edge cannot be measured (too short, too little contrast, or covered over
     more than two thirds of its length): such a marker's corners are not trustworthy."""
@@ -97,17 +125,27 @@ def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray
     paper = float(np.median(np.concatenate([p[:, -3:].ravel() for _, _, p in profiles])))
     if paper - ink < 20:
         return None
+    qf = q if camera is None else _pinhole(q, camera)
     edges = []
-    for (a, tangent, normal, length), (base, offs, prof) in zip(frames, profiles):
+    for k, ((a, tangent, normal, length), (base, offs, prof)) in enumerate(zip(frames, profiles)):
         pts = _edge_points(base, offs, prof, normal, ink, paper)
-        coef = _fit_edge(pts, a, tangent, normal, length > QUADRATIC_EDGE_PX) if len(pts) >= max(5, len(base) // 3) else None
+        quadratic = length > QUADRATIC_EDGE_PX
+        if camera is not None:   # the same edge, straight, in the pinhole image
+            pts = _pinhole(pts, camera) if len(pts) else pts
+            a, b = qf[k], qf[(k + 1) % 4]
+            tangent = (b - a) / np.linalg.norm(b - a)
+            normal = np.array([-tangent[1], tangent[0]])
+            if normal @ ((a + b) / 2 - qf.mean(axis=0)) < 0:
+                normal = -normal
+            quadratic = False
+        coef = _fit_edge(pts, a, tangent, normal, quadratic) if len(pts) >= max(5, len(base) // 3) else None
         if coef is None:
             return None
         edges.append((a, tangent, normal, coef))
     out = np.empty((4, 2))
     for k in range(4):
         ea, eb = edges[(k - 1) % 4], edges[k]   # the edge ending at corner k, the edge starting there
-        p = q[k].copy()
+        p = qf[k].copy()
         for _ in range(6):
             lines = []
             for a, t, n, c in (ea, eb):
@@ -122,6 +160,8 @@ def refine_quad(gray: np.ndarray, quad: np.ndarray, bits: int = 6) -> np.ndarray
             u = np.linalg.solve(m, p2 - p1)
             p = p1 + u[0] * d1
         out[k] = p
+    if camera is not None:
+        out = _lens(out, camera)
     if np.abs(out - q).max() > 3.0:
         return None
     return out

@@ -19,7 +19,7 @@ import numpy as np
 from cellctl.errors import CaptureError, GeometryError
 from cellctl.photogrammetry.ba import BAProblem, BAResult
 from cellctl.photogrammetry.camera_model import CameraModel
-from cellctl.photogrammetry.dot_bias import centroid_offsets, local_surfaces
+from cellctl.photogrammetry.dot_bias import centroid_offsets, dot_radius, image_areas, local_surfaces
 from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
@@ -33,11 +33,13 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ViewDetections:
-    """What one frame shows: coded targets id -> (4, 2) corners px, dot centroids (N, 2) px."""
+    """What one frame shows: coded targets id -> (4, 2) corners px, dot centroids (N, 2) px and,
+    when the detector gave them, the dots' half-maximum areas (N,) px^2 (for their size in mm)."""
 
     name: str
     markers: dict[int, np.ndarray]
     dots: np.ndarray
+    dot_area: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,8 @@ class ReconSettings:
     (re-estimated from the residuals); keep_fraction: a point is dropped when outlier rejection
     leaves fewer than this fraction of its observations (a dot cut by an edge or partly hidden);
     match: dot-matching tolerances; dot_radius_mm: radius of the projected dots (a disc in the plate's
-    x, y), for the perspective correction of their centroids (:mod:`dot_bias`; 0 = none)."""
+    x, y), for the perspective correction of their centroids (:mod:`dot_bias`): None (default) = measured
+    from the dots' image areas (no correction when the detections carry none), 0 = no correction."""
 
     min_markers: int = 4
     min_views: int = 3
@@ -61,7 +64,7 @@ class ReconSettings:
     rounds: int = 6
     keep_fraction: float = 0.6
     match: MatchSettings = MatchSettings()
-    dot_radius_mm: float = 0.0
+    dot_radius_mm: float | None = None
 
 
 @dataclass
@@ -116,11 +119,12 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     stats["orient_s"] = time.perf_counter() - t0
     # matching on the PnP poses
     t1 = time.perf_counter()
-    views = []
+    views, areas = [], []
     for p, d in zip(poses, used):
         rmat = _rodrigues(p.rvec)
         dots = np.asarray(d.dots, float).reshape(-1, 2)
         views.append(ViewDots(rmat, p.tvec, dots, cam.undistort(dots)))
+        areas.append(None if d.dot_area is None else np.asarray(d.dot_area, float).reshape(-1))
     tracks = match_dots(views, cam, settings=s.match)
     stats["match_s"] = time.perf_counter() - t1
     stats["dots_detected"] = int(sum(len(v.uv) for v in views))
@@ -143,9 +147,13 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     dot_uv = np.array([views[v].uv[k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())]).reshape(-1, 2)
     t2 = time.perf_counter()
     result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s, stats)
-    if s.dot_radius_mm > 0:
+    obs_area = (np.array([areas[v][k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())])
+                if all(a is not None for a in areas) else None)
+    radius = s.dot_radius_mm if s.dot_radius_mm is not None else _measured_radius(result, tracks, obs_area, keep_dot)
+    stats["dot_radius_mm"] = radius
+    if radius:
         # perspective-correct centres: take off each centroid's predicted offset, adjust again
-        dot_uv = dot_uv - _centroid_offsets(result, tracks, s.dot_radius_mm)
+        dot_uv = dot_uv - _centroid_offsets(result, tracks, radius)
         result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
                                                          stats)
     stats["adjust_s"] = time.perf_counter() - t2
@@ -176,6 +184,19 @@ def _centroid_offsets(result: BAResult, tracks: Tracks, radius_mm: float) -> np.
     K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
     return centroid_offsets(pts, local_surfaces(pts), radius_mm, result.cams[:, :3], result.cams[:, 3:], K,
                             np.asarray(f[4:9]), tracks.obs_view, tracks.obs_point)
+
+
+def _measured_radius(result: BAResult, tracks: Tracks, obs_area: np.ndarray | None,
+                     keep: np.ndarray) -> float | None:
+    """The dots' radius mm from their half-maximum image areas (kept observations), or None."""
+    if obs_area is None or not keep.any():
+        return None
+    pts = result.points[:tracks.n_points]
+    f = result.intrinsics
+    K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
+    unit = image_areas(pts, local_surfaces(pts), 1.0, result.cams[:, :3], result.cams[:, 3:], K, np.asarray(f[4:9]),
+                       tracks.obs_view[keep], tracks.obs_point[keep])
+    return dot_radius(obs_area[keep], unit)
 
 
 def _rodrigues(rvec: np.ndarray) -> np.ndarray:

@@ -10,6 +10,12 @@ their group (never below ``floor_px``), until the kept set and the precisions se
 determined, and one that lost more than ``1 - keep_fraction`` of its observations has no single
 consistent image (a dot cut by an edge, partly hidden) — and a plain least-squares solve on
 what is kept gives the result.
+
+The robust spread of a group's residuals understates its error by the share the adjustment
+absorbs — much of it for the control targets, which fix the cameras.  So on the kept
+observations the groups' variance components are then estimated properly (Förstner's
+estimate: ``sigma_g^2 <- sigma_g^2 * sum_g (r / sigma)^2 / sum_g redundancy``, the redundancy
+numbers from :func:`cellctl.photogrammetry.precision.redundancy`), re-solving until they settle.
 """
 
 from __future__ import annotations
@@ -19,13 +25,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from cellctl.photogrammetry.ba import BAOptions, BAProblem, BAResult, solve
+from cellctl.photogrammetry.precision import redundancy
 
 
 @dataclass(frozen=True)
 class RejectionSettings:
     """k: threshold in robust sigmas; floor_px: smallest threshold px; rounds: most solve/reject
     rounds; keep_fraction: a point keeping fewer than this fraction of its observations is dropped;
-    loss, loss_scale: the loss of the rejection rounds (scale in sigmas); max_iterations per solve."""
+    loss, loss_scale: the loss of the rejection rounds (scale in sigmas); max_iterations per solve;
+    vce_rounds: most re-solves of the variance-component estimate (0: keep the robust spreads)."""
 
     k: float = 4.0
     floor_px: float = 0.08
@@ -34,6 +42,7 @@ class RejectionSettings:
     loss: str = "huber"
     loss_scale: float = 3.0
     max_iterations: int = 60
+    vce_rounds: int = 6
 
 
 @dataclass
@@ -65,7 +74,11 @@ def solve_with_rejection(prob: BAProblem, groups: np.ndarray | None = None,
                          settings: RejectionSettings = RejectionSettings()) -> RejectionResult:
     """Solve ``prob`` rejecting outliers; ``groups`` (nobs,) int labels observations with their own precision.
 
-    The starting precision of a group is the median of its ``prob.obs_sigma`` (1 px if none).
+    ``prob.obs_sigma`` gives each observation's precision px (1 px if none). Within a group the
+    observations keep their relative precisions ``obs_sigma / median``; the group's scale (its
+    median precision, the variance component) is re-estimated from the residuals normalised by
+    them, and an observation is kept when its residual is within ``k`` of its own sigma.
+    The final precision of observation ``i`` is ``sigma[groups[i]] * rel[i]``.
     """
     s = settings
     n = len(prob.uv)
@@ -73,15 +86,17 @@ def solve_with_rejection(prob: BAProblem, groups: np.ndarray | None = None,
     ng = int(groups.max()) + 1 if n else 1
     start = np.ones(n) if prob.obs_sigma is None else np.asarray(prob.obs_sigma, float)
     sigma = np.array([float(np.median(start[groups == g])) if np.any(groups == g) else 1.0 for g in range(ng)])
+    rel = start / sigma[groups]
     keep = np.ones(n, bool)
     cams, pts, intr = prob.cams, prob.points, prob.intrinsics
     rnd = 0
     for rnd in range(1, s.rounds + 1):
-        res = solve(_subset(prob, keep, cams, pts, intr, sigma[groups]),
+        res = solve(_subset(prob, keep, cams, pts, intr, sigma[groups] * rel),
                     BAOptions(loss=s.loss, loss_scale=s.loss_scale, max_iterations=s.max_iterations))
         cams, pts, intr = res.cams, res.points, res.intrinsics
         # residuals of every observation, so one rejected early (solution not yet clean) can return
-        r_all = prob.model.project(cams, intr, np.asarray(prob.obs_cam), pts[np.asarray(prob.obs_pt)]) - prob.uv
+        r_all = (prob.model.project(cams, intr, np.asarray(prob.obs_cam), pts[np.asarray(prob.obs_pt)]) - prob.uv) \
+            / rel[:, None]
         new_sigma = sigma.copy()
         for k in range(ng):
             sel = keep & (groups == k)
@@ -101,6 +116,35 @@ def solve_with_rejection(prob: BAProblem, groups: np.ndarray | None = None,
     unstable = ~fixed & (counts >= 2) & (counts < s.keep_fraction * initial)
     lonely = ~fixed & (counts < 2) & (initial > 0)
     keep &= ~(unstable | lonely)[obs_pt]
-    final = _subset(prob, keep, cams, pts, intr, sigma[groups])
+    final = _subset(prob, keep, cams, pts, intr, sigma[groups] * rel)
     res = solve(final, BAOptions(loss="none", max_iterations=s.max_iterations))
+    if s.vce_rounds > 0:
+        final, res, sigma = variance_components(final, res, groups[keep], sigma, rel[keep], s)
     return RejectionResult(res, final, keep, sigma, rnd, rejected, int((unstable | lonely).sum()), int(unstable.sum()))
+
+
+def variance_components(prob: BAProblem, res: BAResult, groups: np.ndarray, sigma: np.ndarray, rel: np.ndarray,
+                        s: RejectionSettings = RejectionSettings(), min_redundancy: float = 4.0,
+                        tol: float = 0.01) -> tuple[BAProblem, BAResult, np.ndarray]:
+    """Förstner's variance-component estimate of the groups' precisions ``sigma`` px, re-solving.
+
+    Observation i has precision ``sigma[groups[i]] * rel[i]``.  A group with less than
+    ``min_redundancy`` keeps its precision.  Returns the last problem, its solution and the precisions.
+    """
+    sigma = np.asarray(sigma, float).copy()
+    ng = len(sigma)
+    for _ in range(s.vce_rounds):
+        red = redundancy(prob, res)
+        v = res.residuals / np.asarray(prob.obs_sigma)[:, None]
+        factor = np.ones(ng)
+        for k in range(ng):
+            sel = groups == k
+            rk = float(red[sel].sum())
+            if rk >= min_redundancy:
+                factor[k] = float(np.sum(v[sel] ** 2)) / rk
+        sigma = np.maximum(sigma * np.sqrt(factor), 1e-4)
+        prob = replace(prob, cams=res.cams, points=res.points, intrinsics=res.intrinsics, obs_sigma=sigma[groups] * rel)
+        res = solve(prob, BAOptions(loss="none", max_iterations=s.max_iterations))
+        if np.all(np.abs(factor - 1.0) <= tol):
+            break
+    return prob, res, sigma

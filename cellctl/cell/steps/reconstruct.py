@@ -13,13 +13,13 @@ from cellctl.fsio import atomic_write_text
 
 
 def run(ctx) -> dict:  # type: ignore[no-untyped-def]
-    from cellctl.commands.reconstruct import _detections_json, _refine
+    from cellctl.commands.reconstruct import _detections_json, _refine, detect_frame
     from cellctl.photogrammetry.camera_model import load_camera
-    from cellctl.photogrammetry.detect import DotParams, detect_dots, detect_markers, markers_mask
+    from cellctl.photogrammetry.detect import DotParams
     from cellctl.photogrammetry.matching import MatchSettings
     from cellctl.photogrammetry.plate import default_plate, load_plate
     from cellctl.photogrammetry.projection import INTRINSIC_NAMES
-    from cellctl.photogrammetry.reconstruct import ReconSettings, ViewDetections, reconstruct
+    from cellctl.photogrammetry.reconstruct import ReconSettings, reconstruct
     from cellctl.photogrammetry.report import build_report, write_ply, write_report
     from drivers.camera import folder_frames
 
@@ -31,10 +31,9 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     used = [n for n in json.loads(job.artefact("import", "index").read_text())["frames"]]
     dets = []
     for k, frame in enumerate(f for f in folder_frames(folder, grayscale=True) if f.name in used):
-        markers = detect_markers(frame.gray, plate)
-        dots = detect_dots(frame.gray, markers_mask(frame.gray.shape, markers), dot)
-        dets.append(ViewDetections(frame.name, markers, dots))
-        ctx.progress(0.5 * (k + 1) / len(used), f"{frame.name}: {len(markers)} targets, {len(dots)} dots")
+        det = detect_frame(frame.name, frame.gray, plate, cam, dot)
+        dets.append(det)
+        ctx.progress(0.5 * (k + 1) / len(used), f"{frame.name}: {len(det.markers)} targets, {len(det.dots)} dots")
     atomic_write_text(ctx.output("detections"), json.dumps(_detections_json(dets, {})) + "\n")
     settings = ReconSettings(min_views=p["min_views"], refine=_refine(p["refine_intrinsics"]),
                              match=MatchSettings(min_views=min(3, p["min_views"])))
