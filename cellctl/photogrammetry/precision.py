@@ -40,7 +40,8 @@ class _Inverse:
     n_par: int
 
 
-def _inverse(prob: BAProblem, result: BAResult) -> _Inverse:
+def _inverse(prob: BAProblem, result: BAResult, points: bool = True) -> _Inverse:
+    """The inverse's pieces; without ``points``, no point covariances (``yt``, ``cov`` left empty)."""
     sp, order = replace(prob, cams=result.cams, points=result.points, intrinsics=result.intrinsics).sorted_by_point()
     solver = _Solver(sp, BAOptions(loss="none"))
     # points whose block is singular (fewer than two rays, or rays in one line) have no precision
@@ -56,9 +57,12 @@ def _inverse(prob: BAProblem, result: BAResult) -> _Inverse:
         keep = np.setdiff1d(np.arange(st.n_reduced), lin.fixed_cols)
         s_inv = np.zeros_like(s)
         s_inv[np.ix_(keep, keep)] = scipy.linalg.pinvh(s[np.ix_(keep, keep)])
-        yt = ell[st.obs_pt] @ z                      # V^-1 W_o^T = L Z_o
-        v_inv = ell @ np.swapaxes(ell, 1, 2)
-        cov = point_covariances(st, s_inv, yt, v_inv)
+        if points:
+            yt = ell[st.obs_pt] @ z                      # V^-1 W_o^T = L Z_o
+            v_inv = ell @ np.swapaxes(ell, 1, 2)
+            cov = point_covariances(st, s_inv, yt, v_inv)
+        else:
+            yt, cov = np.zeros((0, 3, z.shape[2])), np.zeros((0, 3, 3))
     return _Inverse(st, order, lin.a, lin.jx, s_inv, yt, cov, frozen, undetermined,
                     len(keep) + 3 * int((~frozen).sum()))
 
@@ -110,4 +114,33 @@ def redundancy(prob: BAProblem, result: BAResult) -> np.ndarray:
         h -= 2.0 * np.einsum("nij,njm,nim->n", b, q, a)
     out = np.empty(n)
     out[inv.order] = 2.0 - h
+    return out
+
+
+def group_redundancy(prob: BAProblem, result: BAResult, groups: np.ndarray) -> np.ndarray:
+    """Redundancy (ngroups,) of each group of observations (``groups`` (nobs,) int labels).
+
+    The observations of fixed points (control targets) need only the camera block of ``N^-1``
+    (``r_i = 2 - tr(A_i S^-1 A_i^T)``); when all observations of free points are in one group, that
+    group's share follows from the total (the degrees of freedom) without the point blocks, which
+    keeps this cheap for thousands of points.  Otherwise every observation's number is computed
+    (:func:`redundancy`).
+    """
+    groups = np.asarray(groups, np.intp)
+    ng = int(groups.max()) + 1 if len(groups) else 0
+    inv = _inverse(prob, result, points=False)
+    st = inv.st
+    g_sorted = groups[inv.order]
+    frozen_obs = inv.frozen[st.obs_pt]
+    free_groups = np.unique(g_sorted[~frozen_obs])
+    if len(free_groups) > 1:
+        return np.bincount(groups, weights=redundancy(prob, result), minlength=ng)
+    cols = st.cam_cols[st.obs_cam[frozen_obs]]
+    a = inv.a[frozen_obs]
+    with threadpool_limits(1, user_api="blas"):
+        s_oo = inv.s_inv[cols[:, :, None], cols[:, None, :]]
+        r_frozen = 2.0 - np.einsum("nim,nmk,nik->n", a, s_oo, a)
+    out = np.bincount(g_sorted[frozen_obs], weights=r_frozen, minlength=ng).astype(float)
+    if len(free_groups):
+        out[free_groups[0]] += (2 * len(st.obs_pt) - inv.n_par) - r_frozen.sum()
     return out

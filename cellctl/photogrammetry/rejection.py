@@ -15,7 +15,7 @@ The robust spread of a group's residuals understates its error by the share the 
 absorbs — much of it for the control targets, which fix the cameras.  So on the kept
 observations the groups' variance components are then estimated properly (Förstner's
 estimate: ``sigma_g^2 <- sigma_g^2 * sum_g (r / sigma)^2 / sum_g redundancy``, the redundancy
-numbers from :func:`cellctl.photogrammetry.precision.redundancy`), re-solving until they settle.
+numbers from :func:`cellctl.photogrammetry.precision.group_redundancy`), re-solving until they settle.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from cellctl.photogrammetry.ba import BAOptions, BAProblem, BAResult, solve
-from cellctl.photogrammetry.precision import redundancy
+from cellctl.photogrammetry.precision import group_redundancy
 
 
 @dataclass(frozen=True)
@@ -134,12 +134,12 @@ def variance_components(prob: BAProblem, res: BAResult, groups: np.ndarray, sigm
     sigma = np.asarray(sigma, float).copy()
     ng = len(sigma)
     for _ in range(s.vce_rounds):
-        red = redundancy(prob, res)
+        red = group_redundancy(prob, res, groups)
         v = res.residuals / np.asarray(prob.obs_sigma)[:, None]
         factor = np.ones(ng)
         for k in range(ng):
             sel = groups == k
-            rk = float(red[sel].sum())
+            rk = float(red[k]) if k < len(red) else 0.0
             if rk >= min_redundancy:
                 factor[k] = float(np.sum(v[sel] ** 2)) / rk
         sigma = np.maximum(sigma * np.sqrt(factor), 1e-4)

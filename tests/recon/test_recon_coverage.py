@@ -12,7 +12,7 @@ import pytest
 from cellctl.photogrammetry.ba import BAProblem, solve
 from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.projection import BrownModel
-from cellctl.photogrammetry.precision import redundancy
+from cellctl.photogrammetry.precision import group_redundancy, redundancy
 from cellctl.photogrammetry.rejection import RejectionSettings, solve_with_rejection
 
 Z95 = 1.959964
@@ -46,6 +46,12 @@ def test_redundancy_numbers_equal_the_dense_hat_matrix(make_scene):
     hat = jac @ np.linalg.solve(jac.T @ jac, jac.T)
     assert np.abs(red - (2.0 - np.diag(hat).reshape(-1, 2).sum(axis=1))).max() < 1e-5
     assert red.sum() == pytest.approx(2 * len(sc.uv) - len(x0), abs=1e-6)
+    # group sums: the shortcut (control observations only, the rest from the total) and the mixed case
+    ctrl = fixed[sc.obs_pt].astype(int)
+    assert group_redundancy(prob, res, ctrl) == pytest.approx(np.bincount(ctrl, weights=red), abs=1e-6)
+    mixed = ctrl.copy()
+    mixed[::5] = 2
+    assert group_redundancy(prob, res, mixed) == pytest.approx(np.bincount(mixed, weights=red), abs=1e-6)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
