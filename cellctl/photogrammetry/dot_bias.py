@@ -110,7 +110,9 @@ def _disc_images(points: np.ndarray, surf: np.ndarray, radius_mm: float, rvecs: 
         grid = uv[:len(xyz)].reshape(len(sel), n_rho, n_theta, 2)
         d_rho = np.gradient(grid, axis=1)
         d_th = (np.roll(grid, -1, axis=2) - np.roll(grid, 1, axis=2)) / 2
-        area = np.abs(d_rho[..., 0] * d_th[..., 1] - d_rho[..., 1] * d_th[..., 0])
+        # the central difference over +-dth is sin(dth) / dth of the derivative along the circle
+        step = 2 * np.pi / n_theta
+        area = np.abs(d_rho[..., 0] * d_th[..., 1] - d_rho[..., 1] * d_th[..., 0]) * (step / np.sin(step))
         yield sel, grid, area, nz.reshape(len(sel), n_rho, n_theta), uv[len(xyz):]
 
 

@@ -149,11 +149,11 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s, stats)
     obs_area = (np.array([areas[v][k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())])
                 if all(a is not None for a in areas) else None)
-    radius = s.dot_radius_mm if s.dot_radius_mm is not None else _measured_radius(result, tracks, obs_area, keep_dot)
+    offsets, radius = _dot_corrections(result, tracks, obs_area, keep_dot, s.dot_radius_mm)
     stats["dot_radius_mm"] = radius
-    if radius:
+    if offsets is not None:
         # perspective-correct centres: take off each centroid's predicted offset, adjust again
-        dot_uv = dot_uv - _centroid_offsets(result, tracks, radius)
+        dot_uv = dot_uv - offsets
         result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
                                                          stats)
     stats["adjust_s"] = time.perf_counter() - t2
@@ -177,26 +177,27 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
                  control_residuals=ctrl_res, excluded=excluded, stats=stats)
 
 
-def _centroid_offsets(result: BAResult, tracks: Tracks, radius_mm: float) -> np.ndarray:
-    """Predicted image centroid minus image of the centre (N, 2) px of every dot observation."""
+def _dot_corrections(result: BAResult, tracks: Tracks, obs_area: np.ndarray | None, keep: np.ndarray,
+                     radius_mm: float | None) -> tuple[np.ndarray | None, float | None]:
+    """Predicted image centroid minus image of the centre (N, 2) px of every dot observation, and the
+    dots' radius mm used: ``radius_mm``, or (None) measured from the kept observations' half-maximum
+    areas ``obs_area`` px^2.  (None, None) when there is no radius to use."""
+    if radius_mm is not None and radius_mm <= 0:
+        return None, None
+    if radius_mm is None and (obs_area is None or not keep.any()):
+        return None, None
     pts = result.points[:tracks.n_points]
     f = result.intrinsics
     K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
-    return centroid_offsets(pts, local_surfaces(pts), radius_mm, result.cams[:, :3], result.cams[:, 3:], K,
-                            np.asarray(f[4:9]), tracks.obs_view, tracks.obs_point)
-
-
-def _measured_radius(result: BAResult, tracks: Tracks, obs_area: np.ndarray | None,
-                     keep: np.ndarray) -> float | None:
-    """The dots' radius mm from their half-maximum image areas (kept observations), or None."""
-    if obs_area is None or not keep.any():
-        return None
-    pts = result.points[:tracks.n_points]
-    f = result.intrinsics
-    K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
-    unit = image_areas(pts, local_surfaces(pts), 1.0, result.cams[:, :3], result.cams[:, 3:], K, np.asarray(f[4:9]),
-                       tracks.obs_view[keep], tracks.obs_point[keep])
-    return dot_radius(obs_area[keep], unit)
+    surf = local_surfaces(pts)
+    geom = (result.cams[:, :3], result.cams[:, 3:], K, np.asarray(f[4:9]))
+    if radius_mm is None:
+        assert obs_area is not None
+        unit = image_areas(pts, surf, 1.0, *geom, tracks.obs_view[keep], tracks.obs_point[keep], n_rho=3, n_theta=12)
+        radius_mm = dot_radius(obs_area[keep], unit)
+        if radius_mm is None:
+            return None, None
+    return centroid_offsets(pts, surf, radius_mm, *geom, tracks.obs_view, tracks.obs_point), radius_mm
 
 
 def _rodrigues(rvec: np.ndarray) -> np.ndarray:

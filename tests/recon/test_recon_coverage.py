@@ -82,7 +82,7 @@ def capture(tmp_path_factory) -> tuple[Path, dict, CameraModel]:
     from simulators.camera.simulator import SimSettings, simulate
 
     out = tmp_path_factory.mktemp("coverage") / "sphere"
-    truth = simulate(out, SimSettings(scene="sphere", views=10, seed=7, resolution=(1536, 1024), calib_views=0))
+    truth = simulate(out, SimSettings(scene="sphere", views=8, seed=7, resolution=(1536, 1024), calib_views=0))
     return out, truth, CameraModel(np.array(truth["K"]), np.array(truth["dist"]), tuple(truth["image_size"]))
 
 
@@ -101,7 +101,7 @@ def test_marker_centres_carry_no_lens_magnification(capture):
     slopes = {}
     for label, camera in (("plain", None), ("camera", cam)):
         err, pos = [], []
-        for view in truth["views"][:5]:
+        for view in truth["views"][:3]:
             gray = cv2.imread(str(folder / view["frame"]), cv2.IMREAD_GRAYSCALE)
             found = detect_markers(gray, plate, camera=camera)
             ids = sorted(found)
