@@ -13,6 +13,11 @@ image minus the projection of its centre: the disc is sampled on a polar grid, l
 local surface (a quadric fitted to the neighbouring reconstructed dots, :func:`local_surfaces`),
 projected through the camera, and weighted by its image area and its brightness (proportional
 to n_z).  Subtracting the offsets from the detected centroids gives the images of the centres.
+:func:`image_areas` and :func:`dot_radius` measure the dots' radius from their image areas.
+
+:func:`foreshortening_precisions` gives each observation's relative centroid precision from
+the dot's foreshortening in that view (a steeply seen dot is a thin ellipse, its centroid
+noisier along the long axis).
 
 Units: mm, px.
 """
@@ -21,6 +26,8 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+
+from cellctl.photogrammetry.rotation import rotation_matrices
 
 
 def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3,
@@ -148,3 +155,26 @@ def dot_radius(areas_px: np.ndarray, unit_areas_px: np.ndarray) -> float | None:
     a, u = np.asarray(areas_px, float), np.asarray(unit_areas_px, float)
     ok = np.isfinite(a) & (a > 0) & (u > 0)
     return float(np.median(np.sqrt(a[ok] / u[ok]))) if ok.sum() >= 5 else None
+
+
+def foreshortening_precisions(points: np.ndarray, surf: np.ndarray, rvecs: np.ndarray, tvecs: np.ndarray,
+                              obs_view: np.ndarray, obs_point: np.ndarray, min_cos: float = 0.1) -> np.ndarray:
+    """Relative centroid precision (N,) of each observation of a dot seen at incidence theta.
+
+    A dot seen at incidence theta (between its surface normal and the line of sight) is an ellipse
+    of axes a and a cos(theta).  With the same flux per pixel and pixel noise, the intensity
+    centroid's variance along an axis of half-length a_k is ``sigma_n^2 a_k^2 / (4 pi a b I^2)``:
+    ``1 / cos`` times the face-on variance along the major axis, ``cos`` times it along the minor.
+    The mean of the two, ``sqrt((1 / cos + cos) / 2)``, is the relative standard deviation (1 face-on);
+    the scale is the dot group's variance component.  ``surf`` from :func:`local_surfaces`.
+    """
+    p = np.asarray(points, float)
+    nrm = np.column_stack([-surf[:, 0], -surf[:, 1], np.ones(len(p))])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    rot = rotation_matrices(np.asarray(rvecs, float))
+    centres = -np.einsum("nji,nj->ni", rot, np.asarray(tvecs, float))
+    obs_view, obs_point = np.asarray(obs_view, np.intp), np.asarray(obs_point, np.intp)
+    sight = centres[obs_view] - p[obs_point]
+    sight /= np.linalg.norm(sight, axis=1, keepdims=True)
+    c = np.clip(np.abs(np.einsum("ij,ij->i", sight, nrm[obs_point])), min_cos, 1.0)
+    return np.sqrt((1.0 / c + c) / 2.0)

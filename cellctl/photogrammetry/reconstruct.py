@@ -19,7 +19,8 @@ import numpy as np
 from cellctl.errors import CaptureError, GeometryError
 from cellctl.photogrammetry.ba import BAProblem, BAResult
 from cellctl.photogrammetry.camera_model import CameraModel
-from cellctl.photogrammetry.dot_bias import centroid_offsets, dot_radius, image_areas, local_surfaces
+from cellctl.photogrammetry.dot_bias import (centroid_offsets, dot_radius, foreshortening_precisions, image_areas,
+                                             local_surfaces)
 from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
@@ -147,15 +148,21 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     dot_uv = np.array([views[v].uv[k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())]).reshape(-1, 2)
     t2 = time.perf_counter()
     result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s, stats)
+    n_pts = tracks.n_points
     obs_area = (np.array([areas[v][k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())])
                 if all(a is not None for a in areas) else None)
-    offsets, radius = _dot_corrections(result, tracks, obs_area, keep_dot, s.dot_radius_mm)
+    # second adjustment: perspective-correct centres (each centroid's predicted offset taken off)
+    # and each dot observation weighted by how foreshortened the dot is in its view
+    pts = result.points[:n_pts]
+    surf = local_surfaces(pts)
+    offsets, radius = _dot_corrections(result, tracks, surf, obs_area, keep_dot, s.dot_radius_mm)
     stats["dot_radius_mm"] = radius
     if offsets is not None:
-        # perspective-correct centres: take off each centroid's predicted offset, adjust again
         dot_uv = dot_uv - offsets
-        result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
-                                                         stats)
+    rel = foreshortening_precisions(pts, surf, result.cams[:, :3], result.cams[:, 3:], tracks.obs_view,
+                                    tracks.obs_point)
+    result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
+                                                     stats, rel)
     stats["adjust_s"] = time.perf_counter() - t2
     n = tracks.n_points
     counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
@@ -177,11 +184,11 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
                  control_residuals=ctrl_res, excluded=excluded, stats=stats)
 
 
-def _dot_corrections(result: BAResult, tracks: Tracks, obs_area: np.ndarray | None, keep: np.ndarray,
-                     radius_mm: float | None) -> tuple[np.ndarray | None, float | None]:
+def _dot_corrections(result: BAResult, tracks: Tracks, surf: np.ndarray, obs_area: np.ndarray | None,
+                     keep: np.ndarray, radius_mm: float | None) -> tuple[np.ndarray | None, float | None]:
     """Predicted image centroid minus image of the centre (N, 2) px of every dot observation, and the
     dots' radius mm used: ``radius_mm``, or (None) measured from the kept observations' half-maximum
-    areas ``obs_area`` px^2.  (None, None) when there is no radius to use."""
+    areas ``obs_area`` px^2; ``surf`` the points' local surfaces.  (None, None) without a radius."""
     if radius_mm is not None and radius_mm <= 0:
         return None, None
     if radius_mm is None and (obs_area is None or not keep.any()):
@@ -189,7 +196,6 @@ def _dot_corrections(result: BAResult, tracks: Tracks, obs_area: np.ndarray | No
     pts = result.points[:tracks.n_points]
     f = result.intrinsics
     K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
-    surf = local_surfaces(pts)
     geom = (result.cams[:, :3], result.cams[:, 3:], K, np.asarray(f[4:9]))
     if radius_mm is None:
         assert obs_area is not None
@@ -206,12 +212,14 @@ def _rodrigues(rvec: np.ndarray) -> np.ndarray:
 
 def _adjust(poses: list[ViewPose], tracks: Tracks, dot_uv: np.ndarray, cv: np.ndarray, cp: np.ndarray,
             cuv: np.ndarray, ctrl_xyz: np.ndarray, cam: CameraModel, s: ReconSettings,
-            stats: dict) -> tuple[BAResult, np.ndarray, np.ndarray, BAProblem, tuple[float, float]]:
+            stats: dict, rel: np.ndarray | None = None) -> tuple[BAResult, np.ndarray, np.ndarray, BAProblem,
+                                                                 tuple[float, float]]:
     """Bundle adjustment with outlier rejection and re-estimated observation precisions.
 
     dot_uv (N, 2) px: the tracks' observations; cv, cp, cuv: control observations (view, control
     point, px); ctrl_xyz (M, 3) mm. Returns the final result, the kept dot and control masks, the
-    final problem and the estimated precisions (dot, control) px.
+    final problem and the estimated precisions (dot, control) px; ``rel`` (N,) the dot observations'
+    relative precisions (the group's scale is estimated).
     """
     n = tracks.n_points
     nd = len(dot_uv)
@@ -220,7 +228,8 @@ def _adjust(poses: list[ViewPose], tracks: Tracks, dot_uv: np.ndarray, cv: np.nd
     fixed = np.r_[np.zeros(n, bool), np.ones(len(ctrl_xyz), bool)]
     prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view, cv], np.r_[tracks.obs_point, n + cp],
                      np.vstack([dot_uv, cuv]), intrinsics=_intrinsics(cam), refine=tuple(s.refine), fixed_points=fixed,
-                     obs_sigma=np.r_[np.full(nd, s.sigma_dot_px), np.full(len(cuv), s.sigma_control_px)])
+                     obs_sigma=np.r_[s.sigma_dot_px * (np.ones(nd) if rel is None else rel),
+                                     np.full(len(cuv), s.sigma_control_px)])
     groups = np.r_[np.zeros(nd, np.intp), np.ones(len(cuv), np.intp)]   # dots, control targets
     out = solve_with_rejection(prob, groups, RejectionSettings(k=s.reject_k, floor_px=s.reject_floor_px,
                                                                rounds=s.rounds, keep_fraction=s.keep_fraction))

@@ -77,6 +77,33 @@ def test_variance_components_recover_both_group_precisions(make_scene, seed):
     assert vce == pytest.approx([0.1, 0.3], rel=0.1)
 
 
+def _look_at(eye: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rvec, tvec) of a camera at ``eye`` mm looking at the origin (world -> camera)."""
+    import cv2
+
+    z = -eye / np.linalg.norm(eye)
+    x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    r = np.stack([x, np.cross(z, x), z])
+    return cv2.Rodrigues(r)[0].ravel(), -r @ eye
+
+
+def test_foreshortening_precision_of_a_dot_seen_at_60_degrees():
+    from cellctl.photogrammetry.dot_bias import foreshortening_precisions, local_surfaces
+
+    # a flat grid of dots on z = 0 and a camera 60 deg from the normal, 45 deg from the normal, overhead
+    g = np.arange(-100.0, 101.0, 50.0)
+    pts = np.array([(x, y, 0.0) for x in g for y in g])
+    surf = local_surfaces(pts + [0.0, 0.0, 10.0])          # off the plate, so fitted: a plane
+    eyes = [np.array([0.0, -1000 * np.sin(a), 1000 * np.cos(a)]) for a in np.radians([60.0, 45.0, 0.01])]
+    cams = [_look_at(e) for e in eyes]
+    centre = len(pts) // 2
+    rel = foreshortening_precisions(pts, surf, np.array([c[0] for c in cams]), np.array([c[1] for c in cams]),
+                                    np.array([0, 1, 2]), np.array([centre] * 3))
+    for r, a in zip(rel, np.radians([60.0, 45.0, 0.0])):
+        assert r == pytest.approx(np.sqrt((1 / np.cos(a) + np.cos(a)) / 2), rel=1e-4)
+
+
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory) -> tuple[Path, dict, CameraModel]:
     from simulators.camera.simulator import SimSettings, simulate
@@ -130,6 +157,8 @@ def test_reported_95_percent_intervals_cover_the_true_errors(capture):
     j = d.argmin(axis=1)
     ok = d[np.arange(len(j)), j] < 3.0
     assert ok.sum() >= 55
+    # the dots' radius measured from their image areas (the half-maximum region: a little inside the rim)
+    assert model.stats["dot_radius_mm"] == pytest.approx(truth["dot_radius_mm"], rel=0.05)
     inside = np.abs(model.points[ok] - true[j[ok]]) <= Z95 * model.sigma[ok]
     cover = inside.mean(axis=0)
     assert np.all(cover >= 0.84), cover                     # each axis (~60 points: binomial sd 0.03)
