@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fewest oriented views, and views a dot must be matched in when below 3 (default 3)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes detecting targets and dots (default: 2, or 1 on a one-core machine)")
+    p.add_argument("--dot-radius", type=float, default=None, metavar="MM",
+                   help="radius of the projected dots for the perspective correction of their centroids "
+                        "(default: measured from the dots' image areas; 0: no correction)")
     p.set_defaults(func=run)
 
 
@@ -120,6 +123,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--min-views must be at least 2")
     if args.jobs < 1:
         raise ConfigError("--jobs must be at least 1")
+    if args.dot_radius is not None and not (0 <= args.dot_radius < 100):
+        raise ConfigError(f"--dot-radius {args.dot_radius}: give the dots' radius in mm (0 for no correction)")
     cam = load_camera(args.camera)
     plate_path = Path(args.plate) if args.plate else folder / "plate.json"
     if plate_path.is_file():
@@ -130,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         log.warning("%s: no plate.json; assuming the default base plate", folder)
         plate = default_plate()
     settings = ReconSettings(min_views=args.min_views, refine=_refine(args.refine_intrinsics),
-                             match=MatchSettings(min_views=min(3, args.min_views)))
+                             match=MatchSettings(min_views=min(3, args.min_views)), dot_radius_mm=args.dot_radius)
     out = Path(args.output)
     try:
         out.mkdir(parents=True, exist_ok=True)

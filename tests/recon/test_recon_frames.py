@@ -92,6 +92,9 @@ def test_saddle_against_truth(frames, saddle_report):
     assert tr["matched"] >= 0.95 * tr["seen2"]
     assert tr["err3"].mean() <= 0.04 and tr["err3"].max() <= 0.12   # 10 views at 1280 px
     assert rep["rms_px"] <= 0.1
+    # the dots' radius for the centroid correction, measured from their image areas
+    truth = json.loads((frames["saddle"] / "truth.json").read_text())
+    assert rep["stats"]["dot_radius_mm"] == pytest.approx(truth["dot_radius_mm"], rel=0.06)
     # the report's own truth section says the same
     assert rep["truth"]["matched"] == tr["matched"]
     assert rep["truth"]["error_mm"]["mean_3d"] == pytest.approx(tr["err3"].mean(), abs=1e-5)
@@ -181,6 +184,9 @@ def test_missing_inputs_give_one_line_errors(frames, tmp_path, capsys):
     assert main(["reconstruct", str(frames["saddle"]), "--camera", str(frames["saddle"] / "camera.json"),
                  "-o", str(blocker)]) != 0
     assert "cannot create the model folder" in capsys.readouterr().err
+    assert main(["reconstruct", str(frames["saddle"]), "--camera", str(frames["saddle"] / "camera.json"),
+                 "-o", str(tmp_path / "m"), "--dot-radius", "-1"]) != 0
+    assert "--dot-radius -1.0: give the dots' radius in mm" in capsys.readouterr().err
 
 
 def test_parallel_detection_gives_the_same_detections(frames, saddle_report, tmp_path):
