@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from cellctl.errors import CaptureError
-from cellctl.photogrammetry.camera_model import CameraModel
 from cellctl.photogrammetry.marker_edges import refine_quad
 from cellctl.photogrammetry.plate import BasePlate
+
+if TYPE_CHECKING:
+    from cellctl.photogrammetry.camera_model import CameraModel
 
 log = logging.getLogger(__name__)
 
