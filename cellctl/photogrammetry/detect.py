@@ -9,9 +9,9 @@ fitted to a ring around the blob), which is unbiased for a symmetric spot on a l
 
 from __future__ import annotations
 
+import typing
 import logging
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -20,7 +20,7 @@ from cellctl.errors import CaptureError
 from cellctl.photogrammetry.marker_edges import refine_quad
 from cellctl.photogrammetry.plate import BasePlate
 
-if TYPE_CHECKING:
+if typing.TYPE_CHECKING:
     from cellctl.photogrammetry.camera_model import CameraModel
 
 log = logging.getLogger(__name__)
