@@ -5,7 +5,9 @@ descriptions; returns a :class:`Model`. Steps: PnP pose per view from its coded 
 network check; dot matching across views (:mod:`matching`); linear triangulation; bundle
 adjustment over all views with the plate's marker centres as fixed control points (datum and
 scale, mm, base-plate frame) weighted by their measured precision, with outlier rejection
-(:mod:`rejection`); per-point precision from the covariance.
+and the groups' variance components (:mod:`rejection`); then a second adjustment with the dot
+centroids' perspective offsets taken off and each dot observation weighted by its
+foreshortening (:mod:`dot_bias`); per-point precision from the covariance (:mod:`precision`).
 """
 
 from __future__ import annotations
