@@ -22,7 +22,7 @@ import numpy as np
 from cellctl.errors import CaptureError, ConfigError
 from cellctl.fsio import atomic_write_text
 from cellctl.photogrammetry.camera_model import CameraModel, load_camera
-from cellctl.photogrammetry.detect import detect_dots, detect_markers, markers_mask
+from cellctl.photogrammetry.detect import DotParams, detect_markers, find_blobs, markers_mask
 from cellctl.photogrammetry.matching import MatchSettings
 from cellctl.photogrammetry.plate import BasePlate, default_plate, load_plate
 from cellctl.photogrammetry.projection import INTRINSIC_NAMES
@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fewest oriented views, and views a dot must be matched in when below 3 (default 3)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="processes detecting targets and dots (default: 2, or 1 on a one-core machine)")
+    p.add_argument("--dot-radius", type=float, default=None, metavar="MM",
+                   help="radius of the projected dots for the perspective correction of their centroids "
+                        "(default: measured from the dots' image areas; 0: no correction)")
     p.set_defaults(func=run)
 
 
@@ -61,12 +64,15 @@ def _refine(text: str) -> tuple[str, ...]:
     return names
 
 
-def detect_frame(name: str, gray: np.ndarray, plate: BasePlate) -> ViewDetections:
-    """Coded targets and dots of one frame (px)."""
-    markers = detect_markers(gray, plate)
-    dots = detect_dots(gray, markers_mask(gray.shape, markers))
+def detect_frame(name: str, gray: np.ndarray, plate: BasePlate, cam: CameraModel | None = None,
+                 params: DotParams = DotParams()) -> ViewDetections:
+    """Coded targets and dots of one frame (px), with the dots' half-maximum areas (px^2); with
+    ``cam``, target edges are fitted free of the lens."""
+    markers = detect_markers(gray, plate, camera=cam)
+    blobs = [b for b in find_blobs(gray, markers_mask(gray.shape, markers), params) if b.accepted]
+    dots = np.array([(b.x, b.y) for b in blobs], float).reshape(-1, 2)
     log.info("%s: %d coded targets, %d dots", name, len(markers), len(dots))
-    return ViewDetections(name, markers, dots)
+    return ViewDetections(name, markers, dots, np.array([b.area for b in blobs], float))
 
 
 def detect_all(folder: Path, cam: CameraModel, plate: BasePlate,
@@ -87,11 +93,11 @@ def detect_all(folder: Path, cam: CameraModel, plate: BasePlate,
                 log.warning("not using %s", excluded[frame.name])
                 continue
             if pool is None:
-                pending.append(detect_frame(frame.name, frame.gray, plate))
+                pending.append(detect_frame(frame.name, frame.gray, plate, cam))
             else:
                 while sum(not f.done() for f in pending if isinstance(f, Future)) >= 2 * jobs:
                     wait([f for f in pending if isinstance(f, Future) and not f.done()], return_when=FIRST_COMPLETED)
-                pending.append(pool.submit(detect_frame, frame.name, frame.gray, plate))
+                pending.append(pool.submit(detect_frame, frame.name, frame.gray, plate, cam))
         dets = [f.result() if isinstance(f, Future) else f for f in pending]
     finally:
         if pool is not None:
@@ -117,6 +123,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--min-views must be at least 2")
     if args.jobs < 1:
         raise ConfigError("--jobs must be at least 1")
+    if args.dot_radius is not None and not (0 <= args.dot_radius < 100):
+        raise ConfigError(f"--dot-radius {args.dot_radius}: give the dots' radius in mm (0 for no correction)")
     cam = load_camera(args.camera)
     plate_path = Path(args.plate) if args.plate else folder / "plate.json"
     if plate_path.is_file():
@@ -127,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         log.warning("%s: no plate.json; assuming the default base plate", folder)
         plate = default_plate()
     settings = ReconSettings(min_views=args.min_views, refine=_refine(args.refine_intrinsics),
-                             match=MatchSettings(min_views=min(3, args.min_views)))
+                             match=MatchSettings(min_views=min(3, args.min_views)), dot_radius_mm=args.dot_radius)
     out = Path(args.output)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,9 @@ descriptions; returns a :class:`Model`. Steps: PnP pose per view from its coded 
 network check; dot matching across views (:mod:`matching`); linear triangulation; bundle
 adjustment over all views with the plate's marker centres as fixed control points (datum and
 scale, mm, base-plate frame) weighted by their measured precision, with outlier rejection
-(:mod:`rejection`); per-point precision from the covariance.
+and the groups' variance components (:mod:`rejection`); then a second adjustment with the dot
+centroids' perspective offsets taken off and each dot observation weighted by its
+foreshortening (:mod:`dot_bias`); per-point precision from the covariance (:mod:`precision`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import numpy as np
 from cellctl.errors import CaptureError, GeometryError
 from cellctl.photogrammetry.ba import BAProblem, BAResult
 from cellctl.photogrammetry.camera_model import CameraModel
-from cellctl.photogrammetry.dot_bias import centroid_offsets, local_surfaces
+from cellctl.photogrammetry.dot_bias import (centroid_offsets, dot_radius, foreshortening_precisions, image_areas,
+                                             local_surfaces)
 from cellctl.photogrammetry.matching import MatchSettings, Tracks, ViewDots, match_dots
 from cellctl.photogrammetry.orient import ViewPose, check_network, marker_centres, pose_from_markers
 from cellctl.photogrammetry.plate import BasePlate
@@ -33,11 +36,13 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ViewDetections:
-    """What one frame shows: coded targets id -> (4, 2) corners px, dot centroids (N, 2) px."""
+    """What one frame shows: coded targets id -> (4, 2) corners px, dot centroids (N, 2) px and,
+    when the detector gave them, the dots' half-maximum areas (N,) px^2 (for their size in mm)."""
 
     name: str
     markers: dict[int, np.ndarray]
     dots: np.ndarray
+    dot_area: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -49,7 +54,8 @@ class ReconSettings:
     (re-estimated from the residuals); keep_fraction: a point is dropped when outlier rejection
     leaves fewer than this fraction of its observations (a dot cut by an edge or partly hidden);
     match: dot-matching tolerances; dot_radius_mm: radius of the projected dots (a disc in the plate's
-    x, y), for the perspective correction of their centroids (:mod:`dot_bias`; 0 = none)."""
+    x, y), for the perspective correction of their centroids (:mod:`dot_bias`): None (default) = measured
+    from the dots' image areas (no correction when the detections carry none), 0 = no correction."""
 
     min_markers: int = 4
     min_views: int = 3
@@ -61,7 +67,7 @@ class ReconSettings:
     rounds: int = 6
     keep_fraction: float = 0.6
     match: MatchSettings = MatchSettings()
-    dot_radius_mm: float = 0.0
+    dot_radius_mm: float | None = None
 
 
 @dataclass
@@ -116,11 +122,12 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     stats["orient_s"] = time.perf_counter() - t0
     # matching on the PnP poses
     t1 = time.perf_counter()
-    views = []
+    views, areas = [], []
     for p, d in zip(poses, used):
         rmat = _rodrigues(p.rvec)
         dots = np.asarray(d.dots, float).reshape(-1, 2)
         views.append(ViewDots(rmat, p.tvec, dots, cam.undistort(dots)))
+        areas.append(None if d.dot_area is None else np.asarray(d.dot_area, float).reshape(-1))
     tracks = match_dots(views, cam, settings=s.match)
     stats["match_s"] = time.perf_counter() - t1
     stats["dots_detected"] = int(sum(len(v.uv) for v in views))
@@ -143,11 +150,21 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
     dot_uv = np.array([views[v].uv[k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())]).reshape(-1, 2)
     t2 = time.perf_counter()
     result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s, stats)
-    if s.dot_radius_mm > 0:
-        # perspective-correct centres: take off each centroid's predicted offset, adjust again
-        dot_uv = dot_uv - _centroid_offsets(result, tracks, s.dot_radius_mm)
-        result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
-                                                         stats)
+    n_pts = tracks.n_points
+    obs_area = (np.array([areas[v][k] for v, k in zip(tracks.obs_view.tolist(), tracks.obs_dot.tolist())])
+                if all(a is not None for a in areas) else None)
+    # second adjustment: perspective-correct centres (each centroid's predicted offset taken off)
+    # and each dot observation weighted by how foreshortened the dot is in its view
+    pts = result.points[:n_pts]
+    surf = local_surfaces(pts)
+    offsets, radius = _dot_corrections(result, tracks, surf, obs_area, keep_dot, s.dot_radius_mm)
+    stats["dot_radius_mm"] = radius
+    if offsets is not None:
+        dot_uv = dot_uv - offsets
+    rel = foreshortening_precisions(pts, surf, result.cams[:, :3], result.cams[:, 3:], tracks.obs_view,
+                                    tracks.obs_point)
+    result, keep_dot, keep_ctrl, prob, sig = _adjust(poses, tracks, dot_uv, cv_a, cp_a, cuv_a, ctrl_xyz, cam, s,
+                                                     stats, rel)
     stats["adjust_s"] = time.perf_counter() - t2
     n = tracks.n_points
     counts = np.bincount(tracks.obs_point[keep_dot], minlength=n)
@@ -169,13 +186,26 @@ def reconstruct(dets: list[ViewDetections], cam: CameraModel, plate: BasePlate,
                  control_residuals=ctrl_res, excluded=excluded, stats=stats)
 
 
-def _centroid_offsets(result: BAResult, tracks: Tracks, radius_mm: float) -> np.ndarray:
-    """Predicted image centroid minus image of the centre (N, 2) px of every dot observation."""
+def _dot_corrections(result: BAResult, tracks: Tracks, surf: np.ndarray, obs_area: np.ndarray | None,
+                     keep: np.ndarray, radius_mm: float | None) -> tuple[np.ndarray | None, float | None]:
+    """Predicted image centroid minus image of the centre (N, 2) px of every dot observation, and the
+    dots' radius mm used: ``radius_mm``, or (None) measured from the kept observations' half-maximum
+    areas ``obs_area`` px^2; ``surf`` the points' local surfaces.  (None, None) without a radius."""
+    if radius_mm is not None and radius_mm <= 0:
+        return None, None
+    if radius_mm is None and (obs_area is None or not keep.any()):
+        return None, None
     pts = result.points[:tracks.n_points]
     f = result.intrinsics
     K = np.array([[f[0], 0.0, f[2]], [0.0, f[1], f[3]], [0.0, 0.0, 1.0]])
-    return centroid_offsets(pts, local_surfaces(pts), radius_mm, result.cams[:, :3], result.cams[:, 3:], K,
-                            np.asarray(f[4:9]), tracks.obs_view, tracks.obs_point)
+    geom = (result.cams[:, :3], result.cams[:, 3:], K, np.asarray(f[4:9]))
+    if radius_mm is None:
+        assert obs_area is not None
+        unit = image_areas(pts, surf, 1.0, *geom, tracks.obs_view[keep], tracks.obs_point[keep], n_rho=3, n_theta=12)
+        radius_mm = dot_radius(obs_area[keep], unit)
+        if radius_mm is None:
+            return None, None
+    return centroid_offsets(pts, surf, radius_mm, *geom, tracks.obs_view, tracks.obs_point), radius_mm
 
 
 def _rodrigues(rvec: np.ndarray) -> np.ndarray:
@@ -184,12 +214,14 @@ def _rodrigues(rvec: np.ndarray) -> np.ndarray:
 
 def _adjust(poses: list[ViewPose], tracks: Tracks, dot_uv: np.ndarray, cv: np.ndarray, cp: np.ndarray,
             cuv: np.ndarray, ctrl_xyz: np.ndarray, cam: CameraModel, s: ReconSettings,
-            stats: dict) -> tuple[BAResult, np.ndarray, np.ndarray, BAProblem, tuple[float, float]]:
+            stats: dict, rel: np.ndarray | None = None) -> tuple[BAResult, np.ndarray, np.ndarray, BAProblem,
+                                                                 tuple[float, float]]:
     """Bundle adjustment with outlier rejection and re-estimated observation precisions.
 
     dot_uv (N, 2) px: the tracks' observations; cv, cp, cuv: control observations (view, control
     point, px); ctrl_xyz (M, 3) mm. Returns the final result, the kept dot and control masks, the
-    final problem and the estimated precisions (dot, control) px.
+    final problem and the estimated precisions (dot, control) px; ``rel`` (N,) the dot observations'
+    relative precisions (the group's scale is estimated).
     """
     n = tracks.n_points
     nd = len(dot_uv)
@@ -198,7 +230,8 @@ def _adjust(poses: list[ViewPose], tracks: Tracks, dot_uv: np.ndarray, cv: np.nd
     fixed = np.r_[np.zeros(n, bool), np.ones(len(ctrl_xyz), bool)]
     prob = BAProblem(BrownModel(), cams, pts, np.r_[tracks.obs_view, cv], np.r_[tracks.obs_point, n + cp],
                      np.vstack([dot_uv, cuv]), intrinsics=_intrinsics(cam), refine=tuple(s.refine), fixed_points=fixed,
-                     obs_sigma=np.r_[np.full(nd, s.sigma_dot_px), np.full(len(cuv), s.sigma_control_px)])
+                     obs_sigma=np.r_[s.sigma_dot_px * (np.ones(nd) if rel is None else rel),
+                                     np.full(len(cuv), s.sigma_control_px)])
     groups = np.r_[np.zeros(nd, np.intp), np.ones(len(cuv), np.intp)]   # dots, control targets
     out = solve_with_rejection(prob, groups, RejectionSettings(k=s.reject_k, floor_px=s.reject_floor_px,
                                                                rounds=s.rounds, keep_fraction=s.keep_fraction))
