@@ -32,8 +32,10 @@ class SolveOptions:
 
     ``never_worse`` (automatic weights): ``"total"`` - the result's Table-2 total (mean distance +
     mean angle, %) must not exceed the start's; ``"both"`` - neither mean may exceed its start value.
-    While the current layout breaks that rule the angle weight is multiplied by ``weight_factor``
-    (up to ``max_weight``) and the minimisation goes on; a run that ends breaking it returns the last
+    While the current layout breaks that rule the angle weight is raised and the minimisation goes on:
+    the k-th raise in a row multiplies it by ``weight_factor ** k`` (x1.5, x2.25, x3.4, ...; up to
+    ``max_weight``), so a weight far too small is left in a few steps instead of one step per x1.5 (a
+    step that keeps the rule starts the count again); a run that ends breaking it returns the last
     layout that kept it (the start at worst)."""
 
     max_iter: int = 30
@@ -198,6 +200,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
     mu = options.mu0
     linear = LaggedSolver(ordering)
     rejects = 0
+    raises_in_row = 0
     it = 0
     while it < options.max_iter and cost > options.cost_floor:
         j = energy.jacobian(x)
@@ -242,8 +245,11 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         report_progress("flatten", **row.as_dict(), max_iter=options.max_iter)
         if _keeps(options.never_worse, row, first):
             kept_x, kept_row = x, row
+            raises_in_row = 0
         elif energy.w_angle * options.weight_factor <= options.max_weight:
-            energy = replace(energy, w_angle=energy.w_angle * options.weight_factor)
+            raises_in_row += 1
+            factor = options.weight_factor ** raises_in_row
+            energy = replace(energy, w_angle=min(energy.w_angle * factor, options.max_weight))
             r = energy.residuals(x)
             cost = energy.cost(x)
             out.weight_raises += 1
@@ -256,6 +262,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         report_progress("flatten", **out.rows[-1].as_dict(), max_iter=options.max_iter)
         out.reverted = True
     out.x = x
-    out.angle_weight = float(energy.w_angle)
+    out.angle_weight = float(np.mean(energy.w_angle))
     out.factorisations = linear.factorisations
     return out
+

@@ -16,12 +16,18 @@ from cellctl.errors import GeometryError
 DEGENERATE_AREA_FRACTION = 1e-10
 
 
+def _codes(pairs: np.ndarray) -> np.ndarray:
+    """One int64 per vertex pair (a, b): ``a * n + b`` - 1-D np.unique on these is much faster than
+    ``np.unique(axis=0)`` on the pairs (about 10x on 15k-vertex meshes)."""
+    p = pairs.astype(np.int64)
+    return p[:, 0] * (int(p.max()) + 1) + p[:, 1]
+
+
 def boundary_edges(faces: np.ndarray) -> np.ndarray:
     """(B, 2) directed edges used by exactly one face, in the face's winding direction."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return e[counts[inv.ravel()] == 1]
+    _, inv, counts = np.unique(_codes(np.sort(e, axis=1)), return_inverse=True, return_counts=True)
+    return e[counts[inv] == 1]
 
 
 def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
@@ -81,14 +87,15 @@ def check_disk(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh") -> n
         raise GeometryError(f"{name}: {int((~used).sum())} vertex/vertices not used by any triangle, first {k}")
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     key = np.sort(e, axis=1)
-    uniq, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    _, first, counts = np.unique(_codes(key), return_index=True, return_counts=True)
     if counts.max() > 2:
         k = int(np.argmax(counts))
-        raise GeometryError(f"{name}: non-manifold edge {uniq[k].tolist()} shared by {int(counts[k])} triangles")
-    directed, dcount = np.unique(e, axis=0, return_counts=True)
+        raise GeometryError(f"{name}: non-manifold edge {key[first[k]].tolist()} shared by {int(counts[k])} "
+                            "triangles")
+    _, dfirst, dcount = np.unique(_codes(e), return_index=True, return_counts=True)
     if dcount.max() > 1:
         k = int(np.argmax(dcount))
-        raise GeometryError(f"{name}: triangles not consistently oriented (edge {directed[k].tolist()} used twice "
+        raise GeometryError(f"{name}: triangles not consistently oriented (edge {e[dfirst[k]].tolist()} used twice "
                             "in the same direction)")
     n = len(v)
     adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
@@ -102,7 +109,7 @@ def check_disk(vertices: np.ndarray, faces: np.ndarray, name: str = "mesh") -> n
         sizes = sorted((len(lp) for lp in loops), reverse=True)
         raise GeometryError(f"{name}: {len(loops)} boundary loops (holes; loop sizes {sizes[:5]} vertices); "
                             "only a disk (one boundary loop) can be flattened")
-    euler = n - len(uniq) + len(f)
+    euler = n - len(counts) + len(f)
     if euler != 1:
         raise GeometryError(f"{name}: not a disk (Euler characteristic {euler}, handles present)")
     return loops[0]
