@@ -32,11 +32,11 @@ class SolveOptions:
 
     ``never_worse`` (automatic weights): ``"total"`` - the result's Table-2 total (mean distance +
     mean angle, %) must not exceed the start's; ``"both"`` - neither mean may exceed its start value.
-    While the current layout breaks that rule the angle weight is raised and the minimisation goes on:
-    the k-th raise in a row multiplies it by ``weight_factor ** k`` (x1.5, x2.25, x3.4, ...; up to
-    ``max_weight``), so a weight far too small is left in a few steps instead of one step per x1.5 (a
-    step that keeps the rule starts the count again); a run that ends breaking it returns the last
-    layout that kept it (the start at worst)."""
+    While the current layout breaks that rule the angle weight is multiplied by ``weight_factor`` (up
+    to ``max_weight``) and the minimisation goes on; while the steps stall (the Table-2 total moves by
+    less than 0.1 % per step) the k-th raise in a row multiplies it by ``weight_factor ** k`` (x1.5,
+    x2.25, x3.4, ...), so a weight far too small is left in a few steps; a run that ends breaking the
+    rule returns the last layout that kept it (the start at worst)."""
 
     max_iter: int = 30
     ftol: float = 1e-4
@@ -247,7 +247,9 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
             kept_x, kept_row = x, row
             raises_in_row = 0
         elif energy.w_angle * options.weight_factor <= options.max_weight:
-            raises_in_row += 1
+            prev = out.rows[-2]
+            stalled = abs(row.total - prev.total) <= 1e-3 * max(prev.total, 1e-300)
+            raises_in_row = raises_in_row + 1 if stalled else 1
             factor = options.weight_factor ** raises_in_row
             energy = replace(energy, w_angle=min(energy.w_angle * factor, options.max_weight))
             r = energy.residuals(x)
