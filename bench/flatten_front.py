@@ -57,12 +57,14 @@ def sweep(grid, initial) -> list[dict]:
     return rows
 
 
-def lp_bound(grid, mode: str, cap_pct: float, steps: int = 2, trust_mm: float = 5.0) -> dict:
-    """Least mean distance deformation (%) under ``mode``'s constraint and max <= cap_pct (%)."""
+def lp_bound(grid, mode: str, cap_pct: float, steps: int = 2, trust: float = 0.02) -> dict:
+    """Least mean distance deformation (%) under ``mode``'s constraint and max <= cap_pct (%); each
+    step moves every coordinate by at most ``trust`` x the patch's extent (mm)."""
     from scipy.optimize import linprog
 
     energy = dataclasses.replace(Energy.build(grid.vertices, grid.faces(), grid.corner_angles()), w_angle=1.0)
     x = develop_grid(grid, grid.normals())
+    trust_mm = trust * float(np.ptp(x, axis=0).max())
     first = distortion_row(energy, x, 0)
     ne, na, nx = len(energy.edges), len(energy.triples), 2 * energy.n_vertices
     t0 = time.perf_counter()
@@ -124,7 +126,9 @@ def main() -> int:
         out.append(entry)
     path = Path(__file__).resolve().parent / "results" / "flatten_front.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    done = {(e["shape"], e["grid"]) for e in out}          # keep the other shapes' entries of earlier runs
+    old = json.loads(path.read_text()) if path.exists() else []
+    path.write_text(json.dumps([e for e in old if (e["shape"], e["grid"]) not in done] + out, indent=2) + "\n")
     print(f"wrote {path}")
     return 0
 

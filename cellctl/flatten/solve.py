@@ -67,10 +67,15 @@ class LaggedSolver:
     """Solves the damped normal equations: a sparse LU factorisation, reused as the preconditioner
     of conjugate gradients for later systems (the Jacobian changes little from step to step) and
     refreshed only when CG does not converge in ``max_cg`` iterations (``max_cg = 0``: factor every
-    system)."""
+    system). After ``give_up`` failed CG attempts in a row the systems are factored directly (on
+    general meshes the matrix changes too much between steps for the lagged factor: each failed
+    attempt cost about as much as a factorisation on bff_face)."""
 
-    def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8) -> None:
+    def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8,
+                 give_up: int = 2) -> None:
         self.lu: spla.SuperLU | None = None
+        self.give_up = give_up
+        self.cg_failures = 0
         self.perm = ordering
         self.rtol = rtol
         self.max_cg = max_cg
@@ -85,11 +90,13 @@ class LaggedSolver:
         return out
 
     def solve(self, a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
-        if self.lu is not None and self.max_cg > 0:
+        if self.lu is not None and self.max_cg > 0 and self.cg_failures < self.give_up:
             pre = spla.LinearOperator(a.shape, matvec=self._lu_solve, dtype=float)
             x, info = spla.cg(a, b, x0=self._lu_solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
             if info == 0 and np.all(np.isfinite(x)):
+                self.cg_failures = 0
                 return x
+            self.cg_failures += 1
         try:
             if self.perm is None:
                 self.lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
