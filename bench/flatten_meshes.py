@@ -5,7 +5,8 @@ share of edges beyond a 2 % stretch limit; with libigl installed (the ``bench`` 
 in the same run: its ARAP (100 iterations, harmonic start, libigl tutorial 503; may fold) and its SLIM
 (symmetric Dirichlet, locally injective: the best fold-free anchor; harmonic start on a circle as in
 libigl tutorial 710, ``SLIM_ITERATIONS`` iterations - by then its mean edge error changes by less than
-1 % per 10 iterations on these meshes). Time ratios ours / SLIM are of medians of ``REPEATS`` runs.
+1 % per 10 iterations on these meshes). Time ratios ours / SLIM: of the medians of ``REPEATS`` runs, ours and SLIM's interleaved (so both
+see the same load), and the median of the paired runs' ratios.
 Usage: ``bench/flatten_meshes.py [MESH_NAME ...]``. Writes bench/results/flatten_meshes.json.
 """
 
@@ -52,7 +53,7 @@ def igl_arap(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 SLIM_ITERATIONS = 10
-REPEATS = 3
+REPEATS = 5
 
 
 def igl_slim(v: np.ndarray, f: np.ndarray, iterations: int = SLIM_ITERATIONS) -> tuple[np.ndarray, float]:
@@ -84,10 +85,12 @@ def main() -> int:
         if names and path.stem not in names:
             continue
         m = load_geometry(path)
-        times = []
-        for _ in range(REPEATS):
+        times, slim_runs = [], []
+        for _ in range(REPEATS):          # ours and libigl SLIM interleaved: the same load for both
             fl = flatten_mesh(m.vertices, m.faces, name=path.name)
             times.append(fl.seconds)
+            if igl is not None:
+                slim_runs.append(igl_slim(m.vertices, m.faces))
         fl.seconds = statistics.median(times)
         first, last = fl.solve.rows[0], fl.solve.rows[-1]
         st = stretch_report(fl, 0.02)
@@ -103,13 +106,16 @@ def main() -> int:
             uv, secs = igl_arap(m.vertices, m.faces)
             row["igl_arap100"], text = _side("igl ARAP100", fl.energy, uv, secs)
             line += text
-            runs = [igl_slim(m.vertices, m.faces) for _ in range(REPEATS)]
-            secs = statistics.median(r[1] for r in runs)
-            row["igl_slim"], text = _side(f"igl SLIM{SLIM_ITERATIONS}", fl.energy, runs[0][0], secs)
+            secs = statistics.median(r[1] for r in slim_runs)
+            row["igl_slim"], text = _side(f"igl SLIM{SLIM_ITERATIONS}", fl.energy, slim_runs[0][0], secs)
             row["igl_slim"]["iterations"] = SLIM_ITERATIONS
+            row["igl_slim"]["seconds_all"] = [r[1] for r in slim_runs]
+            ratios = [a / b[1] for a, b in zip(times, slim_runs)]
             row["time_ratio_ours_over_slim"] = fl.seconds / secs
+            row["time_ratio_paired_median"] = statistics.median(ratios)
             row["mean_no_worse_than_slim"] = last.dist_mean <= row["igl_slim"]["dist_mean"]
-            line += text + f"  time ratio ours/SLIM {fl.seconds / secs:.2f}"
+            line += text + (f"  time ratio ours/SLIM {fl.seconds / secs:.2f} (paired runs: median "
+                            f"{statistics.median(ratios):.2f}, {min(ratios):.2f}-{max(ratios):.2f})")
         rows.append(row)
         print(line, flush=True)
     out = Path(__file__).resolve().parent / "results" / "flatten_meshes.json"

@@ -28,7 +28,7 @@ class SolveOptions:
     """Stopping rules: at most ``max_iter`` accepted steps; stop when the relative energy decrease of a
     step falls below ``ftol`` or the energy below ``cost_floor`` (an exact development); ``max_rejects``
     consecutive rejected steps end the run. ``mu0`` the initial damping, ``backtracks`` the step
-    halvings tried before a step is rejected.
+    halvings tried before a step is rejected. ``cg_give_up``: see :class:`LaggedSolver` (``give_up``).
 
     ``never_worse`` (automatic weights): ``"total"`` - the result's Table-2 total (mean distance +
     mean angle, %) must not exceed the start's; ``"both"`` - neither mean may exceed its start value.
@@ -47,6 +47,7 @@ class SolveOptions:
     never_worse: str | None = None
     weight_factor: float = 1.5
     max_weight: float = 1e3
+    cg_give_up: int = 0
 
 
 @dataclass
@@ -67,12 +68,13 @@ class LaggedSolver:
     """Solves the damped normal equations: a sparse LU factorisation, reused as the preconditioner
     of conjugate gradients for later systems (the Jacobian changes little from step to step) and
     refreshed only when CG does not converge in ``max_cg`` iterations (``max_cg = 0``: factor every
-    system). After ``give_up`` failed CG attempts in a row the systems are factored directly (on
-    general meshes the matrix changes too much between steps for the lagged factor: each failed
-    attempt cost about as much as a factorisation on bff_face)."""
+    system). With ``give_up`` > 0, after that many failed CG attempts in a row the systems are factored
+    directly (general meshes: there the matrix changes too much between steps for the lagged factor,
+    and each failed attempt cost about as much as a factorisation on bff_face; on grids CG fails now
+    and then and works again later, so they keep trying: 0)."""
 
     def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8,
-                 give_up: int = 2) -> None:
+                 give_up: int = 0) -> None:
         self.lu: spla.SuperLU | None = None
         self.give_up = give_up
         self.cg_failures = 0
@@ -90,7 +92,7 @@ class LaggedSolver:
         return out
 
     def solve(self, a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
-        if self.lu is not None and self.max_cg > 0 and self.cg_failures < self.give_up:
+        if self.lu is not None and self.max_cg > 0 and (self.give_up <= 0 or self.cg_failures < self.give_up):
             pre = spla.LinearOperator(a.shape, matvec=self._lu_solve, dtype=float)
             x, info = spla.cg(a, b, x0=self._lu_solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
             if info == 0 and np.all(np.isfinite(x)):
@@ -205,7 +207,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
     r = energy.residuals(x)
     cost = energy.cost(x)
     mu = options.mu0
-    linear = LaggedSolver(ordering)
+    linear = LaggedSolver(ordering, give_up=options.cg_give_up)
     rejects = 0
     raises_in_row = 0
     it = 0
