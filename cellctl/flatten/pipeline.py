@@ -36,7 +36,7 @@ DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x 
 #: and give the lagged factor up after two failed CG attempts in a row (see LaggedSolver)
 MESH_OPTIONS = SolveOptions(ftol=3e-3, cg_give_up=2)
 #: darts are tried while the uncut pattern's maximum strain is at most this multiple of the stretch
-#: limit (the 60 deg cap: 1.8x, 3-4 darts); beyond it the surface is split into pieces directly
+#: limit (the 60 deg cap: 1.8x, 2-4 darts); beyond it the surface is split into pieces directly
 DARTS_REACH = 5.0
 
 
