@@ -17,8 +17,12 @@ bound is re-measured on the resulting layout:
 * ``total``: the least mean distance deformation with the Table-2 total <= the start's and max
   distance <= ``--cap``.
 
-Usage: ``bench/flatten_front.py [--size 40] [--lp] [--shapes sphere17,sphere60]``. Writes
-bench/results/flatten_front.json.
+The linearisation holds only near the development: each step moves a coordinate by at most
+``--trust`` x the patch's extent, and a second step with large moves can end worse than the first
+(the re-measured figures are what counts).
+
+Usage: ``bench/flatten_front.py [--size 40] [--lp [--steps 2] [--trust 0.02] [--cap %]]
+[--shapes sphere17,sphere60]``. Writes bench/results/flatten_front.json.
 """
 
 from __future__ import annotations
@@ -73,7 +77,8 @@ def lp_bound(grid, mode: str, cap_pct: float, steps: int = 2, trust: float = 0.0
         j1, j2, r1, r2 = jac[:ne], jac[ne:], r[:ne], r[ne:]
         i1, i2 = sp.identity(ne), sp.identity(na)
         z12, z21 = sp.csr_matrix((ne, na)), sp.csr_matrix((na, ne))
-        budget = sp.hstack([sp.csr_matrix((1, nx)), sp.csr_matrix(np.full((1, ne), na / ne if mode == "total" else 0.0)),
+        dist_share = na / ne if mode == "total" else 0.0
+        budget = sp.hstack([sp.csr_matrix((1, nx)), sp.csr_matrix(np.full((1, ne), dist_share)),
                             sp.csr_matrix(np.ones((1, na)))])
         a = sp.vstack([sp.hstack([j1, -i1, z12]), sp.hstack([-j1, -i1, z12]),     # t >= |strain|
                        sp.hstack([j2, z21, -i2]), sp.hstack([-j2, z21, -i2]),     # s >= |angle error|
@@ -98,6 +103,9 @@ def main() -> int:
     ap.add_argument("--lp", action="store_true")
     ap.add_argument("--shapes", default=",".join(SHAPES))
     ap.add_argument("--cap", type=float, default=None, help="max distance deformation cap for the LP (%%)")
+    ap.add_argument("--steps", type=int, default=2, help="sequential LP steps")
+    ap.add_argument("--trust", type=float, default=0.02,
+                    help="largest move of a coordinate per LP step, as a fraction of the patch's extent")
     args = ap.parse_args()
     out = []
     for name in args.shapes.split(","):
@@ -117,12 +125,12 @@ def main() -> int:
         if args.lp:
             entry["lp"] = []
             for mode in ("both", "total"):
-                bound = lp_bound(grid, mode, args.cap if args.cap is not None else cap)
+                bound = lp_bound(grid, mode, args.cap if args.cap is not None else cap, args.steps, args.trust)
                 entry["lp"].append(bound)
-                print(f"  LP {mode:5s} (max <= {bound['cap_pct']} %): " + (
-                    f"dist {bound['dist_mean']:.4f} / {bound['dist_max']:.3f} %  angle {bound['angle_mean']:.4f} %  "
-                    f"total {bound['total']:.4f}  ({bound['seconds']:.0f} s)" if "dist_mean" in bound else bound["status"]),
-                    flush=True)
+                text = (f"dist {bound['dist_mean']:.4f} / {bound['dist_max']:.3f} %  "
+                        f"angle {bound['angle_mean']:.4f} %  total {bound['total']:.4f}  "
+                        f"({bound['seconds']:.0f} s)" if "dist_mean" in bound else bound["status"])
+                print(f"  LP {mode:5s} (max <= {bound['cap_pct']} %): {text}", flush=True)
         out.append(entry)
     path = Path(__file__).resolve().parent / "results" / "flatten_front.json"
     path.parent.mkdir(parents=True, exist_ok=True)

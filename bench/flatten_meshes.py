@@ -5,8 +5,8 @@ share of edges beyond a 2 % stretch limit; with libigl installed (the ``bench`` 
 in the same run: its ARAP (100 iterations, harmonic start, libigl tutorial 503; may fold) and its SLIM
 (symmetric Dirichlet, locally injective: the best fold-free anchor; harmonic start on a circle as in
 libigl tutorial 710, ``SLIM_ITERATIONS`` iterations - by then its mean edge error changes by less than
-1 % per 10 iterations on these meshes). Time ratios ours / SLIM: of the medians of ``REPEATS`` runs, ours and SLIM's interleaved (so both
-see the same load), and the median of the paired runs' ratios.
+1 % per 10 iterations on these meshes). Time ratios ours / SLIM: of the medians of ``REPEATS`` runs,
+ours and SLIM's interleaved (so both see the same load), and the median of the paired runs' ratios.
 Usage: ``bench/flatten_meshes.py [MESH_NAME ...]``. Writes bench/results/flatten_meshes.json.
 """
 

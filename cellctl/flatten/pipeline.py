@@ -128,7 +128,8 @@ def minimise_weighted(energy: Energy, x0: np.ndarray, angle_weight: float | None
     text = {"total": "the Table-2 total", "both": "each of the mean distance and mean angle"}[rule]
     return dataclasses.replace(e, w_angle=res.angle_weight), res, {
         "distance": 1.0, "angle": res.angle_weight, "mode": "auto", "first": w0, "normalised": w_norm,
-        "rule": f"{text} at most the start's; the angle weight rises x1.5 per step while it is not (x2.25, x3.4, ... while the steps stall)",
+        "rule": (f"{text} at most the start's; the angle weight rises x1.5 per step while it is not "
+                 "(x2.25, x3.4, ... while the steps stall)"),
         "raises": res.weight_raises, "reverted_to_last_good": res.reverted}
 
 
