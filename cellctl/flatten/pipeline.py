@@ -30,11 +30,12 @@ from cellctl.flatten.topology import boundary_loops, check_disk
 
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0   # 0.1 adds the geodesic-curvature term (about 1.5x the time)
-#: general meshes stop at a 0.1 % energy decrease per step: past it the 15-17k-vertex meshes gain
-#: < 0.05 % of distance deformation per (second-long) step
-MESH_OPTIONS = SolveOptions(ftol=1e-3)
+#: general meshes stop at a 0.3 % energy decrease per step: past it the 15-17k-vertex meshes gain
+#: < 0.005 % of distance deformation per (second-long) step (bff_face 15.467 against 15.466 % at 0.1 %)
+#: and give the lagged factor up after two failed CG attempts in a row (see LaggedSolver)
+MESH_OPTIONS = SolveOptions(ftol=3e-3, cg_give_up=2)
 #: darts are tried while the uncut pattern's maximum strain is at most this multiple of the stretch
-#: limit (the 60 deg cap: 1.8x, 3-4 darts); beyond it the surface is split into pieces directly
+#: limit (the 60 deg cap: 1.8x, 2-4 darts); beyond it the surface is split into pieces directly
 DARTS_REACH = 5.0
 
 
@@ -126,7 +127,8 @@ def minimise_weighted(energy: Energy, x0: np.ndarray, angle_weight: float | None
     text = {"total": "the Table-2 total", "both": "each of the mean distance and mean angle"}[rule]
     return dataclasses.replace(e, w_angle=res.angle_weight), res, {
         "distance": 1.0, "angle": res.angle_weight, "mode": "auto", "first": w0, "normalised": w_norm,
-        "rule": f"{text} at most the start's; the angle weight rises x1.5 per step while it is not",
+        "rule": (f"{text} at most the start's; the angle weight rises x1.5 per step while it is not "
+                 "(x2.25, x3.4, ... while the steps stall)"),
         "raises": res.weight_raises, "reverted_to_last_good": res.reverted}
 
 

@@ -28,13 +28,15 @@ class SolveOptions:
     """Stopping rules: at most ``max_iter`` accepted steps; stop when the relative energy decrease of a
     step falls below ``ftol`` or the energy below ``cost_floor`` (an exact development); ``max_rejects``
     consecutive rejected steps end the run. ``mu0`` the initial damping, ``backtracks`` the step
-    halvings tried before a step is rejected.
+    halvings tried before a step is rejected. ``cg_give_up``: see :class:`LaggedSolver` (``give_up``).
 
     ``never_worse`` (automatic weights): ``"total"`` - the result's Table-2 total (mean distance +
     mean angle, %) must not exceed the start's; ``"both"`` - neither mean may exceed its start value.
-    While the current layout breaks that rule the angle weight is multiplied by ``weight_factor``
-    (up to ``max_weight``) and the minimisation goes on; a run that ends breaking it returns the last
-    layout that kept it (the start at worst)."""
+    While the current layout breaks that rule the angle weight is multiplied by ``weight_factor`` (up
+    to ``max_weight``) and the minimisation goes on; while the steps stall (the Table-2 total moves by
+    less than 0.1 % per step) the k-th raise in a row multiplies it by ``weight_factor ** k`` (x1.5,
+    x2.25, x3.4, ...), so a weight far too small is left in a few steps; a run that ends breaking the
+    rule returns the last layout that kept it (the start at worst)."""
 
     max_iter: int = 30
     ftol: float = 1e-4
@@ -45,6 +47,7 @@ class SolveOptions:
     never_worse: str | None = None
     weight_factor: float = 1.5
     max_weight: float = 1e3
+    cg_give_up: int = 0
 
 
 @dataclass
@@ -65,10 +68,16 @@ class LaggedSolver:
     """Solves the damped normal equations: a sparse LU factorisation, reused as the preconditioner
     of conjugate gradients for later systems (the Jacobian changes little from step to step) and
     refreshed only when CG does not converge in ``max_cg`` iterations (``max_cg = 0``: factor every
-    system)."""
+    system). With ``give_up`` > 0, after that many failed CG attempts in a row the systems are factored
+    directly (general meshes: there the matrix changes too much between steps for the lagged factor,
+    and each failed attempt cost about as much as a factorisation on bff_face; on grids CG fails now
+    and then and works again later, so they keep trying: 0)."""
 
-    def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8) -> None:
+    def __init__(self, ordering: np.ndarray | None = None, rtol: float = 1e-6, max_cg: int = 8,
+                 give_up: int = 0) -> None:
         self.lu: spla.SuperLU | None = None
+        self.give_up = give_up
+        self.cg_failures = 0
         self.perm = ordering
         self.rtol = rtol
         self.max_cg = max_cg
@@ -83,11 +92,13 @@ class LaggedSolver:
         return out
 
     def solve(self, a: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
-        if self.lu is not None and self.max_cg > 0:
+        if self.lu is not None and self.max_cg > 0 and (self.give_up <= 0 or self.cg_failures < self.give_up):
             pre = spla.LinearOperator(a.shape, matvec=self._lu_solve, dtype=float)
             x, info = spla.cg(a, b, x0=self._lu_solve(b), rtol=self.rtol, maxiter=self.max_cg, M=pre)
             if info == 0 and np.all(np.isfinite(x)):
+                self.cg_failures = 0
                 return x
+            self.cg_failures += 1
         try:
             if self.perm is None:
                 self.lu = spla.splu(a, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
@@ -196,8 +207,9 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
     r = energy.residuals(x)
     cost = energy.cost(x)
     mu = options.mu0
-    linear = LaggedSolver(ordering)
+    linear = LaggedSolver(ordering, give_up=options.cg_give_up)
     rejects = 0
+    raises_in_row = 0
     it = 0
     while it < options.max_iter and cost > options.cost_floor:
         j = energy.jacobian(x)
@@ -242,8 +254,13 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         report_progress("flatten", **row.as_dict(), max_iter=options.max_iter)
         if _keeps(options.never_worse, row, first):
             kept_x, kept_row = x, row
+            raises_in_row = 0
         elif energy.w_angle * options.weight_factor <= options.max_weight:
-            energy = replace(energy, w_angle=energy.w_angle * options.weight_factor)
+            prev = out.rows[-2]
+            stalled = abs(row.total - prev.total) <= 1e-3 * max(prev.total, 1e-300)
+            raises_in_row = raises_in_row + 1 if stalled else 1
+            factor = options.weight_factor ** raises_in_row
+            energy = replace(energy, w_angle=min(energy.w_angle * factor, options.max_weight))
             r = energy.residuals(x)
             cost = energy.cost(x)
             out.weight_raises += 1
@@ -256,6 +273,7 @@ def minimise(energy: Energy, x0: np.ndarray, options: SolveOptions = SolveOption
         report_progress("flatten", **out.rows[-1].as_dict(), max_iter=options.max_iter)
         out.reverted = True
     out.x = x
-    out.angle_weight = float(energy.w_angle)
+    out.angle_weight = float(np.mean(energy.w_angle))
     out.factorisations = linear.factorisations
     return out
+
