@@ -71,6 +71,9 @@ def _dist(a: Vec3, b: Vec3) -> float:
 
 #: positions in status reports carry 3 decimals: distances closer than this are a tie, mm
 ROUNDING_MM = 0.002
+#: the tool is at a point only closer than this (mm): below any status report's rounding, so any
+#: deviation a report shows gets a move to the exact point (a sub-step move is a no-op on the controller)
+AT_POINT_MM = 1e-4
 
 
 def _path_dist(p: Vec3, path: list[Vec3]) -> float:
@@ -172,7 +175,7 @@ def _build(seg: _Seg, before: Interpreter, mpos: Vec3, safe_z: float, z_max: flo
     prelude: list[str] = []
     target = seg.start
     away = _dist(mpos, target)
-    reentry = away > ROUNDING_MM     # not at the start to the machine's resolution: moves needed
+    reentry = away > AT_POINT_MM     # not exactly at the start: moves needed
     scale = MM_PER_INCH if state.units == "G20" else 1.0
     if away > tol:
         # after the soft reset the parser is G21 G90: machine-coordinate moves in mm

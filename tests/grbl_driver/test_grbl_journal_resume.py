@@ -111,7 +111,8 @@ def test_reset_just_short_of_a_corner_re_runs_the_line_not_the_next(tmp_path) ->
 
 def test_reset_just_past_a_line_start_returns_to_the_exact_start_without_retract(tmp_path) -> None:
     # 0.01 mm into line 10 (from (10, 10) towards (0, 10)): the line re-runs from its exact start,
-    # reached by a feed move on the cut (no retract); at the start to the rounding, no move at all
+    # reached by a feed move on the cut (no retract); even 0.0015 mm in (inside the status rounding) the
+    # move is made, so the re-run starts exactly where the line did; exactly at the start, no move at all
     s = journal(tmp_path, sent=11, acked=11, pos_line=8)
     e = ends()
     p = plan(s, (e[9][0] - 0.01, e[9][1], e[9][2]))
@@ -119,7 +120,10 @@ def test_reset_just_past_a_line_start_returns_to_the_exact_start_without_retract
     moves = [x for x in p.prelude if x.startswith("G53")]
     assert moves == [f"G53G1X{e[9][0]:g}Y{e[9][1]:g}Z{e[9][2]:g}F200"]
     assert p.prelude.index(moves[0]) > p.prelude.index(next(x for x in p.prelude if "M3" in x))
-    exact = plan(s, (e[9][0] - 0.0004, e[9][1], e[9][2]))
+    near = plan(s, (e[9][0] - 0.0015, e[9][1], e[9][2]))
+    assert near.start_line == 10 and near.reentry
+    assert [x for x in near.prelude if x.startswith("G53")] == moves
+    exact = plan(s, e[9])
     assert exact.start_line == 10 and not exact.reentry
     assert not [x for x in exact.prelude if x.startswith("G53")]
 
