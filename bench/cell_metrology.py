@@ -22,8 +22,12 @@ log). Figures against the truth (``simulators/camera/truth_geometry``):
   0.01 mm).
 Writes bench/results/cell_metrology.json.
 
+With edge targets (``--edge-inset``, default 3 mm, as ``cellctl sim camera``): a third model, the
+outline derived from the reconstructed edge targets (``cellctl model --edge-inset``), with its reach,
+surface and development figures; the cut path is then that pattern's.
+
 Run: .venv/bin/python bench/cell_metrology.py [--scenes cylinder,cone,saddle] [--views 24] [--kerf 0.4]
-     [--cam-tolerance 0.01] [--true-camera] [--keep DIR] [--out FILE.json]
+     [--cam-tolerance 0.01] [--edge-inset 3] [--true-camera] [--keep DIR] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -49,7 +53,7 @@ from cellctl.fsio import atomic_write_text  # noqa: E402
 from cellctl.flatten.bspline import sample_inside  # noqa: E402
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
 from cellctl.flatten.pipeline import flatten_surface  # noqa: E402
-from cellctl.flatten.surface import drop_few_view_points, drop_plate_points  # noqa: E402
+from cellctl.flatten.surface import drop_few_view_points, drop_plate_points, rim_points  # noqa: E402
 from simulators.camera.scenes import make_scene  # noqa: E402
 from simulators.camera.truth_geometry import develop, outline, rigid_align, surface_distance  # noqa: E402
 
@@ -111,6 +115,27 @@ def reach_figures(scene, fl) -> dict:
     return {"rim_gap_max_mm": float(gap.max()), "rim_gap_mean_mm": float(gap.mean()),
             "area_covered_pct": float(pat.intersection(part).area / part.area * 100),
             "area_outside_part_mm2": float(pat.difference(part).area)}
+
+
+def target_figures(scene, truth: dict, points_ply: Path, fl) -> dict:
+    """The edge targets as reconstructed (nearest point within 0.5 mm of each true target): found,
+    their distance to the true surface and views; the derived outline (on the model surface, x, y)
+    against the true rim."""
+    from scipy.spatial import cKDTree
+
+    from cellctl.photogrammetry.report import read_ply_points
+
+    true = np.asarray(truth["dots"], float)[truth["edge_targets"]["ids"]]
+    p, cols = read_ply_points(points_ply)
+    d, i = cKDTree(p).query(true)
+    ok = d < 0.5
+    off = surface_distance(scene, p[i[ok]])
+    rim = shapely.Polygon(outline(scene, 800)).exterior
+    to_rim = shapely.distance(shapely.points(fl.outline_3d[:, :2]), rim)
+    return {"found": int(ok.sum()), "position_error_max_mm": float(d[ok].max()),
+            "off_surface_max_mm": float(np.abs(off).max()), "views_min": int(cols["n_views"][i[ok]].min()),
+            "views_median": float(np.median(cols["n_views"][i[ok]])),
+            "outline_to_rim_max_mm": float(to_rim.max()), "outline_to_rim_mean_mm": float(to_rim.mean())}
 
 
 def development_figures(scene, fl) -> dict:
@@ -216,7 +241,7 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
     frames, model = work / "frames", work / "model"
     t0 = time.perf_counter()
     cellctl("sim", "camera", "--scene", name, "--views", str(args.views), "--seed", str(args.seed), "-o", str(frames),
-            "--calib-views", "0" if args.true_camera else "12")
+            "--calib-views", "0" if args.true_camera else "12", "--edge-inset", str(args.edge_inset))
     times = {"render_s": time.perf_counter() - t0}
     cam = work / "camera.json"
     if args.true_camera:
@@ -239,10 +264,17 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
             "--report", str(work / "flatten_measured.json"))
     cellctl("flatten", str(work / "surface_outline.json"), "-o", str(work / "pattern.dxf"),
             "--report", str(work / "flatten.json"))
+    inset = args.edge_inset
+    if inset > 0:                       # the outline from the edge targets (the job's default on --sim)
+        cellctl("model", str(model), "-o", str(work / "surface.ply"), "--edge-inset", str(inset),
+                "--surface-out", str(work / "surface_edge.json"))
+        cellctl("flatten", str(work / "surface_edge.json"), "-o", str(work / "pattern_edge.dxf"),
+                "--report", str(work / "flatten_edge.json"))
     # the same flattenings in memory, for the figures (the CLI's path: plate dots dropped, points ->
     # B-spline -> 40x40 grid)
     loaded = load_geometry(str(model))
-    pts, _ = drop_few_view_points(str(loaded.path), loaded.vertices)
+    exempt = rim_points(loaded.vertices, 0.5) if inset > 0 else None     # the edge targets stay in
+    pts, _ = drop_few_view_points(str(loaded.path), loaded.vertices, None, exempt)
     pts, _ = drop_plate_points(pts, 0.5)
     fl_measured = flatten_surface(pts, None, GRID)
     fl = flatten_surface(pts, None, GRID, outline_xy=rim)
@@ -256,7 +288,18 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
     if scene.developable:
         row["development_measured"] = development_figures(scene, fl_measured)
         row["development_with_outline"] = development_figures(scene, fl)
-    row["cut"] = cut_figures(work, work / "pattern.dxf", args.kerf, args.cam_tolerance)
+    if inset > 0:
+        fl_edge = flatten_surface(pts, None, GRID, edge_inset=inset)
+        truth = json.loads((frames / "truth.json").read_text())
+        row["edge_targets"] = {"inset_mm": inset, "placed": len(truth["edge_targets"]["ids"]),
+                               "in_model": fl_edge.fit.get("edge_targets"),
+                               **target_figures(scene, truth, loaded.path, fl_edge)}
+        row["surface_edge_targets"] = outline_surface_figures(scene, fl_edge, fl_measured)
+        row["reach_edge_targets"] = reach_figures(scene, fl_edge)
+        if scene.developable:
+            row["development_edge_targets"] = development_figures(scene, fl_edge)
+    row["cut"] = cut_figures(work, work / ("pattern_edge.dxf" if inset > 0 else "pattern.dxf"), args.kerf,
+                             args.cam_tolerance)
     return row
 
 
@@ -269,6 +312,8 @@ def main() -> int:
     ap.add_argument("--kerf", type=float, default=0.4)
     ap.add_argument("--cam-tolerance", type=float, default=0.01,
                     help="cellctl cam --tolerance (default: cam's own default, 0.01)")
+    ap.add_argument("--edge-inset", type=float, default=3.0,
+                    help="edge targets on the rim, centres MM inside it (sim camera --edge-inset; 0: none)")
     ap.add_argument("--true-camera", action="store_true", help="the simulator's camera instead of cellctl calibrate")
     ap.add_argument("--keep", type=Path, help="keep the work folders here")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "cell_metrology.json")
@@ -292,7 +337,14 @@ def main() -> int:
         print(f"  reach: measured only - rim gap max {rm['rim_gap_max_mm']:.2f} mean {rm['rim_gap_mean_mm']:.2f} mm, "
               f"{rm['area_covered_pct']:.2f} % of the part; with the outline - gap max {ro['rim_gap_max_mm']:.3f} mm, "
               f"{ro['area_covered_pct']:.2f} %", flush=True)
-        for key in ("development_measured", "development_with_outline"):
+        if "edge_targets" in row:
+            e, se, re_ = row["edge_targets"], row["surface_edge_targets"], row["reach_edge_targets"]
+            print(f"  edge targets ({e['inset_mm']} mm inset): {e['found']} of {e['placed']} reconstructed (max "
+                  f"{e['off_surface_max_mm']:.4f} mm off the surface, views min {e['views_min']}), {e['in_model']} on the "
+                  f"model's rim; derived outline to the true rim max {e['outline_to_rim_max_mm']:.4f} mm; surface max "
+                  f"{se['max_mm']:.4f} (beyond the dots {se['band_max_mm']:.4f}); reach gap max {re_['rim_gap_max_mm']:.3f} "
+                  f"mm, {re_['area_covered_pct']:.2f} % of the part", flush=True)
+        for key in ("development_measured", "development_with_outline", "development_edge_targets"):
             if key in row:
                 d = row[key]
                 print(f"  {key}: nodes max {d['nodes_max_mm']:.4f} rms {d['nodes_rms_mm']:.4f} mm, outline max "

@@ -13,7 +13,12 @@ from cellctl.cell.job import CellJob
 from cellctl.errors import CellError, ConfigError
 from cellctl.fsio import atomic_write_text
 
-SIM_KEYS = ("views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radius", "spurious")
+SIM_KEYS = ("views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radius", "spurious", "edge_inset")
+#: what the simulator knows of the part that a real capture does not (the true rim), for the stages'
+#: key figures; written by ``--sim`` only (stages never import a simulator)
+SIM_TRUTH_JSON = "sim-truth.json"
+#: edge targets a simulated part carries by default: centres this far inside the rim (base-plate x, y), mm
+SIM_EDGE_INSET_MM = 3.0
 
 
 def create_job(path: Path, *, frames: Path | None = None, camera: str | None = None, sim: str | None = None,
@@ -52,6 +57,7 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
             source: dict[str, Any] = {"kind": "frames", "path": str(Path(frames).resolve())}
         elif sim is not None:
             source = _simulate(sim, fdir, grab, sim_options or {})
+            atomic_write_text(root / SIM_TRUTH_JSON, _sim_truth(sim, source))
         else:
             source = _grab(str(camera), fdir, grab, interval_s, wait_key)
         if machine is not None:
@@ -70,7 +76,10 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
             source["outline"] = str(Path(outline).resolve())  # type: ignore[arg-type]
 
         atomic_write_text(root / J.FRAMES_JSON, json.dumps(J.index_frames(root), indent=1) + "\n")
-        J.write_job_toml(root, J.default_document(profile, source))
+        doc = J.default_document(profile, source)
+        if source["kind"] == "sim":                    # the model stage knows the simulated part's targets
+            doc["stages"]["model"]["edge_inset"] = float(source["edge_inset"])
+        J.write_job_toml(root, doc)
         M.save(root, {"version": 1, "stages": {}})
     except BaseException:
         if existed:
@@ -98,11 +107,28 @@ def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[s
     # unmeasured); a given dot_pitch keeps its own radius unless dot_radius is given too
     pitch, radius = dense_dot_grid(tuple(settings["resolution"]), opts.get("dot_pitch"))
     settings["dot_pitch"], settings["dot_radius"] = pitch, opts.get("dot_radius", radius)
+    settings["edge_inset"] = float(opts.get("edge_inset", SIM_EDGE_INSET_MM))   # 0: no edge targets
+    if settings["edge_inset"] < 0:
+        raise ConfigError(f"sim option edge_inset {settings['edge_inset']}: give 0 (none) or an inset, mm")
     sim = SimSettings(scene=scene, views=int(settings["views"]), seed=int(settings["seed"]),
                       resolution=tuple(settings["resolution"]), calib_views=int(settings["calib_views"]),
+                      edge_targets=settings["edge_inset"] > 0, edge_inset=settings["edge_inset"] or base.edge_inset,
                       **{k: float(settings[k]) for k in ("dot_pitch", "dot_radius", "spurious")})
     simulate(out, sim)
     return {"kind": "sim", "scene": scene, **{k: v if not isinstance(v, tuple) else list(v) for k, v in settings.items()}}
+
+
+def _sim_truth(scene: str, source: dict[str, Any]) -> str:
+    """JOB/sim-truth.json: the simulated part's true rim (closed polygon, base-plate x, y mm) and
+    its edge targets' inset, as JSON text."""
+    import json
+
+    from simulators.camera.edge_targets import rim_polygon
+    from simulators.camera.scenes import make_scene
+
+    rim = rim_polygon(make_scene(scene), 800)
+    return json.dumps({"units": "mm, base-plate x y", "scene": scene, "edge_inset_mm": source["edge_inset"],
+                       "rim": rim.round(4).tolist()}) + "\n"
 
 
 def _grab(source: str, out: Path, count: int, interval_s: float | None,

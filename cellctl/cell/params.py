@@ -60,6 +60,9 @@ def _specs() -> dict[str, list[ParamSpec]]:
             ParamSpec("min_height", "float", m["min_height"], -1000.0, 1000.0, unit="mm",
                       help="points below this z are base-plate dots"),
             ParamSpec("grid", "str", grid, help="B-spline isoparametric grid NxM"),
+            ParamSpec("edge_inset", "float", 0.0, 0.0, 1000.0, unit="mm",
+                      help="edge targets' centres this far inside the part's rim (base-plate x, y): the outline "
+                           "is derived from them (0: none, the outline is the dots'; JOB/outline.json wins)"),
         ],
         "flatten": [
             ParamSpec("grid", "str", grid, help="B-spline isoparametric grid NxM developed"),

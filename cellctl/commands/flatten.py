@@ -84,6 +84,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--keep-plate", action="store_true", help="point clouds: keep the points on the plate")
     p.add_argument("--min-views", type=int, default=None, metavar="N",
                    help="reconstructed points: leave out those seen in fewer than N views (default: half the views of the best-seen point, at least 5; 0 keeps all)")
+    p.add_argument("--edge-inset", type=float, default=0.0, metavar="MM",
+                   help="point clouds: the outermost points are edge targets stuck MM inside the part's rim "
+                        "(base-plate x, y); the part's outline is derived from them and they are kept "
+                        "however few views saw them (default 0: no edge targets; --outline wins)")
     p.add_argument("--outline", metavar="OUTLINE.json",
                    help="point clouds: the part's outline in base-plate x, y (mm; JSON [[x, y], ...] or "
                         "{\"outline\": [...]}, or CSV x,y lines); the surface is continued to it and it is the cut outline")
@@ -134,7 +138,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.pipeline import MESH_OPTIONS, flatten_mesh, flatten_surface
     from cellctl.flatten.solve import SolveOptions
-    from cellctl.flatten.surface import MIN_POINTS, drop_few_view_points, drop_plate_points
+    from cellctl.flatten.surface import MIN_POINTS, drop_few_view_points, drop_plate_points, rim_points
 
     opts = SolveOptions(max_iter=args.max_iter)
     from cellctl.flatten.fitted import is_surface_file, load_surface
@@ -152,8 +156,13 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     name = str(loaded.path)
     points, dropped = loaded.vertices, 0
     few_views = 0
+    inset = getattr(args, "edge_inset", 0.0) or 0.0
+    if inset < 0:
+        raise ConfigError(f"--edge-inset {inset}: give 0 (no edge targets) or the targets' inset, mm")
+    targets = loaded.is_points and inset > 0 and not getattr(args, "outline", None)
     if loaded.is_points:
-        points, few_views = drop_few_view_points(str(loaded.path), points, args.min_views)
+        exempt = rim_points(points, None if args.keep_plate else args.min_height) if targets else None
+        points, few_views = drop_few_view_points(str(loaded.path), points, args.min_views, exempt)
     if loaded.is_points and not args.keep_plate:
         points, dropped = drop_plate_points(points, args.min_height)
         if dropped and len(points) < MIN_POINTS:
@@ -167,7 +176,8 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
         fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
                              log_strain=args.distance_term == "log", curve_weight=args.curve_weight,
-                             outline_xy=read_outline(args.outline) if getattr(args, "outline", None) else None)
+                             outline_xy=read_outline(args.outline) if getattr(args, "outline", None) else None,
+                             edge_inset=inset if targets else 0.0)
     else:
         opts = dataclasses.replace(MESH_OPTIONS, max_iter=args.max_iter)
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,

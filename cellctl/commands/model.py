@@ -29,6 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--grid-out", metavar="GRID.obj", help="where to write the grid mesh (with --grid)")
     p.add_argument("--surface-out", metavar="SURFACE.json",
                    help="write the fitted surface model (B-spline and outline): `cellctl flatten SURFACE.json` develops it")
+    p.add_argument("--edge-inset", type=float, default=0.0, metavar="MM",
+                   help="point clouds: the outermost points are edge targets stuck MM inside the part's rim "
+                        "(base-plate x, y); the part's outline is derived from them and they are kept "
+                        "however few views saw them (default 0: no edge targets; --outline wins)")
     p.add_argument("--outline", metavar="OUTLINE.json",
                    help="the part's outline in base-plate x, y (mm; as `cellctl flatten --outline`): the "
                         "fitted surface is continued to it and it is the cut outline")
@@ -40,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from cellctl.flatten.fitted import model_surface
     from cellctl.flatten.meshio import load_geometry, write_mesh
     from cellctl.flatten.surface import (MIN_POINTS, delaunay_mesh, drop_few_view_points, drop_plate_points,
-                                         smooth_mesh)
+                                         rim_points, smooth_mesh)
     from cellctl.flatten.topology import check_disk
 
     if bool(args.grid) != bool(args.grid_out):
@@ -53,8 +57,12 @@ def run(args: argparse.Namespace) -> int:
     loaded = load_geometry(args.input)
     if not loaded.is_points:
         raise ConfigError(f"{loaded.path}: already a mesh; `cellctl model` builds one from points")
+    if args.edge_inset < 0:
+        raise ConfigError(f"--edge-inset {args.edge_inset}: give 0 (no edge targets) or the targets' inset, mm")
+    targets = outline is None and args.edge_inset > 0
+    exempt = rim_points(loaded.vertices, None if args.keep_plate else args.min_height) if targets else None
     points, few_views = drop_few_view_points(str(loaded.path), loaded.vertices,
-                                             args.min_views)
+                                             args.min_views, exempt)
     dropped = 0
     if not args.keep_plate:
         points, dropped = drop_plate_points(points, args.min_height)
@@ -69,13 +77,15 @@ def run(args: argparse.Namespace) -> int:
             "plate_points_dropped": dropped, "vertices": int(len(v)),
             "faces": int(len(f))}
     grid_mesh, model = None, None
-    if args.grid or args.surface_out or outline is not None:
-        model = model_surface(points, outline, str(loaded.path))     # as `cellctl flatten` fits it
+    if args.grid or args.surface_out or outline is not None or targets:
+        model = model_surface(points, outline, str(loaded.path),      # as `cellctl flatten` fits it
+                              args.edge_inset if targets else 0.0)
         surf = model.surface
         info.update(fit_rms_mm=surf.rms, fit_max_residual_mm=surf.max_residual, n_coef=list(surf.coef.shape),
                     outliers_dropped=model.info["outliers_dropped"],
-                    **{k: model.info[k] for k in ("outline_beyond_data_max_mm", "outline_beyond_data_mean_mm")
-                       if k in model.info})
+                    outline_source=model.info["outline_source"],
+                    **{k: model.info[k] for k in ("outline_beyond_data_max_mm", "outline_beyond_data_mean_mm",
+                                                  "edge_targets") if k in model.info})
     if args.grid:
         grid, _, _ = surf.sample_grid(*parse_grid(args.grid))
         grid_mesh = (grid.vertices, grid.faces())

@@ -39,14 +39,35 @@ class ModelSurface:
         return bool(self.info.get("outline_given"))
 
 
-def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name: str = "points") -> ModelSurface:
+def edge_target_outline(rim_xy: np.ndarray, inset: float) -> np.ndarray:
+    """The part's outline (k, 2) mm in base-plate x, y from the measured edge-target row ``rim_xy``
+    (m, 2) mm, in order around the part: the polygon through the targets offset outwards by the
+    targets' ``inset`` mm (mitred corners: a target on each corner of the row gives the corner)."""
+    import shapely
+
+    ring = shapely.Polygon(np.asarray(rim_xy, dtype=float)).buffer(0)
+    if ring.geom_type != "Polygon" or ring.is_empty:
+        raise GeometryError("the measured edge targets do not bound one region")
+    out = ring.buffer(float(inset), join_style="mitre", mitre_limit=5.0).segmentize(2.0)
+    return np.asarray(out.exterior.coords)[:-1]
+
+
+def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name: str = "points",
+                  edge_inset: float = 0.0) -> ModelSurface:
     """Fit the surface model to measured ``points`` (n, 3) mm (base-plate frame); ``outline_xy``
-    (k, 2) mm: the part's outline in base-plate x, y, to which the surface is continued."""
+    (k, 2) mm: the part's outline in base-plate x, y, to which the surface is continued. Without one,
+    ``edge_inset`` > 0 mm says the outermost points are edge targets that far inside the rim (in
+    x, y): the outline is derived from them (:func:`edge_target_outline`)."""
     p, outliers = drop_outliers(np.asarray(points, dtype=float))
     v, f, _ = delaunay_mesh(p)
     boundary = check_disk(v, f, name)
+    source = "operator" if outline_xy is not None else "edge targets" if edge_inset > 0 else "dots"
+    if outline_xy is None and edge_inset > 0:
+        outline_xy = edge_target_outline(v[boundary][:, :2], edge_inset)
     info: dict = {"outliers_dropped": outliers, "data_vertices": int(len(v)), "data_faces": int(len(f)),
-                  "outline_given": outline_xy is not None}
+                  "outline_given": outline_xy is not None, "outline_source": source}
+    if source == "edge targets":
+        info.update(edge_inset_mm=float(edge_inset), edge_targets=int(len(boundary)))
     if outline_xy is None:
         surf = fit_bspline(v)
         measured = surf.frame.to_plane(v[boundary])[:, :2]

@@ -215,19 +215,22 @@ def _map_uv(points_uv: np.ndarray, u: np.ndarray, v: np.ndarray, flat_grid: np.n
 def flatten_surface(points: np.ndarray, faces: np.ndarray | None, shape: tuple[int, int],
                     angle_weight: float | None = None, options: SolveOptions = SolveOptions(),
                     name: str = "points", log_strain: bool = False,
-                    curve_weight: float = DEFAULT_CURVE_WEIGHT, outline_xy: np.ndarray | None = None) -> Flattening:
+                    curve_weight: float = DEFAULT_CURVE_WEIGHT, outline_xy: np.ndarray | None = None,
+                    edge_inset: float = 0.0) -> Flattening:
     """Points (faces None) or a mesh -> B-spline surface -> N x M grid -> :func:`flatten_grid`.
 
     Points: the surface model of :func:`cellctl.flatten.fitted.model_surface` (the one ``cellctl
     model`` writes); a mesh: the B-spline fitted to its vertices, its boundary the outline.
     ``outline_xy`` (k, 2) mm (points only): the part's outline in base-plate x, y (given by the
     operator); the surface is then continued from the outer points to it and it is the cut outline.
+    ``edge_inset`` mm (points only, no outline): the outer points are edge targets that far inside the
+    rim; the outline is derived from them.
     """
     from cellctl.flatten.fitted import ModelSurface, model_surface
 
     p = np.asarray(points, dtype=float)
     if faces is None:
-        model = model_surface(p, outline_xy, name)
+        model = model_surface(p, outline_xy, name, edge_inset)
     else:
         f = np.asarray(faces, dtype=np.int64)
         boundary = check_disk(p, f, name)
@@ -255,7 +258,9 @@ def develop_surface(model, shape: tuple[int, int], angle_weight: float | None = 
     fl.surface = surf
     fl.outline_3d = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
     fl.fit = dict(model.info)
-    fl.notes.append(("pattern outline = the given part outline" if model.outline_given else
+    fl.notes.append(("pattern outline = the part outline from the edge targets"
+                     if model.info.get("outline_source") == "edge targets" else
+                     "pattern outline = the given part outline" if model.outline_given else
                      "pattern outline = the data's boundary") + " mapped through the developed grid; "
                     "distortion figures are over the whole grid rectangle")
     return fl

@@ -184,10 +184,31 @@ def few_view_limit(n_views: np.ndarray) -> int:
     return max(MIN_POINT_VIEWS, int(np.ceil(FEW_VIEW_FRACTION * top)))
 
 
-def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = None) -> tuple[np.ndarray, int]:
+def rim_points(points: np.ndarray, min_height: float | None = 0.5, max_edge_factor: float = 3.0) -> np.ndarray:
+    """Bool mask (n,) of the outermost of ``points`` (n, 3) mm: the boundary vertices of the Delaunay
+    mesh (:func:`delaunay_mesh`) of those at or above ``min_height`` mm (None: all) - the edge-target
+    row when the part's rim carries one."""
+    p = np.asarray(points, dtype=float)
+    idx = np.arange(len(p)) if min_height is None else np.nonzero(p[:, 2] >= min_height)[0]
+    out = np.zeros(len(p), bool)
+    if len(idx) < MIN_POINTS:
+        return out
+    from cellctl.flatten.topology import boundary_edges
+
+    v, f, _ = delaunay_mesh(p[idx], max_edge_factor)
+    # delaunay_mesh keeps the used vertices in order: map them back by position
+    pos = {tuple(q): i for i, q in zip(idx, p[idx].tolist())}
+    for b in np.unique(boundary_edges(f)):
+        out[pos[tuple(v[b].tolist())]] = True
+    return out
+
+
+def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = None,
+                         exempt: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """``points`` (n, 3) mm read from ``path`` without those its ``n_views`` property (a reconstruction's
     points.ply) counts below ``min_views`` (None: :func:`few_view_limit`; 0 keeps all); unchanged when
-    the file has no such property."""
+    the file has no such property. ``exempt`` (n,) bool: points kept however few views saw them (the
+    edge targets, :func:`rim_points`)."""
     from pathlib import Path
 
     p = Path(path)
@@ -208,4 +229,6 @@ def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = 
     if len(views) != len(points):
         return points, 0
     keep = views >= (few_view_limit(views) if min_views is None else min_views)
+    if exempt is not None:
+        keep |= np.asarray(exempt, bool)
     return np.asarray(points)[keep], int((~keep).sum())

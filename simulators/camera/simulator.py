@@ -35,7 +35,10 @@ log = logging.getLogger(__name__)
 class SimSettings:
     """scene name; views; seed; spurious: spurious blobs per frame as a fraction of the dots projecting into it; resolution (w, h) px;
     dot_pitch mm; dot_radius mm; calib_views (0: none); calib_pattern; fmt "png" | "jpg"; jobs: views rendered
-    in that many worker processes (the frames are the same whatever the number)."""
+    in that many worker processes (the frames are the same whatever the number); edge_targets: uncoded
+    round targets (the dots' radius) stuck along the part's rim, centres ``edge_inset`` mm inside it
+    (in base-plate x, y) about ``edge_spacing`` mm apart (``simulators.camera.edge_targets``; off here,
+    on for ``cellctl sim camera`` and job ``--sim``)."""
 
     scene: str = "saddle"
     views: int = 24
@@ -48,6 +51,9 @@ class SimSettings:
     calib_pattern: str = "charuco"
     fmt: str = "png"
     jobs: int = 1
+    edge_targets: bool = False
+    edge_inset: float = 3.0
+    edge_spacing: float = 10.0
 
 
 #: the operator's default projection at the reference resolution: a dense grid (pitch mm, dot radius mm)
@@ -175,6 +181,11 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
     rays = RayMap.build(camera)
     optics = Optics()
     scene = build_scene(settings.scene, plate, settings.dot_pitch, settings.dot_radius)
+    target_ids = np.zeros(0, int)
+    if settings.edge_targets:
+        from simulators.camera.edge_targets import with_edge_targets
+
+        scene, target_ids = with_edge_targets(scene, settings.edge_inset, settings.edge_spacing)
     poses = convergent_poses(settings.views, rng)
     pool = None
     if settings.jobs > 1 and settings.views > 1 and "fork" in multiprocessing.get_all_start_methods():
@@ -219,6 +230,9 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
         "dots": scene.dot_points.round(6).tolist(),
         "dot_on": scene.dot_on,
         "split_dots_xy": scene.split_dots.tolist(),
+        "edge_targets": ({"ids": target_ids.tolist(), "inset_mm": settings.edge_inset, "spacing_mm": settings.edge_spacing,
+                          "inset": "centre inside the rim, perpendicular to it in base-plate x, y"}
+                         if settings.edge_targets else None),
         "markers": {str(k): v.tolist() for k, v in sorted(plate.markers.items())},
         "views": views,
     }

@@ -99,3 +99,12 @@ def test_no_import_circles_in_the_grbl_simulator_or_the_demo() -> None:
             if m.startswith("cellctl.demo")}
     assert cycles(demo) == []
     assert "cellctl.demo" not in imports(ROOT / "cellctl" / "demo_steps.py")
+
+
+def test_cell_stages_never_import_a_simulator() -> None:
+    """A stage runs the same on a real capture: what it knows of a simulated one it reads from the job
+    folder (JOB/sim-truth.json), never from ``simulators``."""
+    files = list((ROOT / "cellctl" / "cell" / "steps").rglob("*.py"))
+    assert files
+    bad = {module_name(f): sorted(i for i in imports(f) if i.startswith("simulators")) for f in files}
+    assert {m: i for m, i in bad.items() if i} == {}

@@ -1,8 +1,8 @@
 """flatten: develop the model stage's fitted surface (model/surface.json) into the cutting pattern
 (``cellctl flatten SURFACE.json``): pattern.dxf,
 the Table-2 report (one row per iteration, streamed as progress), the distortion map, the flat mesh.
-On a simulated capture (frames/truth.json names its scene) the key figures also say how far the
-pattern reaches against the part's true rim."""
+On a simulated job (JOB/sim-truth.json, written by ``cellctl job new --sim``, holds the part's true
+rim) the key figures also say how far the pattern reaches against it."""
 
 from __future__ import annotations
 
@@ -26,35 +26,33 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
            "distance_mean_pct": fin["dist_mean"], "distance_max_pct": fin["dist_max"],
            "angle_mean_pct": fin["angle_mean"], "area_change_pct": rep.get("area_change_pct")}
     fit = rep.get("surface_fit") or {}
-    fig["outline"] = "given" if fit.get("outline_given") else "measured dots"
+    fig["outline"] = {"operator": "given", "edge targets": "edge targets"}.get(
+        fit.get("outline_source") or ("operator" if fit.get("outline_given") else ""), "measured dots")
     if "outline_beyond_data_max_mm" in fit:           # how far the cut outline reaches beyond the dots
         fig["outline_beyond_dots_max_mm"] = round(fit["outline_beyond_data_max_mm"], 2)
-    truth = ctx.job.root / "frames" / "truth.json"
+    truth = ctx.job.root / "sim-truth.json"
     if truth.is_file():
-        fig.update(_reach(json.loads(truth.read_text()).get("scene"), ctx.job.artefact("model", "surface")))
+        fig.update(_reach(json.loads(truth.read_text()).get("rim"), ctx.job.artefact("model", "surface")))
     if "stretch" in rep:
         fig["stretch_exceeded"] = bool(rep["stretch"]["exceeded"])
     return fig
 
 
-def _reach(scene: str | None, surface_json) -> dict:  # type: ignore[no-untyped-def]
-    """The pattern's outline (on the model's surface, base-plate x, y) against the simulated part's
-    true rim: the rim's largest and mean distance from it (mm), and the share of the part it covers."""
-    if not scene:
+def _reach(rim, surface_json) -> dict:  # type: ignore[no-untyped-def]
+    """The pattern's outline (on the model's surface, base-plate x, y) against the part's true rim
+    ``rim`` ([[x, y], ...] mm, closed polygon): the rim's largest and mean distance from it (mm), and
+    the share of the part it covers."""
+    if not rim or len(rim) < 3:
         return {}
     import numpy as np
     import shapely
 
     from cellctl.flatten.fitted import load_surface
-    from simulators.camera.scenes import SCENES, make_scene
-    from simulators.camera.truth_geometry import outline
 
-    if scene not in SCENES:
-        return {}
     model = load_surface(surface_json)
     s, uv = model.surface, model.outline_uv
     xy = s.frame.from_plane(np.column_stack([uv, s.height(uv[:, 0], uv[:, 1])]))[:, :2]
-    rim = outline(make_scene(scene), 800)
+    rim = np.asarray(rim, dtype=float)
     part, pattern = shapely.Polygon(rim), shapely.Polygon(xy).buffer(0)
     gap = shapely.distance(shapely.points(rim), pattern.exterior)
     return {"true_rim_gap_max_mm": round(float(gap.max()), 3), "true_rim_gap_mean_mm": round(float(gap.mean()), 3),
