@@ -17,8 +17,7 @@ SIM_KEYS = ("views", "seed", "resolution", "calib_views", "dot_pitch", "dot_radi
 #: what the simulator knows of the part that a real capture does not (the true rim), for the stages'
 #: key figures; written by ``--sim`` only (stages never import a simulator)
 SIM_TRUTH_JSON = "sim-truth.json"
-#: edge targets a simulated part carries by default: centres this far inside the rim (base-plate x, y), mm
-SIM_EDGE_INSET_MM = 3.0
+
 
 
 def create_job(path: Path, *, frames: Path | None = None, camera: str | None = None, sim: str | None = None,
@@ -93,7 +92,7 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
 
 def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[str, Any]:
     from simulators.camera.scenes import SCENES
-    from simulators.camera.simulator import SimSettings, dense_dot_grid, simulate
+    from simulators.camera.simulator import SimSettings, dense_dot_grid, edge_inset_for, simulate
 
     if scene not in SCENES:
         raise ConfigError(f"--sim {scene}: no such scene (scenes: {', '.join(sorted(SCENES))})")
@@ -107,12 +106,14 @@ def _simulate(scene: str, out: Path, views: int, opts: dict[str, Any]) -> dict[s
     # unmeasured); a given dot_pitch keeps its own radius unless dot_radius is given too
     pitch, radius = dense_dot_grid(tuple(settings["resolution"]), opts.get("dot_pitch"))
     settings["dot_pitch"], settings["dot_radius"] = pitch, opts.get("dot_radius", radius)
-    settings["edge_inset"] = float(opts.get("edge_inset", SIM_EDGE_INSET_MM))   # 0: no edge targets
+    # edge targets on the rim by default, as `cellctl sim camera` sticks them (0: none)
+    settings["edge_inset"] = float(opts["edge_inset"] if opts.get("edge_inset") is not None
+                                   else edge_inset_for(settings["dot_radius"]))
     if settings["edge_inset"] < 0:
         raise ConfigError(f"sim option edge_inset {settings['edge_inset']}: give 0 (none) or an inset, mm")
     sim = SimSettings(scene=scene, views=int(settings["views"]), seed=int(settings["seed"]),
                       resolution=tuple(settings["resolution"]), calib_views=int(settings["calib_views"]),
-                      edge_targets=settings["edge_inset"] > 0, edge_inset=settings["edge_inset"] or base.edge_inset,
+                      edge_targets=settings["edge_inset"] > 0, edge_inset=settings["edge_inset"] or None,
                       **{k: float(settings[k]) for k in ("dot_pitch", "dot_radius", "spurious")})
     simulate(out, sim)
     return {"kind": "sim", "scene": scene, **{k: v if not isinstance(v, tuple) else list(v) for k, v in settings.items()}}

@@ -35,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     n.add_argument("--resolution", type=_resolution, help="--sim: WxH px")
     n.add_argument("--calib-views", type=int, help="--sim: calibration board frames")
     n.add_argument("--dot-pitch", type=float, help="--sim: projected dot pitch, mm")
+    n.add_argument("--edge-inset", type=float, metavar="MM",
+                   help="--sim: edge targets' centres MM inside the rim (default 3, or twice the dot radius; 0: none)")
     n.set_defaults(func=run_new)
     g = jsub.add_parser("grab", help="grab more frames from a live camera into a job (import and after go stale)")
     g.add_argument("job", metavar="JOB")
@@ -65,7 +67,8 @@ def run_new(args: argparse.Namespace) -> int:
     from cellctl.cell import create_job
 
     sim_opts = {k: v for k, v in (("seed", args.seed), ("resolution", args.resolution),
-                                   ("calib_views", args.calib_views), ("dot_pitch", args.dot_pitch)) if v is not None}
+                                   ("calib_views", args.calib_views), ("dot_pitch", args.dot_pitch),
+                                   ("edge_inset", args.edge_inset)) if v is not None}
     if sim_opts and not args.sim:
         from cellctl.errors import ConfigError
 

@@ -36,9 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--format", dest="fmt", default="png", choices=("png", "jpg"))
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="views rendered in parallel worker processes (default 2; the frames do not depend on it)")
-    p.add_argument("--edge-inset", type=float, default=3.0, metavar="MM",
-                   help="edge targets stuck along the part's rim, centres MM inside it in base-plate x, y "
-                        "(default 3; 0: none)")
+    p.add_argument("--edge-inset", type=float, default=None, metavar="MM",
+                   help="edge targets (the dots' radius) stuck along the part's rim, centres MM inside it in "
+                        "base-plate x, y (default: 3, or the twice the dot radius if larger; 0: none)")
     p.add_argument("--edge-spacing", type=float, default=10.0, metavar="MM",
                    help="edge targets at most MM apart along the rim (default 10)")
     p.add_argument("-o", "--output", required=True, help="folder to write frames, truth.json, plate.json into")
@@ -73,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
     args.dot_pitch, args.dot_radius = pitch, args.dot_radius if args.dot_radius is not None else radius
     if args.dot_pitch <= 4 * args.dot_radius or args.dot_radius <= 0:
         raise ConfigError(f"--dot-pitch {args.dot_pitch} mm must exceed 4x --dot-radius {args.dot_radius} mm")
+    from simulators.camera.simulator import edge_inset_for
+
+    if args.edge_inset is None:
+        args.edge_inset = edge_inset_for(args.dot_radius)
     if args.edge_inset < 0 or args.edge_spacing <= 2 * args.dot_radius + 1:
         raise ConfigError(f"--edge-inset {args.edge_inset} / --edge-spacing {args.edge_spacing} mm: give an inset "
                           f">= 0 and a spacing above 2x the dot radius + 1 mm")
@@ -81,8 +85,10 @@ def run(args: argparse.Namespace) -> int:
                            resolution=args.resolution, dot_pitch=args.dot_pitch, dot_radius=args.dot_radius,
                            calib_views=args.calib_views, calib_pattern=args.calib_pattern, fmt=args.fmt,
                            jobs=args.jobs, edge_targets=args.edge_inset > 0,
-                           edge_inset=args.edge_inset or 3.0, edge_spacing=args.edge_spacing)
+                           edge_inset=args.edge_inset or None, edge_spacing=args.edge_spacing)
     truth = simulate(args.output, settings)
-    print(f"{args.views} views of {args.scene} ({len(truth['dots'])} dots) and {args.calib_views} calibration "
+    rim = f", {len(truth['edge_targets']['ids'])} of them edge targets {args.edge_inset:g} mm inside the rim" \
+        if truth["edge_targets"] else ""
+    print(f"{args.views} views of {args.scene} ({len(truth['dots'])} dots{rim}) and {args.calib_views} calibration "
           f"frames -> {args.output} in {truth['render_time_s']:.1f} s")
     return 0

@@ -184,7 +184,14 @@ def few_view_limit(n_views: np.ndarray) -> int:
     return max(MIN_POINT_VIEWS, int(np.ceil(FEW_VIEW_FRACTION * top)))
 
 
-def rim_points(points: np.ndarray, min_height: float | None = 0.5, max_edge_factor: float = 3.0) -> np.ndarray:
+#: the edge-target row's outline: boundary triangles are peeled only when an edge exceeds this x the
+#: median edge (not 3x), so that a run of targets the reconstruction missed is bridged by a chord
+#: along the row instead of exposing the projected dots inside it
+EDGE_ROW_EDGE_FACTOR = 10.0
+
+
+def rim_points(points: np.ndarray, min_height: float | None = 0.5,
+               max_edge_factor: float = EDGE_ROW_EDGE_FACTOR) -> np.ndarray:
     """Bool mask (n,) of the outermost of ``points`` (n, 3) mm: the boundary vertices of the Delaunay
     mesh (:func:`delaunay_mesh`) of those at or above ``min_height`` mm (None: all) - the edge-target
     row when the part's rim carries one."""

@@ -52,7 +52,7 @@ class SimSettings:
     fmt: str = "png"
     jobs: int = 1
     edge_targets: bool = False
-    edge_inset: float = 3.0
+    edge_inset: float | None = None        # None: :func:`edge_inset_for` the dot radius
     edge_spacing: float = 10.0
 
 
@@ -71,6 +71,13 @@ def dense_dot_grid(resolution: tuple[int, int], pitch: float | None = None) -> t
     if pitch is None:
         pitch = float(np.clip(DENSE_PITCH_MM * REFERENCE_WIDTH_PX / resolution[0], DENSE_PITCH_MM, 50.0))
     return pitch, min(2.5, pitch * DENSE_RADIUS_MM / DENSE_PITCH_MM)
+
+
+def edge_inset_for(dot_radius: float) -> float:
+    """Default inset (mm) of the edge targets' centres from the rim: 3 mm, or twice the target's
+    radius for large targets (so that the rim cuts none and the plate beyond it stays out of its
+    detection window: at 1536 px wide, 2.5 mm targets 4 mm inside the corners were not found)."""
+    return max(3.0, round(2.0 * dot_radius, 2))
 
 
 def encode(image: np.ndarray, fmt: str) -> bytes:
@@ -185,7 +192,8 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
     if settings.edge_targets:
         from simulators.camera.edge_targets import with_edge_targets
 
-        scene, target_ids = with_edge_targets(scene, settings.edge_inset, settings.edge_spacing)
+        inset = settings.edge_inset if settings.edge_inset is not None else edge_inset_for(settings.dot_radius)
+        scene, target_ids = with_edge_targets(scene, inset, settings.edge_spacing)
     poses = convergent_poses(settings.views, rng)
     pool = None
     if settings.jobs > 1 and settings.views > 1 and "fork" in multiprocessing.get_all_start_methods():
@@ -230,7 +238,7 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
         "dots": scene.dot_points.round(6).tolist(),
         "dot_on": scene.dot_on,
         "split_dots_xy": scene.split_dots.tolist(),
-        "edge_targets": ({"ids": target_ids.tolist(), "inset_mm": settings.edge_inset, "spacing_mm": settings.edge_spacing,
+        "edge_targets": ({"ids": target_ids.tolist(), "inset_mm": inset, "spacing_mm": settings.edge_spacing,
                           "inset": "centre inside the rim, perpendicular to it in base-plate x, y"}
                          if settings.edge_targets else None),
         "markers": {str(k): v.tolist() for k, v in sorted(plate.markers.items())},

@@ -23,7 +23,8 @@ PROFILES = resources.files("cellctl.profiles")
 TABLE = Path(str(PROFILES.joinpath("knife-table.toml")))
 TABLE_GRBL = Path(str(PROFILES.joinpath("knife-table.grbl")))
 MODBUS_TABLE = Path(str(PROFILES.joinpath("modbus_table.toml")))
-SIM = {"resolution": [1024, 683], "calib_views": 5, "seed": 3}
+SIM = {"resolution": [1024, 683], "calib_views": 5, "seed": 3,
+       "edge_inset": 0}      # no edge targets: 5 views at 1024 px would not measure them (tests/flatten/test_edge_targets.py)
 VIEWS = 5
 
 

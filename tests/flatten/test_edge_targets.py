@@ -1,0 +1,103 @@
+"""Edge targets: the part's outline measured from uncoded round targets stuck along its rim.
+
+The synthetic cylinder (12 views at 1536x1024, the default 12 mm grid there, 2.5 mm dots) carries a
+row of edge targets 5 mm inside its rim (every 15 mm) (``simulators.camera.edge_targets``); it is reconstructed
+with the true camera, and the outline that ``cellctl model --edge-inset`` derives from the
+reconstructed targets is checked against the simulator's true rim (``truth_geometry.outline``), and
+the pattern against the exact development of the whole part. Full size (24 views at 3072x2048, 6 mm
+grid, 3 mm inset): bench/cell_metrology.py.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import shapely
+
+from cellctl.cli import main
+from cellctl.flatten.fitted import load_surface
+from cellctl.flatten.pipeline import develop_surface
+from cellctl.photogrammetry.camera_model import CameraModel, save_camera
+from cellctl.photogrammetry.report import read_ply_points
+from simulators.camera.scenes import make_scene
+from simulators.camera.simulator import SimSettings, dense_dot_grid, edge_inset_for, simulate
+from simulators.camera.truth_geometry import develop, outline, rigid_align
+
+RES = (1536, 1024)
+EDGE_SPACING = 15.0
+
+
+@pytest.fixture(scope="module")
+def capture(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """(work folder, truth, inset mm): the cylinder with edge targets, reconstructed."""
+    root = tmp_path_factory.mktemp("rim")
+    pitch, radius = dense_dot_grid(RES)
+    truth = simulate(root / "frames", SimSettings(scene="cylinder", views=12, seed=2, resolution=RES, calib_views=0,
+                                                  dot_pitch=pitch, dot_radius=radius, edge_targets=True,
+                                                  edge_spacing=EDGE_SPACING))
+    save_camera(CameraModel(np.array(truth["K"]), np.array(truth["dist"]), tuple(truth["image_size"])),
+                root / "camera.json")
+    assert main(["reconstruct", str(root / "frames"), "--camera", str(root / "camera.json"), "-o",
+                 str(root / "model")]) == 0
+    return root, truth, edge_inset_for(radius)
+
+
+def test_the_simulator_sticks_targets_along_the_rim(capture) -> None:
+    _, truth, inset = capture
+    scene = make_scene("cylinder")
+    tgt = np.asarray(truth["dots"])[truth["edge_targets"]["ids"]]
+    assert truth["edge_targets"]["inset_mm"] == inset == 5.0
+    rim = shapely.Polygon(outline(scene, 800)).exterior
+    d = shapely.distance(shapely.points(tgt[:, :2]), rim)
+    assert np.allclose(d, inset, atol=1e-6)                                 # in base-plate x, y
+    assert np.allclose(tgt[:, 2], scene.f(tgt[:, 0], tgt[:, 1]))          # on the surface
+    # every corner of the inset rectangle carries one, and none are more than 10 mm apart
+    for cx in (-150 + inset, 150 - inset):
+        for cy in (-128 + inset, 128 - inset):
+            assert np.min(np.hypot(tgt[:, 0] - cx, tgt[:, 1] - cy)) < 1e-6
+    # no projected dot is left within the band the targets sit in
+    others = np.delete(np.asarray(truth["dots"]), truth["edge_targets"]["ids"], axis=0)
+    on = np.asarray([k == "surface" for k in truth["dot_on"]])
+    on = np.delete(on, truth["edge_targets"]["ids"])
+    assert shapely.distance(shapely.points(others[on, :2]), rim).min() > inset + 2 * 2.5
+
+
+def test_outline_from_edge_targets_reaches_the_true_rim(capture, tmp_path, capsys) -> None:
+    root, truth, inset = capture
+    scene = make_scene("cylinder")
+    tgt = np.asarray(truth["dots"])[truth["edge_targets"]["ids"]]
+    pts, cols = read_ply_points(root / "model" / "points.ply")
+    gap = np.min(np.linalg.norm(pts[None] - tgt[:, None], axis=2), axis=1)
+    print(f"{int((gap < 0.5).sum())} of {len(tgt)} targets reconstructed, max {gap[gap < 0.5].max():.4f} mm off")
+    assert (gap < 0.5).sum() >= 0.85 * len(tgt)      # at half resolution a few along the steep sides are not matched
+    surface = tmp_path / "surface.json"
+    assert main(["model", str(root / "model"), "-o", str(tmp_path / "mesh.ply"), "--edge-inset", str(inset),
+                 "--surface-out", str(surface)]) == 0
+    info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert info["outline_source"] == "edge targets" and info["edge_targets"] >= 0.85 * len(tgt)
+    model = load_surface(surface)
+    s, uv = model.surface, model.outline_uv
+    xy = s.frame.from_plane(np.column_stack([uv, s.height(uv[:, 0], uv[:, 1])]))[:, :2]
+    rim = outline(scene, 800)
+    part, pattern = shapely.Polygon(rim), shapely.Polygon(xy)
+    off = shapely.distance(shapely.points(xy), part.exterior)               # the outline to the true rim
+    reach = shapely.distance(shapely.points(rim), pattern.exterior)         # the true rim to the outline
+    cover = pattern.intersection(part).area / part.area
+    print(f"derived outline vs true rim: max {off.max():.4f} mm, rim gap max {reach.max():.4f} mm, "
+          f"{cover * 100:.3f} % of the part")
+    assert off.max() < 0.1 and reach.max() < 0.1 and cover > 0.999
+    # the whole pattern (nodes inside and the cut outline) against the exact development
+    fl = develop_surface(model, (40, 40))
+    inside = shapely.contains_xy(shapely.Polygon(fl.outline_3d[:, :2]).buffer(-1e-6), fl.vertices[:, 0],
+                                 fl.vertices[:, 1])
+    pts2d = np.concatenate([fl.flat[inside], fl.outline])
+    exact = develop(scene, np.concatenate([fl.vertices[inside], fl.outline_3d]))
+    moved, _ = rigid_align(pts2d, exact)
+    dev = np.linalg.norm(moved - exact, axis=1)
+    print(f"pattern vs exact development: nodes max {dev[:inside.sum()].max():.4f}, outline max "
+          f"{dev[inside.sum():].max():.4f} mm")
+    # half resolution, 12 mm grid, 2.5 mm targets: where targets along the steep sides were not matched the
+    # surface is continued over the 12 mm band the projector leaves free (full size: bench/cell_metrology.py)
+    assert dev.max() < 0.3
