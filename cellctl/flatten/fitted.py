@@ -17,7 +17,7 @@ import numpy as np
 
 from cellctl.errors import ConfigError, GeometryError
 from cellctl.flatten.bspline import BSplineSurface, drop_outliers, fit_bspline, fit_to_outline
-from cellctl.flatten.surface import EDGE_ROW_EDGE_FACTOR, PlaneFrame, delaunay_mesh
+from cellctl.flatten.surface import PlaneFrame, delaunay_mesh, edge_row
 from cellctl.flatten.topology import check_disk
 
 FORMAT = "cellctl surface model"
@@ -101,8 +101,7 @@ def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name
     boundary = check_disk(v, f, name)
     source = "operator" if outline_xy is not None else "edge targets" if edge_inset > 0 else "dots"
     if outline_xy is None and edge_inset > 0:          # the row's outline, missed targets bridged
-        vr, fr, _ = delaunay_mesh(p, EDGE_ROW_EDGE_FACTOR)
-        row = vr[check_disk(vr, fr, name)]
+        row = p[edge_row(p)]
         outline_xy = edge_target_outline(row[:, :2], edge_inset)
     info: dict = {"outliers_dropped": outliers, "data_vertices": int(len(v)), "data_faces": int(len(f)),
                   "outline_given": outline_xy is not None, "outline_source": source}

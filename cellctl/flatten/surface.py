@@ -190,23 +190,43 @@ def few_view_limit(n_views: np.ndarray) -> int:
 EDGE_ROW_EDGE_FACTOR = 10.0
 
 
+#: a point of the outermost row whose two row neighbours both lie further than this x the row's median
+#: spacing is a stray (a mismatched or plate point beyond the rim), not an edge target
+EDGE_ROW_STRAY_FACTOR = 3.0
+
+
+def edge_row(points: np.ndarray, max_edge_factor: float = EDGE_ROW_EDGE_FACTOR, rounds: int = 8) -> np.ndarray:
+    """Indices into ``points`` (n, 3) mm of their outermost row, in order around it: the boundary loop
+    of their Delaunay mesh (:func:`delaunay_mesh`), strays left out (see :data:`EDGE_ROW_STRAY_FACTOR`;
+    the row is taken again without them)."""
+    from cellctl.flatten.topology import check_disk
+
+    p = np.asarray(points, dtype=float)
+    idx = np.arange(len(p))
+    loop = idx[:0]
+    for _ in range(rounds):
+        v, f, _ = delaunay_mesh(p[idx], max_edge_factor)
+        pos = {tuple(q): i for i, q in zip(idx, p[idx].tolist())}   # vertices keep their order: map back
+        loop = np.array([pos[tuple(q)] for q in v[check_disk(v, f, "edge targets")].tolist()])
+        e = np.linalg.norm(np.diff(p[np.append(loop, loop[0]), :2], axis=0), axis=1)   # edge k: loop k -> k+1
+        far = e > EDGE_ROW_STRAY_FACTOR * float(np.median(e))
+        stray = far & np.roll(far, 1)
+        if not stray.any() or len(idx) - stray.sum() < MIN_POINTS:
+            break
+        idx = np.setdiff1d(idx, loop[stray])
+    return loop
+
+
 def rim_points(points: np.ndarray, min_height: float | None = 0.5,
                max_edge_factor: float = EDGE_ROW_EDGE_FACTOR) -> np.ndarray:
-    """Bool mask (n,) of the outermost of ``points`` (n, 3) mm: the boundary vertices of the Delaunay
-    mesh (:func:`delaunay_mesh`) of those at or above ``min_height`` mm (None: all) - the edge-target
-    row when the part's rim carries one."""
+    """Bool mask (n,) of the outermost row of ``points`` (n, 3) mm (:func:`edge_row`) among those at
+    or above ``min_height`` mm (None: all) - the edge-target row when the part's rim carries one."""
     p = np.asarray(points, dtype=float)
     idx = np.arange(len(p)) if min_height is None else np.nonzero(p[:, 2] >= min_height)[0]
     out = np.zeros(len(p), bool)
     if len(idx) < MIN_POINTS:
         return out
-    from cellctl.flatten.topology import boundary_edges
-
-    v, f, _ = delaunay_mesh(p[idx], max_edge_factor)
-    # delaunay_mesh keeps the used vertices in order: map them back by position
-    pos = {tuple(q): i for i, q in zip(idx, p[idx].tolist())}
-    for b in np.unique(boundary_edges(f)):
-        out[pos[tuple(v[b].tolist())]] = True
+    out[idx[edge_row(p[idx], max_edge_factor)]] = True
     return out
 
 
