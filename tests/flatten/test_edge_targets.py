@@ -101,3 +101,30 @@ def test_outline_from_edge_targets_reaches_the_true_rim(capture, tmp_path, capsy
     # half resolution, 12 mm grid, 2.5 mm targets: where targets along the steep sides were not matched the
     # surface is continued over the 12 mm band the projector leaves free (full size: bench/cell_metrology.py)
     assert dev.max() < 0.3
+
+
+def test_a_missed_corner_target_and_a_stray_point_do_not_bend_the_outline() -> None:
+    """A row of targets 3 mm inside a 300 x 200 mm rectangle, 10 mm apart, over a grid of dots: the
+    corner target at (+147, -97) missing, a run of four along the top missing, and one stray point
+    20 mm beyond the rim. The derived outline is the rectangle (checked against it, not the code)."""
+    from cellctl.flatten.fitted import edge_target_outline
+    from cellctl.flatten.surface import edge_row
+
+    inset, hx, hy = 3.0, 150.0, 100.0
+    ax, ay = hx - inset, hy - inset
+    t = np.linspace(0, 1, 30, endpoint=False)
+    row = np.concatenate([np.column_stack([-ax + 2 * ax * t, np.full(30, -ay)]),
+                          np.column_stack([np.full(30, ax), -ay + 2 * ay * t]),
+                          np.column_stack([ax - 2 * ax * t, np.full(30, ay)]),
+                          np.column_stack([np.full(30, -ax), ay - 2 * ay * t])])
+    keep = ~np.all(np.isclose(row, [ax, -ay]), axis=1)                      # the missed corner
+    keep &= ~((np.abs(row[:, 1] - ay) < 1e-9) & (np.abs(row[:, 0]) < 20))     # a missed run on top
+    gx, gy = np.meshgrid(np.arange(-hx + 9, hx - 8, 6.0), np.arange(-hy + 9, hy - 8, 6.0))
+    pts2 = np.concatenate([row[keep], np.column_stack([gx.ravel(), gy.ravel()]), [[0.0, -hy - 20]]])
+    pts = np.column_stack([pts2, 0.001 * pts2[:, 0] ** 2 / 100])              # a gently curved sheet
+    found = pts[edge_row(pts)]
+    assert len(found) == keep.sum()                       # the targets alone: no inner dot, no stray
+    out = edge_target_outline(found[:, :2], inset)
+    rect = shapely.box(-hx, -hy, hx, hy)
+    assert shapely.distance(shapely.points(out), rect.exterior).max() < 1e-6
+    assert shapely.Polygon(out).symmetric_difference(rect).area < 1e-3
