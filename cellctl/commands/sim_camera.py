@@ -39,8 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--edge-inset", type=float, default=None, metavar="MM",
                    help="edge targets (the dots' radius) stuck along the part's rim, centres MM inside it in "
                         "base-plate x, y (default: 3, or the twice the dot radius if larger; 0: none)")
-    p.add_argument("--edge-spacing", type=float, default=10.0, metavar="MM",
-                   help="edge targets at most MM apart along the rim (default 10)")
+    p.add_argument("--edge-spacing", type=float, default=None, metavar="MM",
+                   help="edge targets at most MM apart along the rim (default 10, or 1.25 x a coarser dot pitch)")
     p.add_argument("-o", "--output", required=True, help="folder to write frames, truth.json, plate.json into")
     p.add_argument("--overwrite", action="store_true", help="replace a capture already in the output folder")
     p.set_defaults(func=run)
@@ -73,10 +73,12 @@ def run(args: argparse.Namespace) -> int:
     args.dot_pitch, args.dot_radius = pitch, args.dot_radius if args.dot_radius is not None else radius
     if args.dot_pitch <= 4 * args.dot_radius or args.dot_radius <= 0:
         raise ConfigError(f"--dot-pitch {args.dot_pitch} mm must exceed 4x --dot-radius {args.dot_radius} mm")
-    from simulators.camera.simulator import edge_inset_for
+    from simulators.camera.simulator import edge_inset_for, edge_spacing_for
 
     if args.edge_inset is None:
         args.edge_inset = edge_inset_for(args.dot_radius)
+    if args.edge_spacing is None:
+        args.edge_spacing = edge_spacing_for(args.dot_pitch)
     if args.edge_inset < 0 or args.edge_spacing <= 2 * args.dot_radius + 1:
         raise ConfigError(f"--edge-inset {args.edge_inset} / --edge-spacing {args.edge_spacing} mm: give an inset "
                           f">= 0 and a spacing above 2x the dot radius + 1 mm")

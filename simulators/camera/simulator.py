@@ -37,7 +37,7 @@ class SimSettings:
     dot_pitch mm; dot_radius mm; calib_views (0: none); calib_pattern; fmt "png" | "jpg"; jobs: views rendered
     in that many worker processes (the frames are the same whatever the number); edge_targets: uncoded
     round targets (the dots' radius) stuck along the part's rim, centres ``edge_inset`` mm inside it
-    (in base-plate x, y) about ``edge_spacing`` mm apart (``simulators.camera.edge_targets``; off here,
+    (in base-plate x, y) at most ``edge_spacing`` mm apart (``simulators.camera.edge_targets``; off here,
     on for ``cellctl sim camera`` and job ``--sim``)."""
 
     scene: str = "saddle"
@@ -53,7 +53,7 @@ class SimSettings:
     jobs: int = 1
     edge_targets: bool = False
     edge_inset: float | None = None        # None: :func:`edge_inset_for` the dot radius
-    edge_spacing: float = 10.0
+    edge_spacing: float | None = None      # None: :func:`edge_spacing_for` the dot pitch
 
 
 #: the operator's default projection at the reference resolution: a dense grid (pitch mm, dot radius mm)
@@ -78,6 +78,13 @@ def edge_inset_for(dot_radius: float) -> float:
     radius for large targets (so that the rim cuts none and the plate beyond it stays out of its
     detection window: at 1536 px wide, 2.5 mm targets 4 mm inside the corners were not found)."""
     return max(3.0, round(2.0 * dot_radius, 2))
+
+
+def edge_spacing_for(dot_pitch: float) -> float:
+    """Default spacing (mm) of the edge targets along the rim: 10 mm, or 1.25 x the dot pitch for
+    coarser grids (smaller frames; at 1536 px, 10 mm apart along the steep sides they were matched
+    ambiguously and most were lost), at most 25 mm."""
+    return float(np.clip(1.25 * dot_pitch, 10.0, 25.0))
 
 
 def encode(image: np.ndarray, fmt: str) -> bytes:
@@ -188,12 +195,13 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
     rays = RayMap.build(camera)
     optics = Optics()
     scene = build_scene(settings.scene, plate, settings.dot_pitch, settings.dot_radius)
-    target_ids = np.zeros(0, int)
+    target_ids, inset, spacing = np.zeros(0, int), 0.0, 0.0
     if settings.edge_targets:
         from simulators.camera.edge_targets import with_edge_targets
 
         inset = settings.edge_inset if settings.edge_inset is not None else edge_inset_for(settings.dot_radius)
-        scene, target_ids = with_edge_targets(scene, inset, settings.edge_spacing)
+        spacing = settings.edge_spacing if settings.edge_spacing is not None else edge_spacing_for(settings.dot_pitch)
+        scene, target_ids = with_edge_targets(scene, inset, spacing)
     poses = convergent_poses(settings.views, rng)
     pool = None
     if settings.jobs > 1 and settings.views > 1 and "fork" in multiprocessing.get_all_start_methods():
@@ -238,7 +246,7 @@ def simulate(out_dir: str | Path, settings: SimSettings = SimSettings(), plate: 
         "dots": scene.dot_points.round(6).tolist(),
         "dot_on": scene.dot_on,
         "split_dots_xy": scene.split_dots.tolist(),
-        "edge_targets": ({"ids": target_ids.tolist(), "inset_mm": inset, "spacing_mm": settings.edge_spacing,
+        "edge_targets": ({"ids": target_ids.tolist(), "inset_mm": inset, "spacing_mm": spacing,
                           "inset": "centre inside the rim, perpendicular to it in base-plate x, y"}
                          if settings.edge_targets else None),
         "markers": {str(k): v.tolist() for k, v in sorted(plate.markers.items())},

@@ -26,7 +26,6 @@ from simulators.camera.simulator import SimSettings, dense_dot_grid, edge_inset_
 from simulators.camera.truth_geometry import develop, outline, rigid_align
 
 RES = (1536, 1024)
-EDGE_SPACING = 15.0
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +34,7 @@ def capture(tmp_path_factory):  # type: ignore[no-untyped-def]
     root = tmp_path_factory.mktemp("rim")
     pitch, radius = dense_dot_grid(RES)
     truth = simulate(root / "frames", SimSettings(scene="cylinder", views=12, seed=2, resolution=RES, calib_views=0,
-                                                  dot_pitch=pitch, dot_radius=radius, edge_targets=True,
-                                                  edge_spacing=EDGE_SPACING))
+                                                  dot_pitch=pitch, dot_radius=radius, edge_targets=True))
     save_camera(CameraModel(np.array(truth["K"]), np.array(truth["dist"]), tuple(truth["image_size"])),
                 root / "camera.json")
     assert main(["reconstruct", str(root / "frames"), "--camera", str(root / "camera.json"), "-o",
@@ -48,12 +46,14 @@ def test_the_simulator_sticks_targets_along_the_rim(capture) -> None:
     _, truth, inset = capture
     scene = make_scene("cylinder")
     tgt = np.asarray(truth["dots"])[truth["edge_targets"]["ids"]]
-    assert truth["edge_targets"]["inset_mm"] == inset == 5.0
+    assert truth["edge_targets"]["inset_mm"] == inset == 5.0 and truth["edge_targets"]["spacing_mm"] == 15.0
     rim = shapely.Polygon(outline(scene, 800)).exterior
     d = shapely.distance(shapely.points(tgt[:, :2]), rim)
     assert np.allclose(d, inset, atol=1e-6)                                 # in base-plate x, y
     assert np.allclose(tgt[:, 2], scene.f(tgt[:, 0], tgt[:, 1]))          # on the surface
-    # every corner of the inset rectangle carries one, and none are more than 10 mm apart
+    # every corner of the inset rectangle carries one, and each has a neighbour at most 15 mm away
+    gaps = np.linalg.norm(tgt[:, None, :2] - tgt[None, :, :2], axis=2) + 1e9 * np.eye(len(tgt))
+    assert gaps.min(axis=1).max() <= 15.0 + 1e-6
     for cx in (-150 + inset, 150 - inset):
         for cy in (-128 + inset, 128 - inset):
             assert np.min(np.hypot(tgt[:, 0] - cx, tgt[:, 1] - cy)) < 1e-6
