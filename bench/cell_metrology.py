@@ -273,11 +273,16 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
     # the same flattenings in memory, for the figures (the CLI's path: plate dots dropped, points ->
     # B-spline -> 40x40 grid)
     loaded = load_geometry(str(model))
-    exempt = rim_points(loaded.vertices, 0.5) if inset > 0 else None     # the edge targets stay in
-    pts, _ = drop_few_view_points(str(loaded.path), loaded.vertices, None, exempt)
+    # as `cellctl model` does: without --edge-inset the few-view filter applies to every point; with
+    # it the edge targets (the outermost row) stay in
+    pts, _ = drop_few_view_points(str(loaded.path), loaded.vertices)
     pts, _ = drop_plate_points(pts, 0.5)
     fl_measured = flatten_surface(pts, None, GRID)
     fl = flatten_surface(pts, None, GRID, outline_xy=rim)
+    if inset > 0:
+        exempt = rim_points(loaded.vertices, 0.5)
+        pts_edge, _ = drop_few_view_points(str(loaded.path), loaded.vertices, None, exempt)
+        pts_edge, _ = drop_plate_points(pts_edge, 0.5)
     row = {"scene": name, "developable": scene.developable,
            "reconstruction": {"points": recon["truth"]["matched"], "error_mean_mm": recon["truth"]["error_mm"]["mean_3d"],
                               "error_max_mm": recon["truth"]["error_mm"]["max_3d"]},
@@ -289,10 +294,11 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
         row["development_measured"] = development_figures(scene, fl_measured)
         row["development_with_outline"] = development_figures(scene, fl)
     if inset > 0:
-        fl_edge = flatten_surface(pts, None, GRID, edge_inset=inset)
+        fl_edge = flatten_surface(pts_edge, None, GRID, edge_inset=inset)
         truth = json.loads((frames / "truth.json").read_text())
         row["edge_targets"] = {"inset_mm": inset, "placed": len(truth["edge_targets"]["ids"]),
                                "in_model": fl_edge.fit.get("edge_targets"),
+                               "dropped_off_row": fl_edge.fit.get("edge_targets_dropped"),
                                **target_figures(scene, truth, loaded.path, fl_edge)}
         row["surface_edge_targets"] = outline_surface_figures(scene, fl_edge, fl_measured)
         row["reach_edge_targets"] = reach_figures(scene, fl_edge)

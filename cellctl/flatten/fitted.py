@@ -17,7 +17,7 @@ import numpy as np
 
 from cellctl.errors import ConfigError, GeometryError
 from cellctl.flatten.bspline import BSplineSurface, drop_outliers, fit_bspline, fit_to_outline
-from cellctl.flatten.surface import PlaneFrame, delaunay_mesh, edge_row
+from cellctl.flatten.surface import EDGE_ROW_Z_TOL, PlaneFrame, delaunay_mesh, edge_row, row_height_deviation
 from cellctl.flatten.topology import check_disk
 
 FORMAT = "cellctl surface model"
@@ -97,6 +97,15 @@ def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name
     ``edge_inset`` > 0 mm says the outermost points are edge targets that far inside the rim (in
     x, y): the outline is derived from them (:func:`edge_target_outline`)."""
     p, outliers = drop_outliers(np.asarray(points, dtype=float))
+    misread = 0
+    if outline_xy is None and edge_inset > 0:   # targets off the smooth run of their row: mis-measured
+        for _ in range(20):
+            loop = edge_row(p)
+            dev = row_height_deviation(p[loop])
+            if not np.nanmax(dev, initial=0.0) > EDGE_ROW_Z_TOL:
+                break
+            p = np.delete(p, loop[int(np.nanargmax(dev))], axis=0)
+            misread += 1
     v, f, _ = delaunay_mesh(p)
     boundary = check_disk(v, f, name)
     source = "operator" if outline_xy is not None else "edge targets" if edge_inset > 0 else "dots"
@@ -106,7 +115,7 @@ def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name
     info: dict = {"outliers_dropped": outliers, "data_vertices": int(len(v)), "data_faces": int(len(f)),
                   "outline_given": outline_xy is not None, "outline_source": source}
     if source == "edge targets":
-        info.update(edge_inset_mm=float(edge_inset), edge_targets=int(len(row)))
+        info.update(edge_inset_mm=float(edge_inset), edge_targets=int(len(row)), edge_targets_dropped=misread)
     if outline_xy is None:
         surf = fit_bspline(v)
         measured = surf.frame.to_plane(v[boundary])[:, :2]

@@ -217,6 +217,31 @@ def edge_row(points: np.ndarray, max_edge_factor: float = EDGE_ROW_EDGE_FACTOR, 
     return loop
 
 
+#: an edge target whose height stands off the smooth run of its row neighbours by more than this (mm)
+#: is mis-measured (a blob merged with something behind the rim): left out of the model
+EDGE_ROW_Z_TOL = 0.15
+
+
+def row_height_deviation(row: np.ndarray, turn_deg: float = 20.0) -> np.ndarray:
+    """Per point of a closed row ``row`` (m, 3) mm (in order): how far (mm) its z stands off the
+    quadratic (in arc length along the row, x, y) through its two neighbours on each side; NaN where
+    the row turns by more than ``turn_deg`` (corners, not judged) or has fewer than 8 points."""
+    m = len(row)
+    out = np.full(m, np.nan)
+    if m < 8:
+        return out
+    for i in range(m):
+        k = [(i + d) % m for d in (-2, -1, 0, 1, 2)]
+        a, b = row[k[1], :2] - row[k[0], :2], row[k[4], :2] - row[k[3], :2]
+        cos = a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12)
+        if np.degrees(np.arccos(np.clip(cos, -1, 1))) > turn_deg:
+            continue
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(row[k, :2], axis=0), axis=1))])
+        c = np.polyfit(np.delete(s, 2), row[[k[0], k[1], k[3], k[4]], 2], 2)
+        out[i] = abs(np.polyval(c, s[2]) - row[i, 2])
+    return out
+
+
 def rim_points(points: np.ndarray, min_height: float | None = 0.5,
                max_edge_factor: float = EDGE_ROW_EDGE_FACTOR) -> np.ndarray:
     """Bool mask (n,) of the outermost row of ``points`` (n, 3) mm (:func:`edge_row`) among those at
