@@ -184,10 +184,83 @@ def few_view_limit(n_views: np.ndarray) -> int:
     return max(MIN_POINT_VIEWS, int(np.ceil(FEW_VIEW_FRACTION * top)))
 
 
-def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = None) -> tuple[np.ndarray, int]:
+#: the edge-target row's outline: boundary triangles are peeled only when an edge exceeds this x the
+#: median edge (not 3x), so that a run of targets the reconstruction missed is bridged by a chord
+#: along the row instead of exposing the projected dots inside it
+EDGE_ROW_EDGE_FACTOR = 10.0
+
+
+#: a point of the outermost row whose two row neighbours both lie further than this x the row's median
+#: spacing is a stray (a mismatched or plate point beyond the rim), not an edge target
+EDGE_ROW_STRAY_FACTOR = 3.0
+
+
+def edge_row(points: np.ndarray, max_edge_factor: float = EDGE_ROW_EDGE_FACTOR, rounds: int = 8) -> np.ndarray:
+    """Indices into ``points`` (n, 3) mm of their outermost row, in order around it: the boundary loop
+    of their Delaunay mesh (:func:`delaunay_mesh`), strays left out (see :data:`EDGE_ROW_STRAY_FACTOR`;
+    the row is taken again without them)."""
+    from cellctl.flatten.topology import check_disk
+
+    p = np.asarray(points, dtype=float)
+    idx = np.arange(len(p))
+    loop = idx[:0]
+    for _ in range(rounds):
+        v, f, _ = delaunay_mesh(p[idx], max_edge_factor)
+        pos = {tuple(q): i for i, q in zip(idx, p[idx].tolist())}   # vertices keep their order: map back
+        loop = np.array([pos[tuple(q)] for q in v[check_disk(v, f, "edge targets")].tolist()])
+        e = np.linalg.norm(np.diff(p[np.append(loop, loop[0]), :2], axis=0), axis=1)   # edge k: loop k -> k+1
+        far = e > EDGE_ROW_STRAY_FACTOR * float(np.median(e))
+        stray = far & np.roll(far, 1)
+        if not stray.any() or len(idx) - stray.sum() < MIN_POINTS:
+            break
+        idx = np.setdiff1d(idx, loop[stray])
+    return loop
+
+
+#: an edge target whose height stands off the smooth run of its row neighbours by more than this (mm)
+#: is mis-measured (a blob merged with something behind the rim): left out of the model
+EDGE_ROW_Z_TOL = 0.15
+
+
+def row_height_deviation(row: np.ndarray, turn_deg: float = 20.0) -> np.ndarray:
+    """Per point of a closed row ``row`` (m, 3) mm (in order): how far (mm) its z stands off the
+    quadratic (in arc length along the row, x, y) through its two neighbours on each side; NaN where
+    the row turns by more than ``turn_deg`` (corners, not judged) or has fewer than 8 points."""
+    m = len(row)
+    out = np.full(m, np.nan)
+    if m < 8:
+        return out
+    for i in range(m):
+        k = [(i + d) % m for d in (-2, -1, 0, 1, 2)]
+        a, b = row[k[1], :2] - row[k[0], :2], row[k[4], :2] - row[k[3], :2]
+        cos = a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12)
+        if np.degrees(np.arccos(np.clip(cos, -1, 1))) > turn_deg:
+            continue
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(row[k, :2], axis=0), axis=1))])
+        c = np.polyfit(np.delete(s, 2), row[[k[0], k[1], k[3], k[4]], 2], 2)
+        out[i] = abs(np.polyval(c, s[2]) - row[i, 2])
+    return out
+
+
+def rim_points(points: np.ndarray, min_height: float | None = 0.5,
+               max_edge_factor: float = EDGE_ROW_EDGE_FACTOR) -> np.ndarray:
+    """Bool mask (n,) of the outermost row of ``points`` (n, 3) mm (:func:`edge_row`) among those at
+    or above ``min_height`` mm (None: all) - the edge-target row when the part's rim carries one."""
+    p = np.asarray(points, dtype=float)
+    idx = np.arange(len(p)) if min_height is None else np.nonzero(p[:, 2] >= min_height)[0]
+    out = np.zeros(len(p), bool)
+    if len(idx) < MIN_POINTS:
+        return out
+    out[idx[edge_row(p[idx], max_edge_factor)]] = True
+    return out
+
+
+def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = None,
+                         exempt: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """``points`` (n, 3) mm read from ``path`` without those its ``n_views`` property (a reconstruction's
     points.ply) counts below ``min_views`` (None: :func:`few_view_limit`; 0 keeps all); unchanged when
-    the file has no such property."""
+    the file has no such property. ``exempt`` (n,) bool: points kept however few views saw them (the
+    edge targets, :func:`rim_points`)."""
     from pathlib import Path
 
     p = Path(path)
@@ -208,4 +281,6 @@ def drop_few_view_points(path: str, points: np.ndarray, min_views: int | None = 
     if len(views) != len(points):
         return points, 0
     keep = views >= (few_view_limit(views) if min_views is None else min_views)
+    if exempt is not None:
+        keep |= np.asarray(exempt, bool)
     return np.asarray(points)[keep], int((~keep).sum())
