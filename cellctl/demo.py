@@ -2,7 +2,7 @@
 
 ``cellctl job new OUT/job --sim sculpture`` then ``cellctl run OUT/job --cut`` against the GRBL
 simulator on a pty (dry run in check mode, then the cut), and a second job (``--sim cylinder``) cut
-on the Modbus cutter simulator (12 views at 1536x1024 px); each prints its stage table and where
+on the Modbus cutter simulator (12 views at the default 3072x2048 px); each prints its stage table and where
 its report is, and each cut's executed-block log is compared with the program. ``--chain`` runs the per-command chain
 instead (each stage its own ``cellctl`` command, :mod:`cellctl.demo_steps`). A stage that fails
 stops the demo with its one-line error and a non-zero exit.
@@ -68,9 +68,9 @@ def job_demo(out: Path, scene: str = "sculpture", second: str = "cylinder") -> i
     compare(job / "cut" / "executed.jsonl", job / "cam" / "pattern.nc", origin, start=origin)
     job2 = out / "modbus-job"
     print(f"== job on the Modbus cutter simulator ({second})", flush=True)
-    # the second job is about the other machine: a lighter capture (12 views at 1536 x 1024 px)
-    cellctl("job", "new", str(job2), "--sim", second, "--machine", MODBUS_TABLE, "--grab", "12",
-            "--resolution", "1536x1024")
+    # the second job is about the other machine: a lighter capture (12 views; at full resolution, where
+    # the edge targets along the cylinder's steep sides are still matched, which at 1536 x 1024 px they are not)
+    cellctl("job", "new", str(job2), "--sim", second, "--machine", MODBUS_TABLE, "--grab", "12")
     with modbus_simulator(out) as (url, log, origin):
         cellctl("job", "set", str(job2), "cut.port", url)
         cellctl("job", "set", str(job2), "cut.executed_log", str(log))
