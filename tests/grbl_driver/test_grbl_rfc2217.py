@@ -200,9 +200,14 @@ def test_rfc2217_url_connects_reads_version_and_streams_exactly(tmp_path: Path) 
                 assert snap.errors == () and snap.lines_acked == len(PROGRAM)
             assert server.connections == 1
             assert server.to_serial > sum(len(t) + 1 for t in PROGRAM)    # the program went through the bridge
-        # every motion line ran once, in order, to its end point (the simulator numbers lines as received)
-        assert _ends(sim.executed) == [(before + n, end) for n, end in EXPECTED]
-        assert sim.snapshot()["lines_received"] == before + len(PROGRAM)
+        # every motion line ran once, in order, to its end point (the simulator numbers lines as received;
+        # before the program the controller may ask `$#`, and `$G` when no status report has carried the
+        # WCO yet, so the program starts 0-2 lines after `before`)
+        ends = _ends(sim.executed)
+        start = ends[0][0] - EXPECTED[0][0] if ends else before
+        assert 0 <= start - before <= 2, (before, start)
+        assert ends == [(start + n, end) for n, end in EXPECTED]
+        assert sim.snapshot()["lines_received"] == start + len(PROGRAM)
         assert sim.snapshot()["rx_dropped"] == 0
 
 
