@@ -130,8 +130,10 @@ def noise_sigma(img: np.ndarray) -> float:
     return float(1.4826 * np.median(diff) / np.sqrt(2.0))
 
 
-def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
-    """Every bright blob with its measurements and whether it passes ``params`` as a dot."""
+def segment_blobs(gray: np.ndarray, mask: np.ndarray | None, params: DotParams
+                  ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray, np.ndarray | None]:
+    """The bright blobs of a frame: (float image, background (the grey opening), label count, labels,
+    connected-component stats, allowed-pixel mask or None); the top-hat over the opening, thresholded."""
     raw = as_gray(gray)
     img = raw.astype(np.float32)
     h, w = img.shape
@@ -149,6 +151,13 @@ def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotPara
         if allowed.shape != (h, w):
             raise CaptureError(f"dot mask shape {allowed.shape} does not match image {(h, w)}")
     n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    return img, opened, n, labels, stats, allowed
+
+
+def find_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
+    """Every bright blob with its measurements and whether it passes ``params`` as a dot."""
+    img, opened, n, labels, stats, allowed = segment_blobs(gray, mask, params)
+    h, w = img.shape
     x0, y0, bw, bh, area = (stats[1:, c].astype(np.int64) for c in range(5))
     pad = np.maximum(10, (np.maximum(bw, bh) + 1) // 2)
     xa, ya, xb, yb = x0 - pad, y0 - pad, x0 + bw + pad, y0 + bh + pad

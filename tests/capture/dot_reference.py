@@ -7,7 +7,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from cellctl.photogrammetry.detect import Blob, DotParams, as_gray, noise_sigma
+from cellctl.photogrammetry.detect import Blob, DotParams, noise_sigma, segment_blobs
 
 
 def _plane_background(patch: np.ndarray, ring: np.ndarray, noise: float) -> np.ndarray:
@@ -38,23 +38,8 @@ def _plane_background(patch: np.ndarray, ring: np.ndarray, noise: float) -> np.n
 
 def reference_blobs(gray: np.ndarray, mask: np.ndarray | None = None, params: DotParams = DotParams()) -> list[Blob]:
     """Every blob measured one at a time (no size-outlier pass), in label order."""
-    raw = as_gray(gray)
-    img = raw.astype(np.float32)
+    img, opened, n, labels, stats, allowed = segment_blobs(gray, mask, params)   # the same blobs as find_blobs
     h, w = img.shape
-    # segmentation only: 8-bit frames stay 8-bit here (several times faster), others float
-    seg = raw if raw.dtype == np.uint8 else img
-    smooth = cv2.GaussianBlur(seg, (0, 0), 1.0)
-    k = int(params.background_px) | 1
-    opened = cv2.morphologyEx(smooth, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
-    tophat = cv2.subtract(smooth, opened)
-    thr = params.threshold if params.threshold is not None else 0.5 * params.min_contrast
-    binary = (tophat > thr).astype(np.uint8)
-    allowed = None
-    if mask is not None:
-        allowed = np.asarray(mask).astype(bool)
-        if allowed.shape != (h, w):
-            raise ValueError(f"dot mask shape {allowed.shape} does not match image {(h, w)}")
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
     noise = noise_sigma(img)
     blobs: list[Blob] = []
     for i in range(1, n):
