@@ -44,7 +44,7 @@ def create_job(path: Path, *, frames: Path | None = None, camera: str | None = N
         raise ConfigError(f"{camera_cal}: camera calibration not found")
     part = None
     if outline is not None:
-        from cellctl.commands.flatten import read_outline
+        from cellctl.commands._points import read_outline
 
         part = read_outline(str(outline)).tolist()       # refused in one line before anything is written
     existed = root.exists()

@@ -9,11 +9,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cellctl.errors import ConfigError, GeometryError
+from cellctl.commands._points import add_point_options
+from cellctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from cellctl.flatten.pipeline import Flattening
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0
 
-log = logging.getLogger("cellctl.flatten")
 DEFAULT_POINTS_GRID = (40, 40)
 
 
@@ -79,38 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="distance residual: (l-L)/L or log(l/L) (default: relative for grids, log for meshes)")
     p.add_argument("--max-iter", type=int, default=30, help="energy minimisation iterations (default 30)")
     p.add_argument("--tolerance", type=float, default=0.01, help="outline simplification tolerance, mm (0.01)")
-    p.add_argument("--min-height", type=float, default=0.5, metavar="MM",
-                   help="point clouds: drop points below this z (base-plate frame, mm) as plate dots (0.5)")
-    p.add_argument("--keep-plate", action="store_true", help="point clouds: keep the points on the plate")
-    p.add_argument("--min-views", type=int, default=None, metavar="N",
-                   help="reconstructed points: leave out those seen in fewer than N views (default: half the views of the best-seen point, at least 5; 0 keeps all)")
-    p.add_argument("--edge-inset", type=float, default=0.0, metavar="MM",
-                   help="point clouds: the outermost points are edge targets stuck MM inside the part's rim "
-                        "(base-plate x, y); the part's outline is derived from them and they are kept "
-                        "however few views saw them (default 0: no edge targets; --outline wins)")
-    p.add_argument("--outline", metavar="OUTLINE.json",
-                   help="point clouds: the part's outline in base-plate x, y (mm; JSON [[x, y], ...] or "
-                        "{\"outline\": [...]}, or CSV x,y lines); the surface is continued to it and it is the cut outline")
+    add_point_options(p)
     p.set_defaults(func=run)
-
-
-def read_outline(path: str) -> "np.ndarray":
-    """The operator's part outline (k, 2) mm from a JSON or CSV file; ConfigError naming the file."""
-    import numpy as np
-
-    p = Path(path)
-    try:
-        text = p.read_text()
-        if p.suffix.lower() == ".json":
-            doc = json.loads(text)
-            pts = np.asarray(doc["outline"] if isinstance(doc, dict) else doc, dtype=float)
-        else:
-            pts = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2, dtype=float)
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ConfigError(f"--outline {path}: not a readable outline ({err})") from err
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.all(np.isfinite(pts)):
-        raise ConfigError(f"--outline {path}: expected at least 3 finite [x, y] points, got shape {pts.shape}")
-    return pts
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -138,13 +107,13 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     from cellctl.flatten.meshio import load_geometry
     from cellctl.flatten.pipeline import MESH_OPTIONS, flatten_mesh, flatten_surface
     from cellctl.flatten.solve import SolveOptions
-    from cellctl.flatten.surface import MIN_POINTS, drop_few_view_points, drop_plate_points, rim_points
+    from cellctl.commands._points import read_outline, select_points
 
     opts = SolveOptions(max_iter=args.max_iter)
     from cellctl.flatten.fitted import is_surface_file, load_surface
 
     if is_surface_file(args.input):              # the surface model of `cellctl model --surface-out`
-        if getattr(args, "outline", None):
+        if args.outline:
             raise ConfigError(f"--outline: {args.input} is a fitted surface model; give the outline to `cellctl model`")
         from cellctl.flatten.pipeline import develop_surface
 
@@ -154,30 +123,13 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
         return _finish(args, fl, str(args.input), 0, 0)
     loaded = load_geometry(args.input)
     name = str(loaded.path)
-    points, dropped = loaded.vertices, 0
-    few_views = 0
-    inset = getattr(args, "edge_inset", 0.0) or 0.0
-    if inset < 0:
-        raise ConfigError(f"--edge-inset {inset}: give 0 (no edge targets) or the targets' inset, mm")
-    targets = loaded.is_points and inset > 0 and not getattr(args, "outline", None)
-    if loaded.is_points:
-        exempt = rim_points(points, None if args.keep_plate else args.min_height) if targets else None
-        points, few_views = drop_few_view_points(str(loaded.path), points, args.min_views, exempt)
-    if loaded.is_points and not args.keep_plate:
-        points, dropped = drop_plate_points(points, args.min_height)
-        if dropped and len(points) < MIN_POINTS:
-            raise GeometryError(f"{name}: only {len(points)} of {len(loaded.vertices)} points lie above "
-                                f"z = {args.min_height:g} mm; the rest are taken as base-plate dots "
-                                "(--keep-plate or --min-height to change that)")
-        if dropped:
-            log.info("%s: %d of %d points below z = %g mm taken as base-plate dots", name, dropped,
-                     len(loaded.vertices), args.min_height)
+    points, few_views, dropped, targets = select_points(loaded, args)
     if loaded.is_points or args.grid:
         shape = parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID
         fl = flatten_surface(points, loaded.faces, shape, args.angle_weight, opts, name=name,
                              log_strain=args.distance_term == "log", curve_weight=args.curve_weight,
-                             outline_xy=read_outline(args.outline) if getattr(args, "outline", None) else None,
-                             edge_inset=inset if targets else 0.0)
+                             outline_xy=read_outline(args.outline) if args.outline else None,
+                             edge_inset=args.edge_inset if targets else 0.0)
     else:
         opts = dataclasses.replace(MESH_OPTIONS, max_iter=args.max_iter)
         fl = flatten_mesh(loaded.vertices, loaded.faces, args.angle_weight, opts, name=name,
