@@ -1,14 +1,16 @@
 """A tensor-product cubic B-spline surface fitted to points over their parameter plane.
 
 The surface is a height field ``h(u, v)`` (mm) above the PCA plane (:mod:`.surface`), fitted by
-penalised least squares (P-spline: a small second-difference penalty keeps coefficients without data
-defined) with design matrices from :meth:`scipy.interpolate.BSpline.design_matrix`. Sampling it on an
+penalised least squares (P-spline: a small penalty on every third derivative keeps coefficients
+without data defined and leaves the curvature unbent) with design matrices from
+:meth:`scipy.interpolate.BSpline.design_matrix`; continued beyond the data in :mod:`.extend`. Sampling it on an
 ``N x M`` grid of u/v values gives nodes that lie on the u- and v-isoparametric curves.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -133,15 +135,42 @@ def _system(tu: np.ndarray, tv: np.ndarray, u: np.ndarray, v: np.ndarray, ku: in
     return a, (a.T @ a + pen).tocsc()
 
 
-def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int, kv: int,
-         smoothing: float, extent: np.ndarray | None = None, order: int = 2) -> BSplineSurface:
+#: a prior shape: heights (n,) mm at parameter points u, v (n,) mm, and where it is defined (n,) bool
+Prior = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _prior_coef(tu: np.ndarray, tv: np.ndarray, prior: Prior, zone_uv: np.ndarray) -> np.ndarray:
+    """Coefficients (ku * kv,) of the prior shape on the knots ``tu``, ``tv``: fitted to it on a grid
+    of 4 samples per coefficient inside ``zone_uv`` (the outline, widened by one knot span) where it is
+    defined; elsewhere continued by a small third-difference penalty."""
+    import shapely
+
+    ku, kv = len(tu) - DEGREE - 1, len(tv) - DEGREE - 1
+    gu, gv = np.meshgrid(np.linspace(tu[0], tu[-1], 4 * ku), np.linspace(tv[0], tv[-1], 4 * kv), indexing="ij")
+    gu, gv = gu.ravel(), gv.ravel()
+    span = max(tu[DEGREE + 1] - tu[DEGREE], tv[DEGREE + 1] - tv[DEGREE])
+    zone = shapely.Polygon(zone_uv).buffer(span)
+    h, ok = prior(gu, gv)
+    ok &= shapely.contains_xy(zone, gu, gv)
+    b = _row_kron(_design(tu, gu[ok]), _design(tv, gv[ok]), kv)
+    return spla.splu((b.T @ b + 1e-6 * _penalty(ku, kv, 3)).tocsc()).solve(b.T @ h[ok])
+
+
+def penalised_fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int, kv: int,
+         smoothing: float, extent: np.ndarray | None = None, order: int = 2,
+         prior: Prior | None = None) -> BSplineSurface:
+    """Penalised least-squares fit; with ``prior`` (and ``extent``, the outline's parameter points) the
+    penalty is on the surface's difference from the prior shape."""
     uu = u if extent is None else np.concatenate([u, extent[:, 0]])
     vv = v if extent is None else np.concatenate([v, extent[:, 1]])
     tu = _knots(float(uu.min()), float(uu.max()), ku)
     tv = _knots(float(vv.min()), float(vv.max()), kv)
     a, lhs = _system(tu, tv, u, v, ku, kv, smoothing, order)
+    rhs = a.T @ h
+    if prior is not None and extent is not None:
+        rhs = rhs + (lhs - a.T @ a) @ _prior_coef(tu, tv, prior, extent)
     try:
-        c = spla.splu(lhs).solve(a.T @ h)
+        c = spla.splu(lhs).solve(rhs)
     except RuntimeError as err:
         raise GeometryError(f"B-spline fit singular ({err}); the points do not cover the surface") from err
     res = a @ c - h
@@ -149,7 +178,8 @@ def _fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, ku: int
                           float(np.abs(res).max()))
 
 
-def _gcv_fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, smoothing: float) -> BSplineSurface:
+def _gcv_fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, smoothing: float,
+             order: int) -> BSplineSurface:
     """The k x k fit (k from :data:`COEF_CANDIDATES`) with the least generalised cross-validation score."""
     n = len(h)
     best: BSplineSurface | None = None
@@ -157,7 +187,7 @@ def _gcv_fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, smo
     for k in COEF_CANDIDATES:
         if k > 4 and k * k >= n - 4:
             break
-        surf = _fit(frame, u, v, h, k, k, smoothing)            # 4 x 4 is always tried (n >= 16)
+        surf = penalised_fit(frame, u, v, h, k, k, smoothing, order=order)   # 4 x 4 is always tried (n >= 16)
         score = n * n * surf.rms ** 2 / max(n - k * k, 1) ** 2
         if best is None or score < best_score:
             best, best_score = surf, score
@@ -166,14 +196,16 @@ def _gcv_fit(frame: PlaneFrame, u: np.ndarray, v: np.ndarray, h: np.ndarray, smo
 
 
 def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tuple[int, int] | None = None,
-                smoothing: float = 1e-5) -> BSplineSurface:
+                smoothing: float = 1e-5, order: int = 3) -> BSplineSurface:
     """Fit a cubic B-spline height field to ``points`` (n, 3) mm over their PCA plane (or ``frame``),
     axes aligned with the footprint's minimum-area rectangle.
 
     ``n_coef`` control points per direction; by default the square count ``k x k`` from
     :data:`COEF_CANDIDATES` (4, and larger ones with ``k^2 < n - 4``) that minimises the generalised cross-validation
-    score ``n * RSS / (n - k^2)^2``. ``smoothing`` is the weight of the second-difference penalty
-    relative to the data term.
+    score ``n * RSS / (n - k^2)^2``. ``smoothing`` is the weight of the roughness penalty relative to the
+    data term; ``order`` 3 (default) penalises every third derivative (:func:`_penalty`; on the
+    synthetic cylinder, cone and sculpture the measured-region model is 0.019 / 0.013 / 0.034 mm off
+    the true surface, against 0.019 / 0.021 / 0.051 mm with second differences), 2 second differences.
     """
     p = np.asarray(points, dtype=float)
     if len(p) < MIN_POINTS:
@@ -186,8 +218,8 @@ def fit_bspline(points: np.ndarray, frame: PlaneFrame | None = None, n_coef: tup
         ku, kv = n_coef
         if ku < 4 or kv < 4 or ku * kv > n:
             raise GeometryError(f"too few points ({n}) for a {ku}x{kv} B-spline surface (at least 4x4)")
-        return _fit(frame, u, v, h, ku, kv, smoothing)
-    return _gcv_fit(frame, u, v, h, smoothing)
+        return penalised_fit(frame, u, v, h, ku, kv, smoothing, order=order)
+    return _gcv_fit(frame, u, v, h, smoothing, order)
 
 
 #: a point whose fit residual exceeds this many robust standard deviations, and OUTLIER_FLOOR_MM, is an
@@ -213,84 +245,6 @@ def drop_outliers(points: np.ndarray, rounds: int = 2, max_fraction: float = 0.0
             break
         keep = ~out
     return p[keep], int((~keep).sum())
-
-
-def lift_outline(surf: BSplineSurface, xy: np.ndarray, iterations: int = 8) -> np.ndarray:
-    """Parameter points (k, 2) mm whose surface points lie over the given footprint points ``xy``
-    (k, 2) mm (x, y of the base-plate frame, e.g. the part's outline as the operator gives it):
-    Newton steps on S(u, v)[x, y] = xy with a finite-difference Jacobian."""
-    target = np.asarray(xy, dtype=float).reshape(-1, 2)
-    uvh = surf.frame.to_plane(np.column_stack([target, np.zeros(len(target))]))
-    uv = uvh[:, :2].copy()
-
-    def surface_xy(q: np.ndarray) -> np.ndarray:
-        return surf.frame.from_plane(np.column_stack([q, surf.height(q[:, 0], q[:, 1])]))[:, :2]
-
-    eps = 1e-3
-    for _ in range(iterations):
-        f0 = surface_xy(uv)
-        r = target - f0
-        if np.abs(r).max() < 1e-6:
-            break
-        ju = (surface_xy(uv + [eps, 0.0]) - f0) / eps
-        jv = (surface_xy(uv + [0.0, eps]) - f0) / eps
-        det = ju[:, 0] * jv[:, 1] - jv[:, 0] * ju[:, 1]
-        det = np.where(np.abs(det) < 1e-9, 1e-9, det)
-        uv += np.column_stack([(jv[:, 1] * r[:, 0] - jv[:, 0] * r[:, 1]) / det,
-                               (-ju[:, 1] * r[:, 0] + ju[:, 0] * r[:, 1]) / det])
-    return uv
-
-
-#: control-point counts and penalty weights tried for the surface continued to an outline
-EXTEND_COEF = (8, 10, 12, 16, 20, 25, 30)
-EXTEND_SMOOTHING = (1e-6, 1e-5)
-
-
-def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
-                   n_coef: tuple[int, int] | None = None) -> tuple[BSplineSurface, np.ndarray]:
-    """A surface fitted to ``points`` (n, 3) mm that reaches the part's outline ``outline_xy`` (k, 2) mm
-    (base-plate x, y): fitted once (control points by cross-validation), the outline lifted onto it,
-    fitted again with knots over the data and the outline and a penalty on every third derivative,
-    so that between the outer points and the outline the surface continues with its curvature; the
-    outline lifted again. Control-point count and penalty weight (unless ``n_coef`` is given) are
-    chosen by how well they extrapolate: fitted without the outer band of points as wide as the
-    outline lies beyond the data (``g``, its 90th percentile), the continued surface is scored on
-    that band (largest residual); fewer control points carry the curvature further, more follow
-    the data closer. Returns (surface, outline parameter points (k, 2) mm)."""
-    import shapely
-
-    first = fit_bspline(points, n_coef=n_coef)
-    uv = lift_outline(first, outline_xy)
-    uvh = first.frame.to_plane(np.asarray(points, dtype=float))
-    u, v, h = uvh[:, 0], uvh[:, 1], uvh[:, 2]
-    if n_coef is not None:
-        choices = [(n_coef, 1e-5)]
-    else:
-        k0 = first.coef.shape[0]
-        choices = [((k, k), sm) for k in sorted({*EXTEND_COEF, k0}) if k <= k0 for sm in EXTEND_SMOOTHING]
-    best = choices[0] if n_coef is not None else (first.coef.shape, 1e-5)   # when the band cannot be scored
-    if len(choices) > 1:
-        ring = shapely.LinearRing(uv)
-        to_outline = shapely.distance(shapely.points(u, v), ring)
-        hull = shapely.MultiPoint(np.column_stack([u, v])).convex_hull
-        gap = np.where(shapely.contains_xy(hull, uv[:, 0], uv[:, 1]), 0.0,
-                       shapely.distance(shapely.points(uv), hull))
-        g = max(float(np.percentile(gap, 90)), 1.0)
-        band = to_outline < 2.0 * g
-        inner = ~band
-        if band.sum() >= 16 and inner.sum() >= 64:
-            scores = []
-            for (ku, kv), sm in choices:
-                try:
-                    s = _fit(first.frame, u[inner], v[inner], h[inner], ku, kv, sm, extent=uv, order=3)
-                except GeometryError:
-                    scores.append(np.inf)
-                    continue
-                scores.append(float(np.abs(s.height(u[band], v[band]) - h[band]).max()))
-            best = choices[int(np.argmin(scores))]
-    (ku, kv), sm = best
-    surf = _fit(first.frame, u, v, h, ku, kv, sm, extent=uv, order=3)
-    return surf, lift_outline(surf, outline_xy)
 
 
 def sample_inside(surf: BSplineSurface, outline_uv: np.ndarray, step: float = 1.0) -> np.ndarray:

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from cellctl.errors import ConfigError, GeometryError
-from cellctl.flatten.bspline import BSplineSurface, drop_outliers, fit_bspline, fit_to_outline
+from cellctl.flatten.bspline import BSplineSurface, drop_outliers, fit_bspline
+from cellctl.flatten.extend import fit_to_outline
 from cellctl.flatten.surface import EDGE_ROW_Z_TOL, PlaneFrame, delaunay_mesh, edge_row, row_height_deviation
 from cellctl.flatten.topology import check_disk
 

@@ -17,7 +17,8 @@ import pytest
 import shapely
 
 from cellctl.cli import main
-from cellctl.flatten.bspline import fit_to_outline, sample_inside
+from cellctl.flatten.bspline import sample_inside
+from cellctl.flatten.extend import fit_to_outline
 from cellctl.flatten.pipeline import flatten_surface
 from cellctl.flatten.surface import drop_few_view_points, drop_plate_points
 from cellctl.photogrammetry.camera_model import CameraModel, save_camera
@@ -115,15 +116,21 @@ def test_cone_pattern_equals_its_exact_development() -> None:
     assert np.abs(d).max() < 0.05 and dev < 0.05
 
 
-def test_outline_fit_continues_the_surface_to_the_rim() -> None:
-    """Dots stop 3-5 mm short of the cylinder's rim; with the outline the surface is continued."""
-    scene = make_scene("cylinder")
+@pytest.mark.parametrize("name", ["cylinder", "cone", "sphere"])
+def test_outline_fit_continues_the_surface_to_the_rim(name: str) -> None:
+    """Dots (0.01 mm noise) stop 3-5 mm short of the rim; with the outline the surface is continued.
+    On these quadrics the best-fit quadric's prior carries the steep sides on as they turn: the
+    light third-derivative penalty alone left the rim 0.066-0.080 mm off (cylinder, cone)."""
+    scene = make_scene(name)
+    rng = np.random.default_rng(1)
     u, v = np.meshgrid(np.linspace(3 / 300, 1 - 3 / 300, 50), np.linspace(5 / 256, 1 - 5 / 256, 43))
     x, y = scene.xy(u.ravel(), v.ravel())
-    surf, uv = fit_to_outline(scene.point(x, y), outline(scene, 200))
+    surf, uv = fit_to_outline(scene.point(x, y) + rng.normal(0, 0.01, (len(x), 3)), outline(scene, 200))
     on_rim = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
     assert np.abs(on_rim[:, :2] - outline(scene, 200)).max() < 1e-4          # over the rim exactly
-    assert np.abs(surface_distance(scene, on_rim)).max() < 0.5
+    off = np.abs(surface_distance(scene, on_rim)).max()
+    print(f"{name}: continued surface on the rim max {off:.4f} mm off the true surface")
+    assert off < 0.03
 
 
 def test_truth_development_is_isometric() -> None:
