@@ -80,12 +80,14 @@ def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
     so that between the outer points and the outline the surface continues with its curvature; the
     outline lifted again. The penalty is either a light one on the surface, or a heavy one on its
     difference from the points' best-fit quadric (:func:`quadric_prior`), which continues a
-    cylinder's or a cone's steep sides as they turn. Control-point count, penalty weight and prior (unless ``n_coef`` is given) are
-    chosen by how well they extrapolate: fitted without the outer band of points as wide as the
-    outline lies beyond the data (``g``, its 90th percentile; the quadric too), the continued surface
-    is scored on that band (largest residual); fewer control points carry the curvature further,
-    more follow the data closer; a prior that raises the residual RMS on the rest by more than
-    :data:`EXTEND_RMS_FACTOR` is off the part. Returns (surface, outline parameter points (k, 2) mm)."""
+    cylinder's or a cone's steep sides as they turn. Control-point count, penalty weight and prior
+    (unless ``n_coef`` is given) are chosen by how well they extrapolate: fitted without the outer
+    band of points as wide as the outline lies beyond the data (``g``, its 90th percentile; the
+    quadric too), the continued surface is scored on that band (largest residual); fewer control
+    points carry the curvature further, more follow the data closer; a prior that raises the
+    residual RMS on the rest by more than :data:`EXTEND_RMS_FACTOR` is off the part. Fewer control
+    points than the first fit's, and no prior: the data's count is restored where the data lies
+    (:func:`_refined`). Returns (surface, outline parameter points (k, 2) mm)."""
     first = fit_bspline(points, n_coef=n_coef)
     uv = lift_outline(first, outline_xy)
     p = np.asarray(points, dtype=float)
@@ -104,7 +106,7 @@ def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
         for (ku, kv), sm, with_prior in choices:
             try:
                 s = penalised_fit(first.frame, u[inner], v[inner], h[inner], ku, kv, sm, extent=uv, order=3,
-                         prior=prior if with_prior else None)
+                                  prior=prior if with_prior else None)
             except GeometryError:
                 s = None
             rms[ku, sm, with_prior] = np.inf if s is None else s.rms
@@ -114,5 +116,33 @@ def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
         best = choices[int(np.argmin(scores))]
     (ku, kv), sm, with_prior = best
     surf = penalised_fit(first.frame, u, v, h, ku, kv, sm, extent=uv, order=3,
-                prior=quadric_prior(p, first) if with_prior else None)
+                         prior=quadric_prior(p, first) if with_prior else None)
+    if not with_prior and ku < k0:
+        surf = _refined(surf, uvh, uv, k0)
     return surf, lift_outline(surf, outline_xy)
+
+
+def _refined(coarse: BSplineSurface, uvh: np.ndarray, outline_uv: np.ndarray, k: int) -> BSplineSurface:
+    """The data's own ``k x k`` control points where it is measured, ``coarse`` (fewer control points,
+    chosen to extrapolate) where it is not: fitted to the points ``uvh`` (n, 3) mm plus samples of
+    ``coarse`` on a grid of a quarter of the points' spacing, at every grid point inside the outline
+    (widened by three steps) farther than that spacing from every point - the band beyond the data,
+    and gaps inside it. A fine fit alone bends in the band with the outer points' noise; a coarse
+    one misses detail inside (the sculpture's curvature step at x = 0: 0.074 mm at 12x12, 0.034 mm so)."""
+    import shapely
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(uvh[:, :2])
+    spacing = float(np.median(tree.query(uvh[:, :2], k=2)[0][:, 1]))
+    step = spacing / 4
+    (u0, v0), (u1, v1) = outline_uv.min(0) - 3 * step, outline_uv.max(0) + 3 * step
+    gu, gv = (g.ravel() for g in np.meshgrid(np.arange(u0, u1, step), np.arange(v0, v1, step), indexing="ij"))
+    zone = shapely.Polygon(outline_uv).buffer(3 * step)
+    keep = shapely.contains_xy(zone, gu, gv) & (tree.query(np.column_stack([gu, gv]))[0] > spacing)
+    gu, gv = gu[keep], gv[keep]
+    u, v = np.concatenate([uvh[:, 0], gu]), np.concatenate([uvh[:, 1], gv])
+    h = np.concatenate([uvh[:, 2], coarse.height(gu, gv)])
+    surf = penalised_fit(coarse.frame, u, v, h, k, k, 1e-5, extent=outline_uv, order=3)
+    res = surf.height(uvh[:, 0], uvh[:, 1]) - uvh[:, 2]      # the figures: over the measured points only
+    return BSplineSurface(surf.frame, surf.tu, surf.tv, surf.coef, float(np.sqrt(np.mean(res ** 2))),
+                          float(np.abs(res).max()))

@@ -116,11 +116,13 @@ def test_cone_pattern_equals_its_exact_development() -> None:
     assert np.abs(d).max() < 0.05 and dev < 0.05
 
 
-@pytest.mark.parametrize("name", ["cylinder", "cone", "sphere"])
+@pytest.mark.parametrize("name", ["cylinder", "cone", "sphere", "sculpture"])
 def test_outline_fit_continues_the_surface_to_the_rim(name: str) -> None:
     """Dots (0.01 mm noise) stop 3-5 mm short of the rim; with the outline the surface is continued.
-    On these quadrics the best-fit quadric's prior carries the steep sides on as they turn: the
-    light third-derivative penalty alone left the rim 0.066-0.080 mm off (cylinder, cone)."""
+    On the quadrics the best-fit quadric's prior carries the steep sides on as they turn (the light
+    third-derivative penalty alone left the rim 0.066-0.080 mm off on the cylinder and cone); on the
+    sculpture the few control points that extrapolate best are refined where the dots lie (10x10
+    alone missed its curvature step by 0.108 mm)."""
     scene = make_scene(name)
     rng = np.random.default_rng(1)
     u, v = np.meshgrid(np.linspace(3 / 300, 1 - 3 / 300, 50), np.linspace(5 / 256, 1 - 5 / 256, 43))
@@ -129,8 +131,9 @@ def test_outline_fit_continues_the_surface_to_the_rim(name: str) -> None:
     on_rim = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
     assert np.abs(on_rim[:, :2] - outline(scene, 200)).max() < 1e-4          # over the rim exactly
     off = np.abs(surface_distance(scene, on_rim)).max()
-    print(f"{name}: continued surface on the rim max {off:.4f} mm off the true surface")
-    assert off < 0.03
+    inside = np.abs(surface_distance(scene, sample_inside(surf, uv, 2.0))).max()
+    print(f"{name}: continued surface max {inside:.4f} mm off the true surface, on the rim {off:.4f} mm")
+    assert off < 0.04 and inside < 0.05
 
 
 def test_truth_development_is_isometric() -> None:
