@@ -52,8 +52,8 @@ sys.path.insert(0, str(ROOT))
 from cellctl.fsio import atomic_write_text  # noqa: E402
 from cellctl.flatten.bspline import sample_inside  # noqa: E402
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
-from cellctl.flatten.pipeline import flatten_surface  # noqa: E402
 from cellctl.flatten.surface import drop_few_view_points, drop_plate_points, rim_points  # noqa: E402
+from cellctl.flatten.surface_pattern import flatten_surface  # noqa: E402
 from simulators.camera.scenes import make_scene  # noqa: E402
 from simulators.camera.truth_geometry import develop, outline, rigid_align, surface_distance  # noqa: E402
 

@@ -16,9 +16,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from cellctl.flatten.grid_mesh import flatten_mesh  # noqa: E402
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
-from cellctl.flatten.pipeline import cuts_report, flatten_mesh, flatten_with_darts  # noqa: E402
 from cellctl.flatten.shapes import spherical_cap  # noqa: E402
+from cellctl.flatten.stretch_limit import cuts_report, flatten_with_darts  # noqa: E402
 
 
 def main() -> int:

@@ -41,8 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cellctl.flatten.develop import develop_grid  # noqa: E402
 from cellctl.flatten.energy import Energy  # noqa: E402
+from cellctl.flatten.grid_mesh import flatten_grid  # noqa: E402
 from cellctl.flatten.metrics import distortion_row  # noqa: E402
-from cellctl.flatten.pipeline import flatten_grid  # noqa: E402
 from cellctl.flatten.shapes import sphere_patch  # noqa: E402
 
 SHAPES = {"sphere17": (17.0, 0.4), "sphere60": (60.0, 5.95)}   # degrees, default max cap (%)

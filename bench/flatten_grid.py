@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cellctl.flatten.energy import Energy  # noqa: E402
-from cellctl.flatten.pipeline import flatten_grid  # noqa: E402
+from cellctl.flatten.grid_mesh import flatten_grid  # noqa: E402
 from cellctl.flatten.shapes import saddle_patch, sphere_patch  # noqa: E402
 
 try:
@@ -45,7 +45,7 @@ _RSS_SNIPPET = """
 import sys
 sys.path.insert(0, {root!r})
 from bench.flatten_grid import SHAPES
-from cellctl.flatten.pipeline import flatten_grid
+from cellctl.flatten.grid_mesh import flatten_grid
 
 def status(key):
     for line in open("/proc/self/status"):

@@ -23,8 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cellctl.flatten.grid_mesh import flatten_mesh  # noqa: E402
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
-from cellctl.flatten.pipeline import flatten_mesh, stretch_report  # noqa: E402
+from cellctl.flatten.stretch_limit import stretch_report  # noqa: E402
 
 try:
     import igl  # type: ignore[import-not-found]

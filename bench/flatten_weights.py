@@ -20,10 +20,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from cellctl.flatten.grid_mesh import flatten_grid, flatten_mesh  # noqa: E402
 from cellctl.flatten.meshio import load_geometry  # noqa: E402
-from cellctl.flatten.pipeline import flatten_grid, flatten_mesh, flatten_surface  # noqa: E402
 from cellctl.flatten.shapes import saddle_patch, sphere_patch  # noqa: E402
 from cellctl.flatten.surface import drop_plate_points  # noqa: E402
+from cellctl.flatten.surface_pattern import flatten_surface  # noqa: E402
 from simulators.camera.scenes import sculpture  # noqa: E402
 
 MESHES = ROOT / "tests" / "data" / "meshes"

@@ -16,12 +16,12 @@ from cellctl.commands._points import add_point_options
 from cellctl.errors import ConfigError
 
 if TYPE_CHECKING:
-    from cellctl.flatten.pipeline import Flattening
+    from cellctl.flatten.flattening import Flattening
 
 # the stage's modules (numpy, scipy, trimesh, ezdxf) are imported in the handler, not here: the CLI
 # imports every command module to build its parser, and `cellctl profile` should not pay for them
 
-#: the same as cellctl.flatten.pipeline.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal);
+#: the same as cellctl.flatten.grid_mesh.DEFAULT_ANGLE_WEIGHT / _CURVE_WEIGHT (a test keeps them equal);
 #: the angle weight is automatic unless --angle-weight is given, this is the meshes' first weight
 DEFAULT_ANGLE_WEIGHT = 0.05
 DEFAULT_CURVE_WEIGHT = 0.0
@@ -104,9 +104,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     """Load and flatten per the arguments; returns the flattening and the report dict."""
+    from cellctl.flatten.grid_mesh import MESH_OPTIONS, flatten_mesh
     from cellctl.flatten.meshio import load_geometry
-    from cellctl.flatten.pipeline import MESH_OPTIONS, flatten_mesh, flatten_surface
     from cellctl.flatten.solve import SolveOptions
+    from cellctl.flatten.surface_pattern import flatten_surface
     from cellctl.commands._points import read_outline, select_points
 
     opts = SolveOptions(max_iter=args.max_iter)
@@ -115,7 +116,7 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
     if is_surface_file(args.input):              # the surface model of `cellctl model --surface-out`
         if args.outline:
             raise ConfigError(f"--outline: {args.input} is a fitted surface model; give the outline to `cellctl model`")
-        from cellctl.flatten.pipeline import develop_surface
+        from cellctl.flatten.surface_pattern import develop_surface
 
         fl = develop_surface(load_surface(args.input), parse_grid(args.grid) if args.grid else DEFAULT_POINTS_GRID,
                              args.angle_weight, opts, log_strain=args.distance_term == "log",
@@ -140,8 +141,9 @@ def compute(args: argparse.Namespace) -> tuple["Flattening", dict[str, Any]]:
 def _finish(args: argparse.Namespace, fl: "Flattening", name: str, dropped: int,
             few_views: int) -> tuple["Flattening", dict[str, Any]]:
     """The report dict of a flattening, and the darts for the stretch limit."""
+    from cellctl.flatten.flattening import summary
     from cellctl.flatten.metrics import DEFINITIONS
-    from cellctl.flatten.pipeline import cuts_report, flatten_with_darts, stretch_report, summary
+    from cellctl.flatten.stretch_limit import cuts_report, flatten_with_darts, stretch_report
 
     report = {
         "input": name,
@@ -193,10 +195,10 @@ def stretch_limit(args: argparse.Namespace) -> float | None:
 
 def run(args: argparse.Namespace) -> int:
     from cellctl.flatten.distortion_map import render_png
+    from cellctl.flatten.flattening import summary
     from cellctl.flatten.meshio import write_flat_obj
     from cellctl.flatten.metrics import format_table
     from cellctl.flatten.pattern import Pattern, dxf_text
-    from cellctl.flatten.pipeline import summary
     from cellctl.fsio import atomic_write_bytes, atomic_write_text
 
     _check_outputs(args)

@@ -9,11 +9,14 @@ All lengths mm, angles rad.
 
 from cellctl.flatten.develop import develop_curve, develop_grid
 from cellctl.flatten.energy import Energy
+from cellctl.flatten.flattening import Flattening, summary
 from cellctl.flatten.grid import IsoGrid
+from cellctl.flatten.grid_mesh import flatten_grid, flatten_mesh
 from cellctl.flatten.metrics import DEFINITIONS, DistortionRow, distortion_row, format_table
 from cellctl.flatten.pattern import Pattern, dxf_text, write_dxf
-from cellctl.flatten.pipeline import Flattening, flatten_grid, flatten_mesh, flatten_surface, stretch_report, summary
 from cellctl.flatten.solve import SolveOptions, SolveResult, minimise
+from cellctl.flatten.stretch_limit import stretch_report
+from cellctl.flatten.surface_pattern import flatten_surface
 from cellctl.flatten.topology import check_disk
 
 __all__ = [

@@ -139,8 +139,29 @@ def _clear(mouths: np.ndarray, at: float, perimeter: float, spacing: float) -> b
     return not len(mouths) or float(_circular(mouths, at, perimeter).min()) >= spacing
 
 
-def _length(v: np.ndarray, path: list[int]) -> float:
+def path_length(v: np.ndarray, path: list[int]) -> float:
+    """3D length (mm) of the vertex path ``path`` over the vertices ``v`` (n, 3) mm."""
     return float(np.linalg.norm(np.diff(v[path], axis=0), axis=1).sum())
+
+
+def arc_lengths(v: np.ndarray, path: list[int]) -> np.ndarray:
+    """Cumulative 3D arc length (mm) at each vertex of ``path``, 0 at ``path[0]``."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(v[path], axis=0), axis=1))])
+
+
+def arc_position(s3: np.ndarray, s: float) -> tuple[int, float]:
+    """Segment ``k`` (from vertex k to k + 1) and fraction ``t`` of it at arc length ``s`` mm along a
+    path with the cumulative lengths ``s3`` (:func:`arc_lengths`)."""
+    k = min(int(np.searchsorted(s3, s, side="right")) - 1, len(s3) - 2)
+    return k, (s - s3[k]) / max(s3[k + 1] - s3[k], 1e-12)
+
+
+def tick_across(a: np.ndarray, b: np.ndarray, t: float, tick: float) -> np.ndarray:
+    """A seam mark: the open 2-point polyline (flat mm) ``tick`` mm long across the segment ``a``-``b``
+    (flat mm) at the fraction ``t`` of it."""
+    p, d = (1 - t) * a + t * b, b - a
+    nrm = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
+    return np.array([p - 0.5 * tick * nrm, p + 0.5 * tick * nrm])
 
 
 def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
@@ -213,7 +234,7 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
             break
         cuts = [_truncate(v0, p, fr) for p, fr in zip(full_paths, fractions)]
         vc, fc, oc = cut_mesh(v0, f0, cuts)
-        res = DartResult(vc, fc, oc, [Dart([int(i) for i in c], _length(v0, c)) for c in cuts],
+        res = DartResult(vc, fc, oc, [Dart([int(i) for i in c], path_length(v0, c)) for c in cuts],
                          flatten(vc, fc), res.history)
     else:
         edges, eps = strain(res.flattening)
@@ -228,16 +249,12 @@ def seam_marks(flat: np.ndarray, vertices: np.ndarray, origin: np.ndarray, dart:
     mm of 3D arc length from its mouth: the same arc length on each side, so joined edges line up."""
     marks = []
     path = dart.path
-    s3 = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(vertices[path], axis=0), axis=1))])
+    s3 = arc_lengths(vertices, path)
     for side in _sides(origin, path):
         pts = flat[side]
         for s in np.arange(0.0, s3[-1] - 0.25 * spacing, spacing):
-            k = min(int(np.searchsorted(s3, s, side="right")) - 1, len(path) - 2)
-            t = (s - s3[k]) / max(s3[k + 1] - s3[k], 1e-12)
-            p = (1 - t) * pts[k] + t * pts[k + 1]
-            d = pts[k + 1] - pts[k]
-            nrm = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
-            marks.append(np.array([p - 0.5 * tick * nrm, p + 0.5 * tick * nrm]))
+            k, t = arc_position(s3, s)
+            marks.append(tick_across(pts[k], pts[k + 1], t, tick))
     return marks
 
 
@@ -301,7 +318,7 @@ def split_to_limit(vertices: np.ndarray, faces: np.ndarray, limit: float,
     while len(out.faces) < max_pieces:
         worsts = [worst_of(fl) if i not in stuck else -1.0 for i, fl in enumerate(out.flattenings)]
         out.history.append({"pieces": len(out.faces), "max_strain_pct": max(worst_of(g) for g in out.flattenings) * 100,
-                            "seam_length_mm": float(sum(_length(v0, s) for s in out.seams))})
+                            "seam_length_mm": float(sum(path_length(v0, s) for s in out.seams))})
         i = int(np.argmax(worsts))
         if worsts[i] <= limit:
             break

@@ -7,15 +7,13 @@ import json
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cellctl.fsio import atomic_write_text
+from cellctl.job.options import StreamOptions
 from cellctl.machine.preflight import PreflightReport
 from cellctl.machine.snapshot import MachineSnapshot
 from cellctl.profile import MachineProfile
-
-if TYPE_CHECKING:
-    from cellctl.job.runner import StreamOptions
 
 
 def base_report(prog: Path, profile: MachineProfile, opts: StreamOptions) -> dict[str, Any]:

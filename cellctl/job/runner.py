@@ -25,58 +25,29 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, replace
+from collections.abc import Callable
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from cellctl.errors import (CellError, ConfigError, ControllerAlarm, DeviceError, EnvelopeError, GcodeError,
-                            JournalError, LinkLost)
+from cellctl.errors import CellError, ConfigError, ControllerAlarm, DeviceError, EnvelopeError, GcodeError
 from cellctl.gcode import Interpreter
-from cellctl.job.journal import JobJournal, JournalSummary, read_journal
-from cellctl.job.report import base_report, preflight_dict, progress_line, snapshot_dict, write_report
-from cellctl.job.resume import ResumePlan, plan_resume
+from cellctl.job.continuation import from_line, journal_for, plan_from_journal, prelude_then, resume_on_controller
+from cellctl.job.journal import JobJournal, JournalSummary
+from cellctl.job.options import StreamOptions, check_options
+from cellctl.job.outcome import StreamOutcome, check_failed, verdict, watch
+from cellctl.job.report import base_report, preflight_dict, snapshot_dict, write_report
+from cellctl.job.resume import ResumePlan
 from cellctl.machine.backend import MachineBackend, MachineInfo
 from cellctl.machine.controller import MachineController
 from cellctl.machine.preflight import FIRMWARE_LINE_RATE, PreflightReport, preflight
-from cellctl.machine.snapshot import JOB_ENDED, JOB_FINISHED, JOB_LINK_LOST, Job, JobError, MachineSnapshot
+from cellctl.machine.snapshot import JOB_ENDED, JOB_FINISHED, Job, MachineSnapshot
 from cellctl.profile import MachineProfile
-from drivers.grbl.program import ProgramLine, count_program, program_checksum, read_program
+from drivers.grbl.program import count_program, program_checksum, read_program
 
 Vec3 = tuple[float, float, float]
 #: s a resumed GRBL controller may take to finish what it had received before the crash
 SETTLE_S = 600.0
-#: s between progress lines
-PROGRESS_EVERY_S = 5.0
-
-
-@dataclass(frozen=True)
-class StreamOptions:
-    """How to run the program. ``journal``: job folder (enables ``resume``); ``resume_from``: with
-    ``resume``, restart at this source line (GRBL); ``report``: JSON file written whatever happens;
-    ``quiet``: no progress lines; ``estimate``: pre-flight run-time estimate; ``echo``: where operator
-    messages go (progress, warnings, check errors, the resume decision), default none."""
-
-    check: bool = False
-    journal: Path | None = None
-    resume: bool = False
-    resume_from: int | None = None
-    report: Path | None = None
-    quiet: bool = True
-    estimate: bool = True
-    echo: Callable[[str], None] | None = None
-
-
-@dataclass(frozen=True)
-class StreamOutcome:
-    """A run that ended well: ``job_state`` finished; ``report`` the dict written to ``opts.report``."""
-
-    job_state: str
-    lines_acked: int
-    lines_total: int
-    duration_s: float
-    report: dict[str, Any]
-    check_kind: str | None = None      # "grbl $C" | "modbus simulator" when opts.check
 
 
 def run_stream(program: Path, profile: MachineProfile, opts: StreamOptions, *,
@@ -122,12 +93,15 @@ class _Run:
     # ------------------------------------------------------------------ steps
     def go(self, backend: MachineBackend | None, controller: MachineController | None) -> StreamOutcome:
         opts, prog, report = self.opts, self.prog, self.report
-        _check_options(prog, opts)
+        check_options(prog, opts)
         checksum = program_checksum(prog)
         report["sha256"] = checksum
         total = count_program(prog)              # validates every line (length, characters) before connecting
         report["lines_total"] = total
-        summary = self._summary(checksum) if opts.resume else None
+        summary: JournalSummary | None = None
+        if opts.resume:
+            assert opts.journal is not None      # check_options
+            summary = journal_for(opts.journal, prog, checksum)
         if backend is None and controller is None:
             from cellctl.machine.factory import open_backend
 
@@ -177,7 +151,7 @@ class _Run:
             ctl.reset().result(10)        # clears a line cut mid-bytes; Idle: no alarm, position kept
             # wait for the banner: Grbl drops what arrives while it re-initialises
             ctl.wait(lambda s: not machine.reset_pending and s.state.startswith("Idle"), 15)
-            lines: Any = _prelude_then(plan.prelude, _from_line(prog, plan.start_line))
+            lines: Any = prelude_then(plan.prelude, from_line(prog, plan.start_line))
             count = len(plan.prelude) + pre.lines_total
         else:
             lines, count = read_program(prog), total
@@ -185,15 +159,17 @@ class _Run:
                   time_marks=pre.time_marks, estimate_s=pre.estimate_s)
         if opts.check:
             report["check_kind"] = "grbl $C"
-        t_start = time.monotonic()
-        if summary is not None and machine.resumes_itself:
-            self._resume_on_controller(ctl, machine, job, summary)
-        else:
-            ctl.start(job).result(30)
-        snap = self._watch(ctl)
-        duration = time.monotonic() - t_start
-        report.update(snapshot_dict(snap, duration), **machine.report_extras())
-        self._verdict(snap)
+
+        def begin() -> None:
+            if summary is not None and machine.resumes_itself:   # Modbus: the controller knows where it was
+                assert self.journal is not None
+                how = resume_on_controller(ctl, machine, job, summary, self.journal)
+                self._resumed(how, summary.last_acked + 1, how)
+            else:
+                ctl.start(job).result(30)
+
+        snap, duration = self._run_job(ctl, begin)
+        verdict(snap, opts, prog, self.say)
         return StreamOutcome(snap.job, snap.lines_acked, snap.lines_total, round(duration, 3), report,
                              report["check_kind"])
 
@@ -201,7 +177,7 @@ class _Run:
                    plan: ResumePlan | None = None) -> PreflightReport:
         """The envelope (machine mm) before the first byte; the run-time estimate; line-rate warnings."""
         prog = self.prog
-        pre = preflight(_from_line(prog, plan.start_line) if plan else read_program(prog), prof.envelope,
+        pre = preflight(from_line(prog, plan.start_line) if plan else read_program(prog), prof.envelope,
                         prof.kinematics, wcs=wcs, g92=g92, start=start, estimate=self.opts.estimate,
                         interpreter=plan.interpreter.copy() if plan else None)
         self.report["preflight"] = preflight_dict(pre)
@@ -211,16 +187,6 @@ class _Run:
             raise EnvelopeError(pre.envelope_message(str(prog)), line=pre.envelope[0].line)
         self.report["estimate_s"] = pre.estimate_s
         return pre
-
-    def _summary(self, checksum: str) -> JournalSummary:
-        assert self.opts.journal is not None
-        summary = read_journal(self.opts.journal)
-        if summary.header.get("sha256") != checksum:
-            raise JournalError(f"{self.opts.journal}: journal is for another program (checksum differs from "
-                               f"{self.prog})")
-        if summary.header.get("check"):
-            raise JournalError(f"{self.opts.journal}: journal of a --check run (nothing moved); stream the job afresh")
-        return summary
 
     def _controller(self, backend: MachineBackend, controller: MachineController | None) -> MachineController:
         if controller is not None:
@@ -253,31 +219,14 @@ class _Run:
         return snap
 
     def _plan(self, summary: JournalSummary, prof: MachineProfile, mpos: Vec3, wcs: dict, g92: Vec3) -> ResumePlan:
-        hdr = summary.header
-        plan = plan_resume(read_program(self.prog), summary, mpos, wcs=wcs, g92=g92,
-                           start_position=tuple(hdr.get("start_position", (0, 0, 0))),  # type: ignore[arg-type]
-                           safe_z=prof.safe_z, z_max=prof.envelope.z[1], plunge_feed=prof.cutter.plunge_feed,
-                           arc_tolerance=prof.kinematics.arc_tolerance, resume_from=self.opts.resume_from)
-        how = f"resuming at line {plan.start_line}: {plan.reason}{' (with re-entry moves)' if plan.reentry else ''}"
-        self.say(how)
-        self.report.update(resumed_from=plan.start_line, resume_reason=plan.reason, prelude=list(plan.prelude),
-                           resume=how)
+        plan, how = plan_from_journal(self.prog, summary, prof, mpos, wcs, g92, self.opts.resume_from)
+        self._resumed(how, plan.start_line, plan.reason, prelude=list(plan.prelude))
         return plan
 
-    def _resume_on_controller(self, ctl: MachineController, machine: Any, job: Job, summary: JournalSummary) -> None:
-        """Modbus: the controller's counters (or, when it lost the job, the journal) say where to go on."""
-        journal = self.journal
-        assert journal is not None
-        start = summary.header.get("start_position")
-
-        def resume() -> str:   # on the controller thread: the journal is written from there only
-            how = machine.resume_job(job, summary.last_acked, tuple(start) if start else None)
-            journal.on_resume(summary.last_acked + 1, {"reason": how})
-            return how
-
-        how = ctl.submit(resume).result(60)
+    def _resumed(self, how: str, line: int, reason: str, **extra: Any) -> None:
+        """The resume decision, to the operator and into the report (resumed at source ``line``)."""
         self.say(how)
-        self.report.update(resume=how, resumed_from=summary.last_acked + 1, resume_reason=how)
+        self.report.update(resume=how, resumed_from=line, resume_reason=reason, **extra)
 
     def _modbus_check(self, machine: Any, total: int) -> StreamOutcome:
         """Modbus --check: every line through the backend's translation (all errors listed), then a dry
@@ -289,7 +238,7 @@ class _Run:
         errors = machine.check_program(read_program(self.prog), self.prog.name)
         if errors:
             self.report["errors"] = [asdict(e) for e in errors]
-            self._check_failed(errors)
+            check_failed(self.prog, errors, self.say)
         self.dry_run = modbus_dry_run(self.profile, machine.rmap)
         ctl = self.dry_run.controller
         self.ctl, self.own_ctl = ctl, False
@@ -297,12 +246,9 @@ class _Run:
         info = ctl.backend.machine_info()
         snap = ctl.wait(lambda s: s.mpos is not None, 10)
         pre = self._preflight(self.profile, dict(info.wcs), info.g92, snap.mpos or (0.0, 0.0, 0.0))
-        t_start = time.monotonic()
-        ctl.start(Job(lines=read_program(self.prog), total=total, name=self.prog.name, time_marks=pre.time_marks,
-                      estimate_s=pre.estimate_s)).result(60)
-        snap = self._watch(ctl)
-        duration = time.monotonic() - t_start
-        self.report.update(snapshot_dict(snap, duration), **ctl.backend.report_extras())
+        job = Job(lines=read_program(self.prog), total=total, name=self.prog.name, time_marks=pre.time_marks,
+                  estimate_s=pre.estimate_s)
+        snap, duration = self._run_job(ctl, lambda: ctl.start(job).result(60))
         if snap.job != JOB_FINISHED:
             raise GcodeError(f"{self.prog}: dry run on the Modbus cutter simulator ended {snap.job}: {snap.message}",
                              line=snap.line or None)
@@ -310,53 +256,15 @@ class _Run:
         return StreamOutcome(snap.job, snap.lines_acked, snap.lines_total, round(duration, 3), self.report,
                              "modbus simulator")
 
-    def _watch(self, ctl: MachineController) -> MachineSnapshot:
-        """Until the job ends: snapshots to ``on_snapshot`` (~4 Hz), a progress line every 5 s."""
-        last_print = 0.0
-        while True:
-            try:
-                snap = ctl.wait(lambda s: s.job in JOB_ENDED, 0.25)
-                break
-            except DeviceError:
-                snap = ctl.snapshot()
-            if self.on_snapshot is not None:
-                self.on_snapshot(snap)
-            now = time.monotonic()
-            if not self.opts.quiet and now - last_print >= PROGRESS_EVERY_S:
-                self.say(progress_line(snap))
-                last_print = now
-        if self.on_snapshot is not None:
-            self.on_snapshot(snap)
-        if not self.opts.quiet:
-            self.say(progress_line(snap))
-        return snap
-
-    def _check_failed(self, errors: list[JobError] | tuple[JobError, ...]) -> None:
-        for e in errors:
-            self.say(f"{self.prog}:{e.line}: error:{e.code} {e.text}")
-        raise GcodeError(f"{self.prog}: check mode found {len(errors)} error(s), first at line {errors[0].line}",
-                         line=errors[0].line, code=errors[0].code)
-
-    def _verdict(self, snap: MachineSnapshot) -> None:
-        opts, prog = self.opts, self.prog
-        if opts.check and snap.job == JOB_FINISHED:
-            if snap.errors:
-                self._check_failed(snap.errors)
-            self.say(f"{prog}: check mode: no errors in {snap.lines_acked} lines")
-            return
-        if snap.job == JOB_FINISHED:
-            return
-        hint = f"; resume with --resume --journal {opts.journal}" if opts.journal else ""
-        if snap.job == JOB_LINK_LOST:
-            raise LinkLost(f"{snap.message} after line {snap.line} ({snap.lines_acked} lines acknowledged){hint}")
-        if snap.last_alarm is not None:
-            raise ControllerAlarm(f"ALARM:{snap.last_alarm.code} {snap.last_alarm.text} (job halted after line "
-                                  f"{snap.line}){hint}", code=snap.last_alarm.code)
-        if snap.errors:
-            e = snap.errors[0]
-            raise GcodeError(f"{prog}:{e.line}: controller answered error:{e.code} {e.text}; job halted",
-                             line=e.line, code=e.code)
-        raise DeviceError(f"job {snap.job}: {snap.message}{hint}")
+    def _run_job(self, ctl: MachineController, start: Callable[[], object]) -> tuple[MachineSnapshot, float]:
+        """``start`` the job and follow it to its end (:func:`~cellctl.job.outcome.watch`); the report gets
+        its figures. Returns the final snapshot and the time it took (s)."""
+        t_start = time.monotonic()
+        start()
+        snap = watch(ctl, self.on_snapshot, self.opts.quiet, self.say)
+        duration = time.monotonic() - t_start
+        self.report.update(snapshot_dict(snap, duration), **ctl.backend.report_extras())
+        return snap, duration
 
     # --------------------------------------------------------------- endings
     def interrupted(self) -> None:
@@ -384,18 +292,6 @@ class _Run:
             self.journal = None
 
 
-# ------------------------------------------------------------------------------------------
-def _check_options(prog: Path, opts: StreamOptions) -> None:
-    if not prog.is_file():
-        raise ConfigError(f"{prog}: no such G-code file")
-    if opts.resume and opts.journal is None:
-        raise ConfigError("--resume needs --journal DIR")
-    if opts.resume_from is not None and not opts.resume:
-        raise ConfigError("--resume-from needs --resume")
-    if opts.check and opts.resume:
-        raise ConfigError("--check moves nothing: there is nothing to resume (drop --resume)")
-
-
 def _with_settings(profile: MachineProfile, settings: dict[int, float]) -> MachineProfile:
     """Controller settings give the kinematics; the envelope too unless the profile came from a file."""
     if not settings:
@@ -404,18 +300,6 @@ def _with_settings(profile: MachineProfile, settings: dict[int, float]) -> Machi
     if Path(profile.source).is_file():
         return replace(merged, envelope=profile.envelope)
     return merged
-
-
-def _prelude_then(prelude: tuple[str, ...], rest: Iterator[ProgramLine]) -> Iterator[ProgramLine]:
-    for text in prelude:
-        yield ProgramLine(text.replace(" ", ""), 0)
-    yield from rest
-
-
-def _from_line(path: Path, start: int) -> Iterator[ProgramLine]:
-    for pl in read_program(path):
-        if pl.source >= start:
-            yield pl
 
 
 __all__ = ["StreamOptions", "StreamOutcome", "run_stream", "base_report", "write_report"]

@@ -18,7 +18,7 @@ import shapely
 
 from cellctl.cli import main
 from cellctl.flatten.fitted import load_surface
-from cellctl.flatten.pipeline import develop_surface
+from cellctl.flatten.surface_pattern import develop_surface
 from cellctl.photogrammetry.camera_model import CameraModel, save_camera
 from cellctl.photogrammetry.report import read_ply_points
 from simulators.camera.scenes import make_scene

@@ -199,10 +199,10 @@ def test_command_modules_import_light_and_agree_with_the_stage() -> None:
     import sys
 
     from cellctl.commands import flatten as cmd
-    from cellctl.flatten import pipeline
+    from cellctl.flatten import grid_mesh
 
-    assert cmd.DEFAULT_ANGLE_WEIGHT == pipeline.DEFAULT_ANGLE_WEIGHT
-    assert cmd.DEFAULT_CURVE_WEIGHT == pipeline.DEFAULT_CURVE_WEIGHT
+    assert cmd.DEFAULT_ANGLE_WEIGHT == grid_mesh.DEFAULT_ANGLE_WEIGHT
+    assert cmd.DEFAULT_CURVE_WEIGHT == grid_mesh.DEFAULT_CURVE_WEIGHT
     # building the CLI parser must not drag the stage's heavy libraries in
     code = ("import sys, cellctl.commands.flatten, cellctl.commands.model; "
             "print(any(m in sys.modules for m in ('scipy', 'trimesh', 'ezdxf')))")

@@ -8,7 +8,8 @@ import pytest
 
 from cellctl.flatten.develop import _rigid_fit, develop_curve, develop_grid
 from cellctl.flatten.energy import Energy
-from cellctl.flatten.pipeline import flatten_grid, summary
+from cellctl.flatten.flattening import summary
+from cellctl.flatten.grid_mesh import flatten_grid
 from cellctl.flatten.shapes import cone_patch, cone_sector, cylinder_patch, sphere_patch
 
 from .remeasure import edge_strain_pct, flipped_triangles

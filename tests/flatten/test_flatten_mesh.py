@@ -10,10 +10,12 @@ import trimesh
 
 from cellctl.errors import GeometryError
 from cellctl.flatten.energy import signed_areas
+from cellctl.flatten.flattening import summary
 from cellctl.flatten.freeboundary import arap, lscm, tutte
+from cellctl.flatten.grid_mesh import flatten_mesh
 from cellctl.flatten.meshio import load_geometry
-from cellctl.flatten.pipeline import flatten_mesh, stretch_report, summary
 from cellctl.flatten.shapes import cone_patch, cylinder_patch
+from cellctl.flatten.stretch_limit import stretch_report
 from cellctl.flatten.topology import check_disk
 
 from .remeasure import edge_strain_pct, flipped_triangles

@@ -17,9 +17,10 @@ import pytest
 from cellctl.cli import main
 from cellctl.flatten.bspline import fit_bspline
 from cellctl.flatten.develop import develop_grid
+from cellctl.flatten.grid_mesh import flatten_mesh
 from cellctl.flatten.meshio import load_geometry
-from cellctl.flatten.pipeline import flatten_mesh, flatten_surface
 from cellctl.flatten.surface import drop_plate_points
+from cellctl.flatten.surface_pattern import flatten_surface
 from simulators.camera.scenes import sculpture
 
 

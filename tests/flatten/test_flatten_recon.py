@@ -13,8 +13,8 @@ import numpy as np
 
 from cellctl.flatten.bspline import fit_bspline
 from cellctl.flatten.meshio import load_geometry
-from cellctl.flatten.pipeline import _map_uv, flatten_surface
 from cellctl.flatten.surface import drop_plate_points
+from cellctl.flatten.surface_pattern import _map_uv, flatten_surface
 
 from .remeasure import edge_strain_pct, flipped_triangles
 

@@ -7,8 +7,9 @@ import pytest
 
 from cellctl.errors import GeometryError
 from cellctl.flatten.bspline import fit_bspline
-from cellctl.flatten.pipeline import flatten_surface, summary
+from cellctl.flatten.flattening import summary
 from cellctl.flatten.surface import delaunay_mesh, smooth_mesh
+from cellctl.flatten.surface_pattern import flatten_surface
 from cellctl.flatten.topology import check_disk
 
 R = 1000.0

@@ -19,8 +19,8 @@ import shapely
 from cellctl.cli import main
 from cellctl.flatten.bspline import sample_inside
 from cellctl.flatten.extend import fit_to_outline
-from cellctl.flatten.pipeline import flatten_surface
 from cellctl.flatten.surface import drop_few_view_points, drop_plate_points
+from cellctl.flatten.surface_pattern import flatten_surface
 from cellctl.photogrammetry.camera_model import CameraModel, save_camera
 from cellctl.photogrammetry.report import read_ply_points
 from simulators.camera.scenes import make_scene
