@@ -17,8 +17,8 @@ Where darts do not get there (a strongly curved surface: the strain gathers at t
 split the surface into pieces (:func:`split_to_limit`: recursive bisection of the worst piece along
 the shortest interior path between its boundary point nearest the worst edge and the boundary point
 half its perimeter away), each piece laid flat on its own.
-Each dart's two sides get matching seam marks (short ticks across the cut at equal 3D arc length on
-both sides) so the pieces can be joined. Lengths mm.
+Each dart's two sides get matching seam marks (:mod:`cellctl.flatten.marks`: short ticks across the cut
+at equal 3D arc length on both sides) so the pieces can be joined. Lengths mm.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from cellctl.flatten.energy import mesh_edges
+from cellctl.flatten.marks import path_length
 from cellctl.flatten.topology import boundary_loops
 
 
@@ -139,31 +140,6 @@ def _clear(mouths: np.ndarray, at: float, perimeter: float, spacing: float) -> b
     return not len(mouths) or float(_circular(mouths, at, perimeter).min()) >= spacing
 
 
-def path_length(v: np.ndarray, path: list[int]) -> float:
-    """3D length (mm) of the vertex path ``path`` over the vertices ``v`` (n, 3) mm."""
-    return float(np.linalg.norm(np.diff(v[path], axis=0), axis=1).sum())
-
-
-def arc_lengths(v: np.ndarray, path: list[int]) -> np.ndarray:
-    """Cumulative 3D arc length (mm) at each vertex of ``path``, 0 at ``path[0]``."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(v[path], axis=0), axis=1))])
-
-
-def arc_position(s3: np.ndarray, s: float) -> tuple[int, float]:
-    """Segment ``k`` (from vertex k to k + 1) and fraction ``t`` of it at arc length ``s`` mm along a
-    path with the cumulative lengths ``s3`` (:func:`arc_lengths`)."""
-    k = min(int(np.searchsorted(s3, s, side="right")) - 1, len(s3) - 2)
-    return k, (s - s3[k]) / max(s3[k + 1] - s3[k], 1e-12)
-
-
-def tick_across(a: np.ndarray, b: np.ndarray, t: float, tick: float) -> np.ndarray:
-    """A seam mark: the open 2-point polyline (flat mm) ``tick`` mm long across the segment ``a``-``b``
-    (flat mm) at the fraction ``t`` of it."""
-    p, d = (1 - t) * a + t * b, b - a
-    nrm = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-12)
-    return np.array([p - 0.5 * tick * nrm, p + 0.5 * tick * nrm])
-
-
 def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
                   flatten: Callable[[np.ndarray, np.ndarray], object],
                   strain: Callable[[object], tuple[np.ndarray, np.ndarray]],
@@ -241,29 +217,6 @@ def propose_darts(vertices: np.ndarray, faces: np.ndarray, limit: float,
         if float(np.abs(eps).max()) < best_worst:
             best = res
     return best
-
-
-def seam_marks(flat: np.ndarray, vertices: np.ndarray, origin: np.ndarray, dart: Dart,
-               spacing: float, tick: float) -> list[np.ndarray]:
-    """Matching ticks (open 2-point polylines, flat mm) on both sides of a dart, at every ``spacing``
-    mm of 3D arc length from its mouth: the same arc length on each side, so joined edges line up."""
-    marks = []
-    path = dart.path
-    s3 = arc_lengths(vertices, path)
-    for side in _sides(origin, path):
-        pts = flat[side]
-        for s in np.arange(0.0, s3[-1] - 0.25 * spacing, spacing):
-            k, t = arc_position(s3, s)
-            marks.append(tick_across(pts[k], pts[k + 1], t, tick))
-    return marks
-
-
-def _sides(origin: np.ndarray, path: list[int]) -> list[list[int]]:
-    """The two vertex chains (cut-mesh indices) along a dart: each path vertex's copies, tip shared."""
-    copies = [np.flatnonzero(origin == p) for p in path]
-    a = [int(c[0]) for c in copies[:-1]] + [int(copies[-1][0])]
-    b = [int(c[-1]) for c in copies[:-1]] + [int(copies[-1][0])]
-    return [a, b]
 
 
 @dataclass

@@ -59,6 +59,8 @@ def orient(fl: Flattening, direction: np.ndarray) -> None:
 
 
 def grain_arrow(flat: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The grain arrow's two ends (flat mm): through the layout's centre along ``direction`` (2,), 20 % of
+    the layout's largest extent long."""
     c = flat.mean(0)
     ext = float((flat.max(0) - flat.min(0)).max())
     d = direction / np.linalg.norm(direction) * 0.1 * ext

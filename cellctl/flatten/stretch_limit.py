@@ -11,11 +11,11 @@ import time
 import numpy as np
 
 from cellctl import progress
-from cellctl.flatten.darts import (arc_lengths, arc_position, path_length, propose_darts, seam_marks, split_to_limit,
-                                   tick_across)
+from cellctl.flatten.darts import propose_darts, split_to_limit
 from cellctl.flatten.energy import Energy
 from cellctl.flatten.flattening import Flattening, grain_arrow
 from cellctl.flatten.grid_mesh import DEFAULT_ANGLE_WEIGHT, flatten_mesh
+from cellctl.flatten.marks import arc_lengths, arc_position, path_length, seam_marks, tick_across
 from cellctl.flatten.metrics import distortion_row
 from cellctl.flatten.solve import SolveResult
 from cellctl.flatten.topology import boundary_loops

@@ -31,6 +31,12 @@ class StreamOutcome:
     report: dict[str, Any]
     check_kind: str | None = None      # "grbl $C" | "modbus simulator" when opts.check
 
+    @classmethod
+    def of(cls, snap: MachineSnapshot, duration: float, report: dict[str, Any],
+           check_kind: str | None) -> StreamOutcome:
+        """The outcome of the job the final ``snap`` shows, ``duration`` s after its start."""
+        return cls(snap.job, snap.lines_acked, snap.lines_total, round(duration, 3), report, check_kind)
+
 
 def watch(ctl: MachineController, on_snapshot: Callable[[MachineSnapshot], None] | None, quiet: bool,
           say: Callable[[str], None]) -> MachineSnapshot:

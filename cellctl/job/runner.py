@@ -170,8 +170,7 @@ class _Run:
 
         snap, duration = self._run_job(ctl, begin)
         verdict(snap, opts, prog, self.say)
-        return StreamOutcome(snap.job, snap.lines_acked, snap.lines_total, round(duration, 3), report,
-                             report["check_kind"])
+        return StreamOutcome.of(snap, duration, report, report["check_kind"])
 
     def _preflight(self, prof: MachineProfile, wcs: dict[str, Vec3], g92: Vec3, start: Vec3,
                    plan: ResumePlan | None = None) -> PreflightReport:
@@ -253,8 +252,7 @@ class _Run:
             raise GcodeError(f"{self.prog}: dry run on the Modbus cutter simulator ended {snap.job}: {snap.message}",
                              line=snap.line or None)
         self.say(f"{self.prog}: check mode (Modbus cutter simulator): no errors in {snap.lines_acked} lines")
-        return StreamOutcome(snap.job, snap.lines_acked, snap.lines_total, round(duration, 3), self.report,
-                             "modbus simulator")
+        return StreamOutcome.of(snap, duration, self.report, "modbus simulator")
 
     def _run_job(self, ctl: MachineController, start: Callable[[], object]) -> tuple[MachineSnapshot, float]:
         """``start`` the job and follow it to its end (:func:`~cellctl.job.outcome.watch`); the report gets
