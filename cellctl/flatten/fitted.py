@@ -17,6 +17,7 @@ import numpy as np
 
 from cellctl.errors import ConfigError, GeometryError
 from cellctl.flatten.bspline import BSplineSurface, drop_outliers, fit_bspline
+from cellctl.flatten.edge_outline import edge_target_outline
 from cellctl.flatten.extend import fit_to_outline
 from cellctl.flatten.surface import EDGE_ROW_Z_TOL, PlaneFrame, delaunay_mesh, edge_row, row_height_deviation
 from cellctl.flatten.topology import check_disk
@@ -38,57 +39,6 @@ class ModelSurface:
     @property
     def outline_given(self) -> bool:
         return bool(self.info.get("outline_given"))
-
-
-#: a missed corner target: between two straight runs of the row (each longer than this x the targets'
-#: spacing, turning by more than CORNER_TURN_DEG) a chamfer shorter than it is replaced by the runs' meeting point
-CORNER_RUN_FACTOR = 2.5
-CORNER_TURN_DEG = 30.0
-
-
-def _restore_corners(ring: np.ndarray, spacing: float) -> np.ndarray:
-    """``ring`` (k, 2) mm, a closed polygon simplified to its straight runs: where two long runs meet
-    through one short chord (the corner target was not measured, so the row cuts the corner), the
-    chord is replaced by the intersection of the two runs' lines."""
-    out = [p for p in ring]
-    i = 0
-    while len(out) >= 5 and i < len(out):
-        k = len(out)
-        a, b, c, d = (out[(i + j) % k] for j in range(4))       # runs a-b and c-d, chord b-c
-        r1, ch, r2 = b - a, c - b, d - c
-        l1, lc, l2 = (float(np.hypot(*x)) for x in (r1, ch, r2))
-        cross = r1[0] * r2[1] - r1[1] * r2[0]
-        turn = np.degrees(np.arctan2(abs(cross), float(r1 @ r2)))
-        if min(l1, l2) > CORNER_RUN_FACTOR * spacing and lc < CORNER_RUN_FACTOR * spacing and turn > CORNER_TURN_DEG:
-            t = ((c - a)[0] * r2[1] - (c - a)[1] * r2[0]) / cross
-            x = a + t * r1
-            if np.hypot(*(x - b)) < CORNER_RUN_FACTOR * spacing and np.hypot(*(x - c)) < CORNER_RUN_FACTOR * spacing:
-                j1, j2 = (i + 1) % k, (i + 2) % k
-                out[j1] = x
-                del out[j2]
-                continue
-        i += 1
-    return np.asarray(out)
-
-
-def edge_target_outline(rim_xy: np.ndarray, inset: float) -> np.ndarray:
-    """The part's outline (k, 2) mm in base-plate x, y from the measured edge-target row ``rim_xy``
-    (m, 2) mm, in order around the part: the polygon through the targets, its corners restored where
-    a corner target is missing (:func:`_restore_corners`), offset outwards by the targets' ``inset``
-    mm (mitred corners: a target on each corner of the row gives the corner)."""
-    import shapely
-
-    row = np.asarray(rim_xy, dtype=float)
-    ring = shapely.Polygon(row).buffer(0)
-    if ring.geom_type != "Polygon" or ring.is_empty:
-        raise GeometryError("the measured edge targets do not bound one region")
-    spacing = float(np.median(np.linalg.norm(np.diff(np.vstack([row, row[:1]]), axis=0), axis=1)))
-    simple = np.asarray(ring.simplify(0.25).exterior.coords)[:-1]
-    fixed = shapely.Polygon(_restore_corners(simple, spacing)).buffer(0)
-    if fixed.geom_type == "Polygon" and fixed.area >= ring.area:
-        ring = fixed
-    out = ring.buffer(float(inset), join_style="mitre", mitre_limit=5.0).segmentize(2.0)
-    return np.asarray(out.exterior.coords)[:-1]
 
 
 def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name: str = "points",
