@@ -24,8 +24,9 @@ RUN_TOLERANCE_MM = 0.25
 #: a run between corners bowing less than this (mm: the sagitta of the parabola best fitting the targets'
 #: offsets from the chord, beside a tilt) is straight: its chord, the targets' noise is not followed
 STRAIGHT_BOW_MM = 0.02
-#: a curved run: the smoothing curve may stand off the targets by this (mm, rms; their noise is ~0.01)
-CURVE_STANDOFF_MM = 0.005
+#: the targets' measurement noise across the row (mm, rms; the simulated reconstructions: 0.005-0.008):
+#: a curved run's smoothing curve stands off them by this, a straight run's robust line weighs them on it
+ROW_NOISE_MM = 0.005
 #: the smooth curve is sampled this far apart (mm) before it is offset
 SAMPLE_STEP_MM = 1.0
 
@@ -82,9 +83,7 @@ def _smooth_run(pts: np.ndarray, periodic: bool) -> np.ndarray:
     n = max(2, int(np.ceil(length / SAMPLE_STEP_MM)))
     if len(pts) < 5:                                           # too few for a cubic: the chords
         return pts
-    if not periodic and abs(_bow(pts)) < STRAIGHT_BOW_MM:
-        return pts[[0, -1]]
-    w = np.full(len(pts), 1.0 / CURVE_STANDOFF_MM)
+    w = np.full(len(pts), 1.0 / ROW_NOISE_MM)
     if not periodic:
         w[[0, -1]] *= 1e3                                      # the corners stay where they are
     try:
@@ -123,15 +122,47 @@ def smooth_row(row: np.ndarray, spacing: float) -> np.ndarray:
     pts, is_corner = pts[order], order < len(corners)
     cut = np.append(np.nonzero(is_corner)[0], len(pts))
     closed = np.vstack([pts, pts[:1]])
-    pieces = [_smooth_run(closed[i0:i1 + 1], periodic=False)[:-1] for i0, i1 in zip(cut[:-1], cut[1:])]
-    return np.concatenate(pieces)
+    pieces = [closed[i0:i1 + 1] for i0, i1 in zip(cut[:-1], cut[1:])]
+    lines = [_line(p) if len(p) == 2 or (len(p) >= 5 and abs(_bow(p)) < STRAIGHT_BOW_MM) else None for p in pieces]
+    out = []
+    for k, piece in enumerate(pieces):
+        start = piece[0]
+        if lines[k] is not None and lines[k - 1] is not None:   # between two straight runs: where they meet
+            x = _meet(lines[k - 1], lines[k])
+            if x is not None and np.hypot(*(x - start)) < 1.0:
+                start = x
+        out.append([start] if lines[k] is not None else _smooth_run(piece, periodic=False)[:-1])
+    return np.concatenate(out)
+
+
+def _line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The line through ``pts`` (m, 2) mm, robust to a few mis-measured ones (scipy's least squares,
+    Cauchy loss at the targets' noise ROW_NOISE_MM): (a point on it, its unit direction)."""
+    from scipy.optimize import least_squares
+
+    c = pts.mean(axis=0)
+    q = pts - c
+    d = np.linalg.svd(q)[2][0]
+    fit = least_squares(lambda p: q[:, 0] * np.cos(p[0]) + q[:, 1] * np.sin(p[0]) - p[1],
+                        [np.arctan2(d[0], -d[1]), 0.0], loss="cauchy", f_scale=ROW_NOISE_MM)
+    n = np.array([np.cos(fit.x[0]), np.sin(fit.x[0])])
+    return c + fit.x[1] * n, np.array([-n[1], n[0]])
+
+
+def _meet(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:
+    """Where the lines ``a`` and ``b`` ((point, direction), mm) cross; None if (nearly) parallel."""
+    m = np.column_stack([a[1], -b[1]])
+    if abs(np.linalg.det(m)) < np.sin(np.radians(CORNER_TURN_DEG / 2)):
+        return None
+    t = np.linalg.solve(m, b[0] - a[0])
+    return a[0] + t[0] * a[1]
 
 
 def edge_target_outline(rim_xy: np.ndarray, inset: float) -> np.ndarray:
     """The part's outline (k, 2) mm in base-plate x, y from the measured edge-target row ``rim_xy``
-    (m, 2) mm, in order around the part: the curve through the targets (:func:`smooth_row`) offset
-    outwards by the targets' ``inset`` mm (mitred corners: a target on each corner of the row gives
-    the corner)."""
+    (m, 2) mm, in order around the part: the curve through the targets (:func:`smooth_row`; the
+    polygon through them where that curve strays more than RUN_TOLERANCE_MM off one) offset outwards
+    by the targets' ``inset`` mm (mitred corners: a target on each corner of the row gives the corner)."""
     import shapely
 
     row = np.asarray(rim_xy, dtype=float)
@@ -139,8 +170,13 @@ def edge_target_outline(rim_xy: np.ndarray, inset: float) -> np.ndarray:
     if ring.geom_type != "Polygon" or ring.is_empty:
         raise GeometryError("the measured edge targets do not bound one region")
     spacing = float(np.median(np.linalg.norm(np.diff(np.vstack([row, row[:1]]), axis=0), axis=1)))
-    curve = shapely.Polygon(smooth_row(np.asarray(ring.exterior.coords)[:-1], spacing)).buffer(0)
-    if curve.geom_type != "Polygon" or curve.area < 0.99 * ring.area:
-        raise GeometryError("the curve through the measured edge targets does not bound one region")
+    targets = np.asarray(ring.exterior.coords)[:-1]
+    try:
+        curve = shapely.Polygon(smooth_row(targets, spacing))
+    except GeometryError:
+        curve = shapely.Polygon()
+    if not (curve.is_valid and curve.area > 0) or \
+            shapely.distance(shapely.points(targets), curve.exterior).max() > RUN_TOLERANCE_MM:
+        curve = ring                                           # no smooth curve along them: the polygon
     out = curve.buffer(float(inset), join_style="mitre", mitre_limit=5.0).segmentize(2.0)
     return np.asarray(out.exterior.coords)[:-1]
