@@ -85,7 +85,8 @@ def test_straight_runs_and_corners_stay_sharp_and_straight() -> None:
 
 
 def test_a_rim_of_corners_straight_runs_and_an_arc() -> None:
-    """A D: a half disc of radius 100 mm on a 200 x 50 mm bar (two corners, tangent joins to the arc)."""
+    """A D: a half disc of radius 100 mm on a 200 x 50 mm bar (two corners; the bar's sides run into
+    the arc tangentially, where the rim's curvature jumps from 0 to 1/100 mm^-1 between two targets)."""
     d = shapely.Point(0, 0).buffer(100.0, quad_segs=4000).intersection(shapely.box(-100, 0, 100, 100))
     d = d.union(shapely.box(-100.0, -50.0, 100.0, 0.0))
     tgt = _noisy(_along(d, [(-97.0, -47.0), (97.0, -47.0)]), seed=4)
@@ -93,8 +94,19 @@ def test_a_rim_of_corners_straight_runs_and_an_arc() -> None:
     off, gap = _off(out, d)
     chords = _off(np.asarray(shapely.Polygon(tgt).buffer(INSET, join_style="mitre").exterior.coords)[:-1], d)
     print(f"D: outline off the rim max {off:.4f} mm, rim gap {gap:.4f} (polygon through the targets {max(chords):.4f})")
-    # where the arc meets the straight sides tangentially (the curvature jumps from 0 to 1/100 mm^-1
-    # between two targets) the smooth curve strays most
-    assert off < 0.04 and gap < 0.04 and max(chords) > 0.1
+    assert off < 0.03 and gap < 0.03 and max(chords) > 0.1
     for c in ((-100.0, -50.0), (100.0, -50.0)):
         assert np.min(np.hypot(out[:, 0] - c[0], out[:, 1] - c[1])) < 0.025   # pinned at the corner target
+
+
+def test_a_stadium_without_corners_keeps_its_sides_straight() -> None:
+    """A 300 x 160 mm stadium: 140 mm straight sides running tangentially into half discs of radius 80 mm."""
+    rim = shapely.box(-70.0, -80.0, 70.0, 80.0)
+    rim = rim.union(shapely.Point(-70, 0).buffer(80.0, quad_segs=4000)).union(shapely.Point(70, 0).buffer(80.0, quad_segs=4000))
+    out = edge_target_outline(_noisy(_along(rim), seed=5), INSET)
+    off, gap = _off(out, rim)
+    side = out[(np.abs(out[:, 0]) < 60) & (out[:, 1] > 0)]
+    print(f"stadium: outline off the rim max {off:.4f} mm, rim gap {gap:.4f}, top side y {side[:, 1].min():.4f}"
+          f"..{side[:, 1].max():.4f} mm (true 80)")
+    assert off < 0.03 and gap < 0.03
+    assert np.abs(side[:, 1] - 80.0).max() < 0.01
