@@ -222,16 +222,31 @@ def edge_row(points: np.ndarray, max_edge_factor: float = EDGE_ROW_EDGE_FACTOR, 
 EDGE_ROW_Z_TOL = 0.15
 
 
-def row_height_deviation(row: np.ndarray, turn_deg: float = 20.0) -> np.ndarray:
+#: a row point is judged only where the row runs evenly about it: each of the four spacings between it
+#: and its two neighbours on each side at most this x the row's median spacing. Across a missed target
+#: the quadratic spans twice as far and misses a steep, curved profile by more than the tolerance
+#: (a true 15 mm row on the half-resolution cylinder: 0.27 mm), and dropping that point widens the gap
+#: for the next: the whole run was peeled off one after the other
+EDGE_ROW_GAP_FACTOR = 1.5
+
+
+def row_height_deviation(row: np.ndarray, turn_deg: float = 20.0,
+                         max_gap_factor: float = EDGE_ROW_GAP_FACTOR) -> np.ndarray:
     """Per point of a closed row ``row`` (m, 3) mm (in order): how far (mm) its z stands off the
     quadratic (in arc length along the row, x, y) through its two neighbours on each side; NaN where
-    the row turns by more than ``turn_deg`` (corners, not judged) or has fewer than 8 points."""
+    the row turns by more than ``turn_deg`` (corners, not judged), where a spacing among those five
+    points exceeds ``max_gap_factor`` x the row's median spacing (a missed neighbour: not judged), or
+    for rows of fewer than 8 points."""
     m = len(row)
     out = np.full(m, np.nan)
     if m < 8:
         return out
+    step = np.linalg.norm(np.diff(np.vstack([row[:, :2], row[:1, :2]]), axis=0), axis=1)   # k -> k+1
+    longest = max_gap_factor * float(np.median(step))
     for i in range(m):
         k = [(i + d) % m for d in (-2, -1, 0, 1, 2)]
+        if step[k[:4]].max() > longest:
+            continue
         a, b = row[k[1], :2] - row[k[0], :2], row[k[4], :2] - row[k[3], :2]
         cos = a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12)
         if np.degrees(np.arccos(np.clip(cos, -1, 1))) > turn_deg:
