@@ -39,10 +39,14 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3,
     off the plate within ``reach`` times the median nearest-dot spacing, the plane through the
     point and two neighbours that most others lie on picks the point's own surface (within ``tol``
     pitches; across an edge the others are on another one); a quadric z(x, y) is then fitted to
-    those neighbours when there are 6 or more.  A point with fewer (near a rim, where the
-    neighbours are all on one side) takes the quadric of its nearest such neighbour on the same
-    surface, carried over to it; failing that, one of equal curvature in x and y with 3 to 5
-    neighbours, the plane with 2.  Flat where fewer than 2 neighbours agree.
+    those neighbours when there are 6 or more that determine it (:data:`QUADRIC_MIN_CONDITION`: an
+    edge target with one row of dots beside it and its row neighbours has its neighbours at two
+    offsets across the rim only, where the slope and the curvature across it trade off freely).  A
+    point without (near a rim, where the neighbours are all on one side) takes the quadric of the
+    nearest point that has one and predicts its height within ``tol`` pitches (the same surface;
+    within ``2 x reach`` pitches: a corner target's neighbours are its row's), carried over to it;
+    failing that, one of equal curvature in x and y with 3 to 5 neighbours, the plane with 2.  Flat
+    where fewer than 2 neighbours agree.
     """
     p = np.asarray(points, float)
     n = len(p)
@@ -72,8 +76,9 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3,
         inl = np.abs(rel @ best) < tol_mm
         same[int(i)] = nb[inl]
         dx, dy, dz = rel[inl, 0], rel[inl, 1], rel[inl, 2]
-        if inl.sum() >= 6:
-            a = np.c_[dx, dy, 0.5 * dx * dx, dx * dy, 0.5 * dy * dy]
+        quad = np.c_[dx, dy, 0.5 * dx * dx, dx * dy, 0.5 * dy * dy] if inl.sum() >= 6 else None
+        if quad is not None and _determines(quad, pitch):
+            a = quad
             full[i] = True
         elif inl.sum() >= 3:
             a = np.c_[dx, dy, 0.5 * (dx * dx + dy * dy)]
@@ -83,15 +88,32 @@ def local_surfaces(points: np.ndarray, reach: float = 1.7, tol: float = 0.3,
         if len(coef) == 3:
             coef = np.r_[coef, 0.0, coef[2]]
         out[i, :len(coef)] = coef
-    for i, nb in same.items():   # near a rim: the neighbour's quadric, evaluated here
-        cand = nb[full[nb]]
-        if full[i] or not len(cand):
+    fitted = out.copy()
+    for i in same:               # near a rim: the nearest quadric of its surface, evaluated here
+        if full[i]:
             continue
-        j = cand[np.argmin(d[i, cand])]
-        dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
-        zx, zy, zxx, zxy, zyy = out[j]
-        out[i] = [zx + zxx * dx + zxy * dy, zy + zxy * dx + zyy * dy, zxx, zxy, zyy]
+        cand = np.flatnonzero(full & (d[i] < 2 * reach * pitch))
+        for j in cand[np.argsort(d[i, cand])]:
+            dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
+            zx, zy, zxx, zxy, zyy = fitted[j]
+            if abs(p[j, 2] + zx * dx + zy * dy + 0.5 * zxx * dx * dx + zxy * dx * dy + 0.5 * zyy * dy * dy
+                   - p[i, 2]) < tol_mm:
+                out[i] = [zx + zxx * dx + zxy * dy, zy + zxy * dx + zyy * dy, zxx, zxy, zyy]
+                break
     return out
+
+
+#: a quadric is fitted to a point's neighbours only when they determine it: the smallest singular value
+#: of the design (offsets in pitches) at least this fraction of the largest (a grid's inner dot: 0.2-0.3;
+#: neighbours at only two offsets across a rim: 0)
+QUADRIC_MIN_CONDITION = 0.05
+
+
+def _determines(design: np.ndarray, pitch: float) -> bool:
+    """Whether the quadric design (k, 5) (columns dx, dy, dx^2/2, dx dy, dy^2/2 in mm) is well determined."""
+    scale = np.array([pitch, pitch, pitch ** 2, pitch ** 2, pitch ** 2])
+    sv = np.linalg.svd(design / scale, compute_uv=False)
+    return bool(sv[-1] >= QUADRIC_MIN_CONDITION * sv[0])
 
 
 def _disc_images(points: np.ndarray, surf: np.ndarray, radius_mm: float, rvecs: np.ndarray, tvecs: np.ndarray,
