@@ -7,9 +7,12 @@ round solves with a Huber loss, then keeps the observations — all of them, so 
 the solution was still contaminated can return — whose residual is within ``k`` robust sigmas of
 their group (never below ``floor_px``), until the kept set and the precisions settle or
 ``rounds`` is reached. Then points are pruned — a free point left with fewer than two observations is not
-determined, and one that lost more than ``1 - keep_fraction`` of its observations has no single
-consistent image (a dot cut by an edge, partly hidden) — and a plain least-squares solve on
-what is kept gives the result.
+determined, and one that lost more than ``1 - keep_fraction`` of its observations, counted by
+their weights (relative precisions ``rel``: 1 / rel^2), has no single consistent image (a dot cut
+by an edge, partly hidden) — and a plain least-squares solve on what is kept gives the result.
+By weight, so that a point whose few steeply seen images were rejected (an edge target beside the
+rim, seen at 75 deg: 0.3-0.6 px off) keeps its consistent face-on ones: four of nine observations
+lost by count, a quarter of its weight.
 
 The robust spread of a group's residuals understates its error by the share the adjustment
 absorbs — much of it for the control targets, which fix the cameras.  So on the kept
@@ -31,7 +34,7 @@ from cellctl.photogrammetry.precision import group_redundancy
 @dataclass(frozen=True)
 class RejectionSettings:
     """k: threshold in robust sigmas; floor_px: smallest threshold px; rounds: most solve/reject
-    rounds; keep_fraction: a point keeping fewer than this fraction of its observations is dropped;
+    rounds; keep_fraction: a point keeping less than this fraction of its observations' weight is dropped;
     loss, loss_scale: the loss of the rejection rounds (scale in sigmas); max_iterations per solve;
     vce_rounds: most re-solves of the variance-component estimate (0: keep the robust spreads)."""
 
@@ -113,7 +116,9 @@ def solve_with_rejection(prob: BAProblem, groups: np.ndarray | None = None,
     fixed = np.zeros(npt, bool) if prob.fixed_points is None else np.asarray(prob.fixed_points, bool)
     counts = np.bincount(obs_pt[keep], minlength=npt)
     initial = np.bincount(obs_pt, minlength=npt)
-    unstable = ~fixed & (counts >= 2) & (counts < s.keep_fraction * initial)
+    weight = 1.0 / rel ** 2                 # each observation's share of its point's information
+    held = np.bincount(obs_pt[keep], weights=weight[keep], minlength=npt)
+    unstable = ~fixed & (counts >= 2) & (held < s.keep_fraction * np.bincount(obs_pt, weights=weight, minlength=npt))
     lonely = ~fixed & (counts < 2) & (initial > 0)
     keep &= ~(unstable | lonely)[obs_pt]
     final = _subset(prob, keep, cams, pts, intr, sigma[groups] * rel)
