@@ -128,3 +128,61 @@ def test_a_missed_corner_target_and_a_stray_point_do_not_bend_the_outline() -> N
     rect = shapely.box(-hx, -hy, hx, hy)
     assert shapely.distance(shapely.points(out), rect.exterior).max() < 1e-6
     assert shapely.Polygon(out).symmetric_difference(rect).area < 1e-3
+
+
+def half_resolution_cylinder() -> tuple[np.ndarray, np.ndarray, float]:
+    """The half-resolution cylinder's true edge targets (m, 3) mm (the simulator's centres: 5 mm inset,
+    15 mm apart, lifted onto the scene's surface), the projected dots (12 mm grid) outside the band the
+    simulator blanks (n, 3) mm (the simulator's grid), and the inset mm."""
+    from simulators.camera.edge_targets import target_centres
+    from simulators.camera.render import DotGrid
+
+    scene = make_scene("cylinder")
+    pitch, radius = dense_dot_grid(RES)
+    inset = edge_inset_for(radius)
+    tc = target_centres(scene, inset, 15.0)
+    grid = DotGrid(pitch, pitch / 2, radius, 0.35, (-150.0, 150.0, -128.0, 128.0)).centres()   # as build_scene
+    band = inset + 2 * (radius + 3 * 0.35)                   # as the simulator blanks the projector
+    rim = shapely.Polygon(outline(scene, 800))
+    g = grid[shapely.contains_xy(rim, grid[:, 0], grid[:, 1])
+             & (shapely.distance(shapely.points(grid), rim.exterior) >= band)]
+    return (np.column_stack([tc, scene.f(tc[:, 0], tc[:, 1])]), np.column_stack([g, scene.f(g[:, 0], g[:, 1])]),
+            inset)
+
+
+def test_a_missed_target_beside_the_steep_end_does_not_peel_its_row() -> None:
+    """The half-resolution cylinder's true row over its dots, the target at (145, 108.5) beside the
+    53-degree end missed (as the reconstruction often missed it) and one target 0.5 mm too high. Only
+    the high one is dropped, and the outline is the true rim. (Judged across the gap, the row's
+    quadratic missed the circular end by 0.27 mm; each drop widened the gap for the next: 20 targets
+    peeled, a 34.7 mm rim gap.)"""
+    from cellctl.flatten.fitted import model_surface
+
+    targets, dots, inset = half_resolution_cylinder()
+    missed = np.all(np.isclose(targets[:, :2], [145.0, 108.5], atol=0.1), axis=1)
+    high = np.all(np.isclose(targets[:, :2], [-145.0, 36.2], atol=0.1), axis=1)
+    assert missed.sum() == 1 and high.sum() == 1
+    targets[high, 2] += 0.5
+    model = model_surface(np.concatenate([targets[~missed], dots]), edge_inset=inset)
+    assert model.info["edge_targets_dropped"] == 1 and model.info["edge_targets"] == len(targets) - 2
+    s, uv = model.surface, model.outline_uv
+    xy = s.frame.from_plane(np.column_stack([uv, s.height(uv[:, 0], uv[:, 1])]))[:, :2]
+    rim = outline(make_scene("cylinder"), 800)
+    assert shapely.distance(shapely.points(rim), shapely.Polygon(xy).exterior).max() < 0.01
+    assert shapely.distance(shapely.points(xy), shapely.Polygon(rim).exterior).max() < 0.01
+
+
+def test_the_local_surface_at_an_edge_target_is_the_part_s_own() -> None:
+    """The perspective correction lifts each dot onto its local surface (``dot_bias.local_surfaces``);
+    at the half-resolution cylinder's edge targets (true positions, 0.01 mm noise) its slope must be
+    the scene's (53 degrees at the long sides). An edge target beside one row of dots has its
+    neighbours at two offsets across the rim only, where a quadric's slope and curvature trade off
+    freely: at (0, +-123) the slope came out up to 1.6 off (of 1.2), at the corners (a plane through
+    their row neighbours) 0.15."""
+    from cellctl.photogrammetry.dot_bias import local_surfaces
+
+    targets, dots, _ = half_resolution_cylinder()
+    pts = np.concatenate([targets, dots]) + np.random.default_rng(0).normal(0.0, 0.01, (len(targets) + len(dots), 3))
+    s = local_surfaces(pts)[:len(targets)]
+    gx, gy = make_scene("cylinder").grad(targets[:, 0], targets[:, 1])
+    assert np.hypot(s[:, 0] - gx, s[:, 1] - gy).max() < 0.05
