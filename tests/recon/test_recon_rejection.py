@@ -54,3 +54,28 @@ def test_points_that_lose_most_observations_are_dropped(make_scene):
     out = solve_with_rejection(problem(scene, uv, rng), settings=RejectionSettings(keep_fraction=0.6))
     assert not out.keep[rows].any()
     assert out.unstable_points + out.dropped_points >= 1
+
+
+def test_a_point_that_loses_only_its_steep_images_is_kept(make_scene):
+    """Half of a point's images are steep views (relative precision 1.5, a quarter of its weight each
+    against a face-on one: 1 / 1.5^2 = 0.44) and all of them are 1 px off (an edge target beside the
+    rim, seen at 75 degrees: 0.3-0.6 px). It loses half its images but less than a third of its weight: it keeps its
+    consistent face-on ones, and the point is where they put it. Losing as many face-on images still
+    drops a point (above)."""
+    scene = make_scene(n_points=60, noise_px=0.05, seed=7)
+    rng = np.random.default_rng(8)
+    uv = scene.uv.copy()
+    victim = 30
+    rows = np.flatnonzero(scene.obs_pt == victim)
+    steep = rows[: len(rows) // 2]
+    ang = rng.uniform(0, 2 * np.pi, len(steep))
+    uv[steep] += 1.0 * np.column_stack([np.cos(ang), np.sin(ang)])      # 1 px off, each its own way
+    prob = problem(scene, uv, rng)
+    sigma = np.ones(len(uv))
+    sigma[steep] = 1.5
+    prob = BAProblem(prob.model, prob.cams, prob.points, prob.obs_cam, prob.obs_pt, prob.uv,
+                     intrinsics=prob.intrinsics, fixed_points=prob.fixed_points, obs_sigma=sigma)
+    out = solve_with_rejection(prob, settings=RejectionSettings(keep_fraction=0.6))
+    assert not out.keep[steep].any() and out.keep[np.setdiff1d(rows, steep)].all()
+    assert out.unstable_points == 0
+    assert np.linalg.norm(out.result.points[victim] - scene.points[victim]) < 0.05   # mm
