@@ -33,7 +33,7 @@ def capture(tmp_path_factory):  # type: ignore[no-untyped-def]
     """(work folder, truth, inset mm): the cylinder with edge targets, reconstructed."""
     root = tmp_path_factory.mktemp("rim")
     pitch, radius = dense_dot_grid(RES)
-    truth = simulate(root / "frames", SimSettings(scene="cylinder", views=12, seed=2, resolution=RES, calib_views=0,
+    truth = simulate(root / "frames", SimSettings(scene="cylinder", views=12, seed=0, resolution=RES, calib_views=0,
                                                   dot_pitch=pitch, dot_radius=radius, edge_targets=True))
     save_camera(CameraModel(np.array(truth["K"]), np.array(truth["dist"]), tuple(truth["image_size"])),
                 root / "camera.json")
@@ -71,13 +71,16 @@ def test_outline_from_edge_targets_reaches_the_true_rim(capture, tmp_path, capsy
     pts, cols = read_ply_points(root / "model" / "points.ply")
     gap = np.min(np.linalg.norm(pts[None] - tgt[:, None], axis=2), axis=1)
     print(f"{int((gap < 0.5).sum())} of {len(tgt)} targets reconstructed, max {gap[gap < 0.5].max():.4f} mm off")
-    assert (gap < 0.5).sum() >= 0.85 * len(tgt)      # at half resolution a few along the steep sides are not matched
+    # at half resolution a few beside the rim on the steep sides are lost (seen steeply, too few good
+    # images; 69 of 74 before the steep images counted for less and their local surfaces were fixed)
+    assert (gap < 0.5).sum() >= 0.94 * len(tgt)
     surface = tmp_path / "surface.json"
     assert main(["model", str(root / "model"), "-o", str(tmp_path / "mesh.ply"), "--edge-inset", str(inset),
                  "--surface-out", str(surface)]) == 0
     info = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert info["outline_source"] == "edge targets" and info["edge_targets"] >= 0.85 * len(tgt)
+    assert info["outline_source"] == "edge targets" and info["edge_targets"] >= 0.9 * len(tgt)
     model = load_surface(surface)
+    assert model.info["edge_targets_dropped"] <= 1    # the row-height check peeled 20 across a missed one
     s, uv = model.surface, model.outline_uv
     xy = s.frame.from_plane(np.column_stack([uv, s.height(uv[:, 0], uv[:, 1])]))[:, :2]
     rim = outline(scene, 800)
