@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 from pathlib import Path
 
 from cellctl.errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -82,6 +85,10 @@ def run(args: argparse.Namespace) -> int:
     if args.edge_inset < 0 or args.edge_spacing <= 2 * args.dot_radius + 1:
         raise ConfigError(f"--edge-inset {args.edge_inset} / --edge-spacing {args.edge_spacing} mm: give an inset "
                           f">= 0 and a spacing above 2x the dot radius + 1 mm")
+    if 0 < args.edge_inset < edge_inset_for(args.dot_radius):
+        log.warning("--edge-inset %g mm: the rim passes %.2g mm from the edge of the %g mm targets and cuts them "
+                    "where they are seen steeply (many are then lost); give %g mm, twice their radius", args.edge_inset,
+                    args.edge_inset - args.dot_radius, args.dot_radius, edge_inset_for(args.dot_radius))
     _clear_previous(Path(args.output), args.overwrite)
     settings = SimSettings(scene=args.scene, views=args.views, seed=args.seed, spurious=args.spurious,
                            resolution=args.resolution, dot_pitch=args.dot_pitch, dot_radius=args.dot_radius,
