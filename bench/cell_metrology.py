@@ -27,7 +27,7 @@ outline derived from the reconstructed edge targets (``cellctl model --edge-inse
 surface and development figures; the cut path is then that pattern's.
 
 Run: .venv/bin/python bench/cell_metrology.py [--scenes cylinder,cone,saddle] [--views 24] [--kerf 0.4]
-     [--cam-tolerance 0.01] [--edge-inset 3] [--true-camera] [--keep DIR] [--out FILE.json]
+     [--cam-tolerance 0.01] [--resolution 3072x2048] [--edge-inset 3] [--true-camera] [--keep DIR] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -241,7 +241,8 @@ def run_scene(name: str, args: argparse.Namespace, work: Path) -> dict:
     frames, model = work / "frames", work / "model"
     t0 = time.perf_counter()
     cellctl("sim", "camera", "--scene", name, "--views", str(args.views), "--seed", str(args.seed), "-o", str(frames),
-            "--calib-views", "0" if args.true_camera else "12", "--edge-inset", str(args.edge_inset))
+            "--calib-views", "0" if args.true_camera else "12", "--edge-inset", str(args.edge_inset),
+            "--resolution", args.resolution)
     times = {"render_s": time.perf_counter() - t0}
     cam = work / "camera.json"
     if args.true_camera:
@@ -318,6 +319,8 @@ def main() -> int:
     ap.add_argument("--kerf", type=float, default=0.4)
     ap.add_argument("--cam-tolerance", type=float, default=0.01,
                     help="cellctl cam --tolerance (default: cam's own default, 0.01)")
+    ap.add_argument("--resolution", default="3072x2048", help="sim camera --resolution WxH (1536x1024: give "
+                    "--edge-inset 5, twice the 2.5 mm targets' radius there)")
     ap.add_argument("--edge-inset", type=float, default=3.0,
                     help="edge targets on the rim, centres MM inside it (sim camera --edge-inset; 0: none)")
     ap.add_argument("--true-camera", action="store_true", help="the simulator's camera instead of cellctl calibrate")
@@ -357,7 +360,8 @@ def main() -> int:
                       f"{d['outline_max_mm']:.4f} mm", flush=True)
         print(f"  cut (kerf {c['kerf_mm']} mm): executed path to offset outline max {c['path_to_offset_max_mm']:.4f} mm, "
               f"offset outline to path max {c['offset_to_path_max_mm']:.4f} mm; load {row['loadavg']}", flush=True)
-        doc = {"views": args.views, "camera": "truth" if args.true_camera else "cellctl calibrate", "grid": list(GRID),
+        doc = {"views": args.views, "resolution": args.resolution,
+               "camera": "truth" if args.true_camera else "cellctl calibrate", "grid": list(GRID),
                "rows": rows, "goals_mm": {"surface": 0.05, "development": 0.05, "cut_path": 0.01}}
         args.out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(args.out, json.dumps(doc, indent=1) + "\n")     # after every scene
