@@ -68,9 +68,10 @@ def job_demo(out: Path, scene: str = "sculpture", second: str = "cylinder") -> i
     compare(job / "cut" / "executed.jsonl", job / "cam" / "pattern.nc", origin, start=origin)
     job2 = out / "modbus-job"
     print(f"== job on the Modbus cutter simulator ({second})", flush=True)
-    # the second job is about the other machine: a lighter capture (12 views; at full resolution, where
-    # the edge targets along the cylinder's steep sides are still matched, which at 1536 x 1024 px they are not)
-    cellctl("job", "new", str(job2), "--sim", second, "--machine", MODBUS_TABLE, "--grab", "12")
+    # the second job is about the other machine: a lighter capture (12 views at 1536 x 1024 px; its
+    # edge targets 5 mm inside the rim, twice their radius there, still measure the outline)
+    cellctl("job", "new", str(job2), "--sim", second, "--machine", MODBUS_TABLE, "--grab", "12",
+            "--resolution", "1536x1024")
     with modbus_simulator(out) as (url, log, origin):
         cellctl("job", "set", str(job2), "cut.port", url)
         cellctl("job", "set", str(job2), "cut.executed_log", str(log))
