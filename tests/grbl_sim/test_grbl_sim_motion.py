@@ -296,7 +296,12 @@ def test_safety_door_stops_and_restores_with_delay(grbl_sim, connect):
     c.write(b"~")
     _wait_state(c, "Door:3", 5)                        # restoring: 4 s spindle delay (simulated)
     _wait_state(c, "Run", 10)
-    assert _mpos(c.status())[0] < _mpos(r)[0]
+    # moving on from where the door stopped it (the first Run report may come before the first step:
+    # seen under load, X still -0.0)
+    deadline = time.monotonic() + 5
+    while (x := _mpos(c.status())[0]) >= _mpos(r)[0] and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert x < _mpos(r)[0]
     sim.config.time_scale = 50
     _wait_state(c, "Idle", 20)
     assert sim.executed[-1]["end"] == pytest.approx([-50, 0, 0]) and "partial" not in sim.executed[-1]
