@@ -82,8 +82,9 @@ def edge_inset_for(dot_radius: float) -> float:
 
 def edge_spacing_for(dot_pitch: float) -> float:
     """Default spacing (mm) of the edge targets along the rim: 10 mm, or 1.25 x the dot pitch for
-    coarser grids (smaller frames; at 1536 px, 10 mm apart along the steep sides they were matched
-    ambiguously and most were lost), at most 25 mm."""
+    coarser grids (smaller frames), at most 25 mm. Chosen when, at 1536 px, targets 10 mm apart along
+    the cylinder's steep sides were lost; since the row-height and rejection fixes 10 mm gives 101 of
+    108 targets and a 0.055 mm rim gap there too, so the wider spacing is a margin, not a need."""
     return float(np.clip(1.25 * dot_pitch, 10.0, 25.0))
 
 
