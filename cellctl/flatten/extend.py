@@ -122,20 +122,26 @@ def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
     return surf, lift_outline(surf, outline_xy)
 
 
+#: the refined fit's grid of coarse-surface samples has at most about this many nodes (a coarser step on
+#: large, densely measured parts)
+REFINE_MAX_SAMPLES = 250_000
+
+
 def _refined(coarse: BSplineSurface, uvh: np.ndarray, outline_uv: np.ndarray, k: int) -> BSplineSurface:
     """The data's own ``k x k`` control points where it is measured, ``coarse`` (fewer control points,
     chosen to extrapolate) where it is not: fitted to the points ``uvh`` (n, 3) mm plus samples of
-    ``coarse`` on a grid of a quarter of the points' spacing, at every grid point inside the outline
-    (widened by three steps) farther than that spacing from every point - the band beyond the data,
-    and gaps inside it. A fine fit alone bends in the band with the outer points' noise; a coarse
+    ``coarse`` on a grid of a quarter of the points' spacing (or coarser, :data:`REFINE_MAX_SAMPLES`),
+    at every grid point inside the outline (widened by three steps) farther than that spacing from
+    every point - the band beyond the data, and gaps inside it. A fine fit alone bends in the band with the outer points' noise; a coarse
     one misses detail inside (the sculpture's curvature step at x = 0: 0.074 mm at 12x12, 0.034 mm so)."""
     import shapely
     from scipy.spatial import cKDTree
 
     tree = cKDTree(uvh[:, :2])
     spacing = float(np.median(tree.query(uvh[:, :2], k=2)[0][:, 1]))
-    step = spacing / 4
-    (u0, v0), (u1, v1) = outline_uv.min(0) - 3 * step, outline_uv.max(0) + 3 * step
+    (u0, v0), (u1, v1) = outline_uv.min(0), outline_uv.max(0)
+    step = max(spacing / 4, float(np.sqrt((u1 - u0) * (v1 - v0) / REFINE_MAX_SAMPLES)))
+    (u0, v0), (u1, v1) = (u0 - 3 * step, v0 - 3 * step), (u1 + 3 * step, v1 + 3 * step)
     gu, gv = (g.ravel() for g in np.meshgrid(np.arange(u0, u1, step), np.arange(v0, v1, step), indexing="ij"))
     zone = shapely.Polygon(outline_uv).buffer(3 * step)
     keep = shapely.contains_xy(zone, gu, gv) & (tree.query(np.column_stack([gu, gv]))[0] > spacing)
