@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
                     outliers_dropped=model.info["outliers_dropped"],
                     outline_source=model.info["outline_source"],
                     **{k: model.info[k] for k in ("outline_beyond_data_max_mm", "outline_beyond_data_mean_mm",
-                                                  "edge_targets") if k in model.info})
+                                                  "continued_with", "edge_targets") if k in model.info})
     if args.grid:
         grid, _, _ = surf.sample_grid(*parse_grid(args.grid))
         grid_mesh = (grid.vertices, grid.faces())

@@ -73,7 +73,7 @@ def _band(u: np.ndarray, v: np.ndarray, outline_uv: np.ndarray) -> np.ndarray:
 
 
 def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
-                   n_coef: tuple[int, int] | None = None) -> tuple[BSplineSurface, np.ndarray]:
+                   n_coef: tuple[int, int] | None = None) -> tuple[BSplineSurface, np.ndarray, str]:
     """A surface fitted to ``points`` (n, 3) mm that reaches the part's outline ``outline_xy`` (k, 2) mm
     (base-plate x, y): fitted once (control points by cross-validation), the outline lifted onto it,
     fitted again with knots over the data and the outline and a penalty on every third derivative,
@@ -87,7 +87,8 @@ def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
     points carry the curvature further, more follow the data closer; a prior that raises the
     residual RMS on the rest by more than :data:`EXTEND_RMS_FACTOR` is off the part. Fewer control
     points than the first fit's, and no prior: the data's count is restored where the data lies
-    (:func:`_refined`). Returns (surface, outline parameter points (k, 2) mm)."""
+    (:func:`_refined`). Returns (surface, outline parameter points (k, 2) mm, how it was continued:
+    e.g. ``quadric prior 20x20 weight 10``, ``12x12 refined to 30x30``)."""
     first = fit_bspline(points, n_coef=n_coef)
     uv = lift_outline(first, outline_xy)
     p = np.asarray(points, dtype=float)
@@ -117,9 +118,11 @@ def fit_to_outline(points: np.ndarray, outline_xy: np.ndarray,
     (ku, kv), sm, with_prior = best
     surf = penalised_fit(first.frame, u, v, h, ku, kv, sm, extent=uv, order=3,
                          prior=quadric_prior(p, first) if with_prior else None)
+    how = f"quadric prior {ku}x{kv} weight {sm:g}" if with_prior else f"{ku}x{kv}"
     if not with_prior and ku < k0:
         surf = _refined(surf, uvh, uv, k0)
-    return surf, lift_outline(surf, outline_xy)
+        how += f" refined to {k0}x{k0}"
+    return surf, lift_outline(surf, outline_xy), how
 
 
 #: the refined fit's grid of coarse-surface samples has at most about this many nodes (a coarser step on

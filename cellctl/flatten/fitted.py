@@ -74,7 +74,8 @@ def model_surface(points: np.ndarray, outline_xy: np.ndarray | None = None, name
     else:
         import shapely
 
-        surf, outline_uv = fit_to_outline(v, outline_xy)
+        surf, outline_uv, how = fit_to_outline(v, outline_xy)
+        info["continued_with"] = how
         measured = surf.frame.to_plane(v[boundary])[:, :2]
         # how far the given outline lies beyond the measured points (there the surface is continued)
         data = shapely.Polygon(measured).buffer(0)

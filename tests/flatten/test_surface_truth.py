@@ -127,13 +127,14 @@ def test_outline_fit_continues_the_surface_to_the_rim(name: str) -> None:
     rng = np.random.default_rng(1)
     u, v = np.meshgrid(np.linspace(3 / 300, 1 - 3 / 300, 50), np.linspace(5 / 256, 1 - 5 / 256, 43))
     x, y = scene.xy(u.ravel(), v.ravel())
-    surf, uv = fit_to_outline(scene.point(x, y) + rng.normal(0, 0.01, (len(x), 3)), outline(scene, 200))
+    surf, uv, how = fit_to_outline(scene.point(x, y) + rng.normal(0, 0.01, (len(x), 3)), outline(scene, 200))
     on_rim = surf.frame.from_plane(np.column_stack([uv, surf.height(uv[:, 0], uv[:, 1])]))
     assert np.abs(on_rim[:, :2] - outline(scene, 200)).max() < 1e-4          # over the rim exactly
     off = np.abs(surface_distance(scene, on_rim)).max()
     inside = np.abs(surface_distance(scene, sample_inside(surf, uv, 2.0))).max()
-    print(f"{name}: continued surface max {inside:.4f} mm off the true surface, on the rim {off:.4f} mm")
+    print(f"{name} ({how}): continued surface max {inside:.4f} mm off the true surface, on the rim {off:.4f} mm")
     assert off < 0.04 and inside < 0.05
+    assert ("quadric prior" in how) == (name != "sculpture")          # the sculpture is no quadric
 
 
 def test_truth_development_is_isometric() -> None:

@@ -31,7 +31,8 @@ def run(ctx) -> dict:  # type: ignore[no-untyped-def]
     ctx.progress(0.8, "drawing the model")
     model_picture(ctx.job.artefact("reconstruct", "points"), ctx.output("mesh"), ctx.output("picture"))
     fig = {k: info[k] for k in ("points", "vertices", "faces", "fit_rms_mm", "fit_max_residual_mm", "n_coef",
-                                "outliers_dropped", "outline_beyond_data_max_mm", "edge_targets") if k in info}
+                                "outliers_dropped", "outline_beyond_data_max_mm", "continued_with", "edge_targets")
+           if k in info}
     fig["outline"] = ("given (outline.json)" if extra else
                       f"edge targets ({p['edge_inset']:g} mm inset)" if targets else "measured dots")
     return fig
